@@ -1,0 +1,190 @@
+//! The validated scene description. Everything downstream of `config` reads these
+//! types only; they are built by `config::load` from the raw TOML structs after every
+//! key has been checked. Units: world in metres, flake space in millimetres, angles
+//! in degrees in the file and radians here only where a field says so, time in seconds.
+
+use glam::Vec3;
+
+/// One whole scene: what to render and how.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneDesc {
+    /// Scene name; frames go to `out/<name>/` unless `--out` says otherwise.
+    pub name: String,
+    /// Master seed of every random stream.
+    pub seed: u64,
+    pub output: OutputDesc,
+    pub camera: CameraDesc,
+    pub sky: SkyDesc,
+    pub light: LightDesc,
+    pub shading: ShadingDesc,
+    pub snow: SnowDesc,
+    pub fall: FallDesc,
+    pub texture: TextureDesc,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputDesc {
+    pub width: u32,
+    pub height: u32,
+    /// Frames in the shot; frame k is at time k / fps.
+    pub frames: u32,
+    pub fps: f32,
+    /// Linear multiplier applied before sRGB encoding.
+    pub exposure: f32,
+    /// What each pixel shows.
+    pub view: ViewMode,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewMode {
+    /// The shaded image.
+    Shaded,
+    /// Each flake coloured by the level of detail it was rendered at.
+    Level,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraDesc {
+    pub position: Vec3,
+    pub target: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view, degrees.
+    pub fov_deg: f32,
+    /// Flakes nearer than this (metres) are not simulated.
+    pub near: f32,
+    /// Flakes farther than this (metres) are not simulated.
+    pub far: f32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkyDesc {
+    /// Linear radiance at the top of the frame.
+    pub top: Vec3,
+    /// Linear radiance at the bottom of the frame (equal to `top` for a plain sky).
+    pub bottom: Vec3,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct LightDesc {
+    /// Unit direction the light travels in (from the light toward the scene).
+    pub direction: Vec3,
+    /// `I_0` of (17).
+    pub intensity: f32,
+    /// `I_a` of (17).
+    pub ambient: f32,
+    /// Whether flakes shadow one another (self-shadowing inside a flake is always on).
+    pub shadows: bool,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShadingDesc {
+    /// `C_i`: isotropic scattering coefficient of snow.
+    pub c_iso: f32,
+    /// `C_d`: diffuse coefficient.
+    pub c_diffuse: f32,
+    /// `C_r`: specular coefficient.
+    pub c_specular: f32,
+    /// `n`: Phong exponent.
+    pub phong_exponent: f32,
+    /// `gamma`: attenuation per finest-voxel edge of a voxel of density 1.
+    pub gamma: f32,
+    /// Multiplier of the emission coefficient (brightness of the snow itself).
+    pub albedo: Vec3,
+}
+
+/// Which crystal shape a prototype is made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CrystalKind {
+    Dendrite,
+    Plate,
+    Aggregate,
+}
+
+/// How many flakes fall, and what they look like.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SnowDesc {
+    /// Number density in flakes per cubic metre of the simulated region.
+    pub density: f32,
+    /// Number of prototype flakes that the falling flakes instance.
+    pub prototypes: u32,
+    /// Relative weights of the prototype kinds (normalised by the generator).
+    pub mix_dendrite: f32,
+    pub mix_plate: f32,
+    pub mix_aggregate: f32,
+    /// Flake diameter range, millimetres (the tip-to-tip size of one crystal; an
+    /// aggregate is made of crystals in this range).
+    pub size_mm: (f32, f32),
+    pub dendrite: DendriteDesc,
+    pub plate: PlateDesc,
+    pub aggregate: AggregateDesc,
+}
+
+/// Six-armed dendritic star. Lengths are fractions of the crystal radius.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DendriteDesc {
+    /// Arm width, fraction of the radius.
+    pub arm_width: f32,
+    /// Side branches per side of each arm, inclusive range.
+    pub branches: (u32, u32),
+    /// Where along the arm the first branch starts, fraction of the radius.
+    pub branch_start: f32,
+    /// Length of the longest (innermost) branch, fraction of the radius.
+    pub branch_length: f32,
+    /// Angle between arm and branch, degrees.
+    pub branch_angle_deg: f32,
+    /// Thickness of the crystal, millimetres (0 = a single two-sided polygon layer).
+    pub thickness_mm: f32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlateDesc {
+    /// Probability that a plate is sectored (ridges toward its corners).
+    pub sectored: f32,
+    /// Probability that a plate has a rim.
+    pub rim: f32,
+    /// Thickness, millimetres.
+    pub thickness_mm: f32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct AggregateDesc {
+    /// Crystals per aggregate, inclusive range.
+    pub crystals: (u32, u32),
+}
+
+/// Fall paths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FallDesc {
+    /// Steady wind, metres per second (world axes; y is up).
+    pub wind: Vec3,
+    /// Amplitude of the horizontal gusts, metres per second.
+    pub gust: f32,
+    /// Typical gust period, seconds.
+    pub gust_period: f32,
+    /// Lateral sway amplitude of each flake, metres.
+    pub sway: f32,
+    /// Sway period, seconds.
+    pub sway_period: f32,
+    /// Tumble rate, degrees per second.
+    pub tumble_deg_per_s: f32,
+    /// Multiplier on the terminal-velocity law.
+    pub speed_scale: f32,
+}
+
+/// Which 3D texture method renders the flakes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Section 3 of spec/method.md: density and combined normal per voxel.
+    Isotropic,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextureDesc {
+    pub method: Method,
+    /// Finest grid resolution (voxels per edge), a power of two.
+    pub resolution: u32,
+    /// Added to the level picked by footprint: positive = coarser.
+    pub lod_bias: f32,
+    /// Marching step, in voxel edges of the level being marched.
+    pub step: f32,
+}
