@@ -132,8 +132,6 @@ pub struct DendriteDesc {
     pub branch_length: f32,
     /// Angle between arm and branch, degrees.
     pub branch_angle_deg: f32,
-    /// Thickness of the crystal, millimetres (0 = a single two-sided polygon layer).
-    pub thickness_mm: f32,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -142,8 +140,8 @@ pub struct PlateDesc {
     pub sectored: f32,
     /// Probability that a plate has a rim.
     pub rim: f32,
-    /// Thickness, millimetres.
-    pub thickness_mm: f32,
+    /// Height of the rim wall, millimetres.
+    pub rim_height_mm: f32,
 }
 
 #[derive(Debug, Clone, PartialEq)]

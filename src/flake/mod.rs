@@ -6,7 +6,7 @@
 
 use glam::Vec3;
 
-use crate::config::{CrystalKind, SnowDesc};
+use crate::config::CrystalKind;
 
 /// A convex planar polygon, vertices in order (counter-clockwise seen from the side
 /// its `normal()` points to). Two-sided: both faces reflect.
