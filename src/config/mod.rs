@@ -1,5 +1,401 @@
-//! Configuration: raw serde structs that mirror the TOML, validated into [`SceneDesc`].
+//! Configuration: a scene file in TOML, read and checked into a [`SceneDesc`].
+//!
+//! Two stages. [`raw`] walks the parsed `toml::Table` with typed getters that know what
+//! each value may be; [`build`] below is the schema, one getter call per key with its
+//! default and allowed range, followed by the checks that involve several keys (the
+//! camera frame, `far > near`, ordered ranges, a non-zero mix). The renderer only ever
+//! sees the validated [`SceneDesc`]. Every key is optional and an empty file is a valid
+//! scene; unknown keys and sections are errors. Each error is one line naming the file,
+//! the dotted key, the value found and what is allowed, e.g.
+//!
+//! ```text
+//! configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
+//! ```
+//!
+//! The full list of keys is in `docs/config-reference.md`. A small scene:
+//!
+//! ```toml
+//! [scene]
+//! name = "flurry"
+//! seed = 7
+//!
+//! [output]
+//! width = 1280
+//! height = 720
+//!
+//! [camera]
+//! position = [0, 1.5, 0]
+//! target = [0, 1.5, 1]
+//! fov_deg = 40
+//!
+//! [snow]
+//! density = 400
+//! mix = { dendrite = 0.5, plate = 0.5 }
+//!
+//! [snow.dendrite]
+//! branches = [3, 6]
+//!
+//! [texture]
+//! method = "isotropic"
+//! resolution = 64
+//! ```
 
 mod desc;
+mod raw;
+#[cfg(test)]
+mod tests;
+
+use std::path::Path;
+
+use glam::{DVec3, Vec3};
 
 pub use desc::*;
+
+use crate::error::{Error, Result};
+use raw::{Bool, Choice, Float, Int, Name, Section};
+
+/// Every texture method by its name in the file: the one list that `texture.method`,
+/// messages and [`method_name`] read.
+pub const METHODS: &[(&str, Method)] = &[("isotropic", Method::Isotropic)];
+
+/// Every view mode by its name in the file.
+pub const VIEWS: &[(&str, ViewMode)] = &[("shaded", ViewMode::Shaded), ("level", ViewMode::Level)];
+
+/// The name of `method` as the config file spells it.
+pub fn method_name(method: Method) -> &'static str {
+    METHODS
+        .iter()
+        .find(|(_, m)| *m == method)
+        .map_or("unknown", |(n, _)| *n)
+}
+
+/// Read and validate the scene file at `path`.
+pub fn load(path: &Path) -> Result<SceneDesc> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
+    parse(&text, path)
+}
+
+/// Validate the scene in `text`. `file` names the source in error messages and gives
+/// the default scene name (its stem).
+pub fn parse(text: &str, file: &Path) -> Result<SceneDesc> {
+    let table: toml::Table =
+        toml::from_str(text).map_err(|e| syntax_error(text, &e).in_file(file))?;
+    build(&table, &default_name(file)).map_err(|e| e.in_file(file))
+}
+
+/// A TOML syntax error at `line L, column C` with toml's message on one line (its
+/// `message()` has no caret art, but may continue on a second line: "expected ...").
+fn syntax_error(text: &str, err: &toml::de::Error) -> Error {
+    let lines: Vec<&str> = err
+        .message()
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect();
+    let error = Error::input(format!("invalid TOML: {}", lines.join("; ")));
+    match err.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            error.at(format!("line {line}, column {column}"))
+        }
+        None => error,
+    }
+}
+
+/// The file stem with every character a name may not hold replaced by `_`.
+fn default_name(file: &Path) -> String {
+    let stem = file
+        .file_stem()
+        .map(|s| s.to_string_lossy())
+        .unwrap_or_default();
+    let name: String = stem
+        .chars()
+        .map(|c| if Name::allowed_char(c) { c } else { '_' })
+        .collect();
+    if name.is_empty() {
+        "scene".into()
+    } else {
+        name
+    }
+}
+
+fn fmt_vec(v: Vec3) -> String {
+    format!("[{}, {}, {}]", v.x, v.y, v.z)
+}
+
+/// The schema: every section and key with its default and allowed values.
+fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
+    let mut root = Section::root(table);
+    let finite = Float::finite();
+    let finite_m = Float::finite().unit("metres");
+    let radiance = Float::at_least(0.0);
+    let coefficient = Float::closed(0.0, 100.0);
+    let probability = Float::closed(0.0, 1.0).noun("a probability");
+    let fraction = Float::open(0.0, 1.0).noun("a fraction of the radius");
+    let period = Float::open_closed(0.0, 1e4).unit("seconds");
+
+    // [scene]
+    let mut s = root.section("scene")?;
+    let name = s.get("name", default_name.to_string(), &Name)?;
+    let seed = s.get("seed", 1, &Int::at_least(0))? as u64;
+    s.finish()?;
+
+    // [output]
+    let mut s = root.section("output")?;
+    let output = OutputDesc {
+        width: s.get("width", 640, &Int::range(1, 16384))? as u32,
+        height: s.get("height", 360, &Int::range(1, 16384))? as u32,
+        frames: s.get("frames", 48, &Int::range(1, 1_000_000))? as u32,
+        fps: s.get(
+            "fps",
+            24.0,
+            &Float::open_closed(0.0, 1000.0).unit("frames per second"),
+        )?,
+        exposure: s.get("exposure", 1.0, &Float::open_closed(0.0, 1e6))?,
+        view: s.get("view", ViewMode::Shaded, &Choice(VIEWS))?,
+    };
+    s.finish()?;
+
+    // [camera]
+    let mut s = root.section("camera")?;
+    let camera = CameraDesc {
+        position: s.vec3("position", [0.0, 1.5, 0.0], &finite_m)?,
+        target: s.vec3("target", [0.0, 1.5, 1.0], &finite_m)?,
+        up: s.vec3("up", [0.0, 1.0, 0.0], &finite)?,
+        fov_deg: s.get(
+            "fov_deg",
+            40.0,
+            &Float::open_closed(0.0, 179.0).unit("degrees"),
+        )?,
+        near: s.get("near", 0.05, &Float::open(0.0, 1e6).unit("metres"))?,
+        far: s.get("far", 10.0, &Float::open_closed(0.0, 1e7).unit("metres"))?,
+    };
+    s.finish()?;
+    check_camera(&s, &camera)?;
+
+    // [sky]
+    let mut s = root.section("sky")?;
+    let sky = SkyDesc {
+        top: s.rgb("top", [0.02, 0.03, 0.06], &radiance)?,
+        bottom: s.rgb("bottom", [0.06, 0.07, 0.10], &radiance)?,
+    };
+    s.finish()?;
+
+    // [light]
+    let mut s = root.section("light")?;
+    let direction = s.vec3("direction", [-0.4, -1.0, 0.6], &finite)?;
+    let light = LightDesc {
+        direction: unit_vector(&s, "direction", direction)?,
+        intensity: s.get("intensity", 1.0, &Float::closed(0.0, 1e6))?,
+        ambient: s.get("ambient", 0.25, &Float::closed(0.0, 1e6))?,
+        shadows: s.get("shadows", false, &Bool)?,
+    };
+    s.finish()?;
+
+    // [shading]
+    let mut s = root.section("shading")?;
+    let shading = ShadingDesc {
+        c_iso: s.get("c_iso", 0.15, &coefficient)?,
+        c_diffuse: s.get("c_diffuse", 0.6, &coefficient)?,
+        c_specular: s.get("c_specular", 0.3, &coefficient)?,
+        phong_exponent: s.get("phong_exponent", 20.0, &Float::closed(0.0, 1e4))?,
+        gamma: s.get("gamma", 2.0, &Float::closed(0.0, 1e9))?,
+        albedo: s.rgb("albedo", [1.0, 1.0, 1.0], &radiance)?,
+    };
+    s.finish()?;
+
+    // [snow], with [snow.dendrite], [snow.plate], [snow.aggregate] and the mix table
+    let mut s = root.section("snow")?;
+    let density = s.get(
+        "density",
+        400.0,
+        &Float::closed(0.0, 1e6).unit("flakes per cubic metre"),
+    )?;
+    let prototypes = s.get("prototypes", 8, &Int::range(1, 256))? as u32;
+    let size_mm = s.pair(
+        "size_mm",
+        ["min", "max"],
+        (2.0, 6.0),
+        &Float::closed(0.1, 50.0).unit("millimetres"),
+    )?;
+    let mix = mix(&mut s)?;
+
+    let mut d = s.section("dendrite")?;
+    let dendrite = DendriteDesc {
+        arm_width: d.get(
+            "arm_width",
+            0.08,
+            &Float::open_closed(0.0, 0.5).noun("a fraction of the radius"),
+        )?,
+        branches: pair_u32(d.pair("branches", ["lo", "hi"], (3, 6), &Int::range(0, 32))?),
+        branch_start: d.get("branch_start", 0.25, &fraction)?,
+        branch_length: d.get("branch_length", 0.35, &fraction)?,
+        branch_angle_deg: d.get(
+            "branch_angle_deg",
+            60.0,
+            &Float::closed(10.0, 90.0).unit("degrees"),
+        )?,
+    };
+    d.finish()?;
+
+    let mut p = s.section("plate")?;
+    let plate = PlateDesc {
+        sectored: p.get("sectored", 0.4, &probability)?,
+        rim: p.get("rim", 0.3, &probability)?,
+        rim_height_mm: p.get(
+            "rim_height_mm",
+            0.05,
+            &Float::closed(0.0, 1.0).unit("millimetres"),
+        )?,
+    };
+    p.finish()?;
+
+    let mut a = s.section("aggregate")?;
+    let aggregate = AggregateDesc {
+        crystals: pair_u32(a.pair("crystals", ["lo", "hi"], (2, 4), &Int::range(2, 16))?),
+    };
+    a.finish()?;
+
+    let snow = SnowDesc {
+        density,
+        prototypes,
+        mix_dendrite: mix[0],
+        mix_plate: mix[1],
+        mix_aggregate: mix[2],
+        size_mm,
+        dendrite,
+        plate,
+        aggregate,
+    };
+    s.finish()?;
+
+    // [fall]
+    let mut s = root.section("fall")?;
+    let speed = Float::closed(-100.0, 100.0).unit("metres per second");
+    let fall = FallDesc {
+        wind: s.vec3("wind", [0.3, 0.0, 0.1], &speed)?,
+        gust: s.get(
+            "gust",
+            0.3,
+            &Float::closed(0.0, 50.0).unit("metres per second"),
+        )?,
+        gust_period: s.get("gust_period", 4.0, &period)?,
+        sway: s.get("sway", 0.01, &Float::closed(0.0, 1.0).unit("metres"))?,
+        sway_period: s.get("sway_period", 1.5, &period)?,
+        tumble_deg_per_s: s.get(
+            "tumble_deg_per_s",
+            30.0,
+            &Float::closed(0.0, 3600.0).unit("degrees per second"),
+        )?,
+        speed_scale: s.get("speed_scale", 1.0, &Float::open_closed(0.0, 100.0))?,
+    };
+    s.finish()?;
+
+    // [texture]
+    let mut s = root.section("texture")?;
+    let texture = TextureDesc {
+        method: s.get("method", Method::Isotropic, &Choice(METHODS))?,
+        resolution: s.get("resolution", 64, &Int::pow2(1, 512))? as u32,
+        lod_bias: s.get("lod_bias", 0.0, &Float::closed(-16.0, 16.0).unit("levels"))?,
+        step: s.get("step", 0.5, &Float::closed(0.05, 4.0).unit("voxel edges"))?,
+    };
+    s.finish()?;
+
+    root.finish()?;
+    Ok(SceneDesc {
+        name,
+        seed,
+        output,
+        camera,
+        sky,
+        light,
+        shading,
+        snow,
+        fall,
+        texture,
+    })
+}
+
+fn pair_u32((lo, hi): (i64, i64)) -> (u32, u32) {
+    (lo as u32, hi as u32)
+}
+
+/// `snow.mix`: weights of dendrite, plate and aggregate. Absent, it is 0.4/0.2/0.4;
+/// given, its missing keys are 0. At least one weight must be positive.
+fn mix(s: &mut Section) -> Result<[f32; 3]> {
+    let given = s.has("mix");
+    let mut m = s.section("mix")?;
+    let weight = Float::at_least(0.0);
+    let d = if given { [0.0; 3] } else { [0.4, 0.2, 0.4] };
+    let mix = [
+        m.get("dendrite", d[0], &weight)?,
+        m.get("plate", d[1], &weight)?,
+        m.get("aggregate", d[2], &weight)?,
+    ];
+    m.finish()?;
+    if mix.iter().all(|w| *w == 0.0) {
+        return Err(s.error(
+            "mix",
+            "all weights are 0; allowed: weights dendrite, plate, aggregate >= 0, at least one > 0",
+        ));
+    }
+    Ok(mix)
+}
+
+/// `v` scaled to unit length; the zero vector is an error at `key`.
+fn unit_vector(s: &Section, key: &str, v: Vec3) -> Result<Vec3> {
+    let d = v.as_dvec3();
+    if d == DVec3::ZERO {
+        return Err(s.error(
+            key,
+            "[0, 0, 0] has no direction; allowed: a non-zero vector",
+        ));
+    }
+    Ok(d.normalize().as_vec3())
+}
+
+/// The camera frame: target apart from position, up neither zero nor along the view.
+fn check_camera(s: &Section, c: &CameraDesc) -> Result<()> {
+    let view = c.target.as_dvec3() - c.position.as_dvec3();
+    if view == DVec3::ZERO {
+        return Err(s.error(
+            "target",
+            format!(
+                "{} equals camera.position; allowed: a point other than the camera position",
+                fmt_vec(c.target)
+            ),
+        ));
+    }
+    let up = c.up.as_dvec3();
+    if up == DVec3::ZERO {
+        return Err(s.error(
+            "up",
+            "[0, 0, 0] has no direction; allowed: a non-zero vector",
+        ));
+    }
+    // sin of the angle between up and the view direction, on unit vectors.
+    let sin = up.normalize().cross(view.normalize()).length();
+    if sin <= 0.01f64.to_radians().sin() {
+        return Err(s.error(
+            "up",
+            format!(
+                "{} is parallel to the view direction {}; allowed: a vector more than 0.01 degrees from it",
+                fmt_vec(c.up),
+                fmt_vec(view.as_vec3())
+            ),
+        ));
+    }
+    if c.far <= c.near {
+        return Err(s.error(
+            "far",
+            format!(
+                "{} is not greater than camera.near = {}; allowed: a number of metres in (near, 1e7]",
+                c.far, c.near
+            ),
+        ));
+    }
+    Ok(())
+}
