@@ -7,3 +7,4 @@ pub mod error;
 pub mod fall;
 pub mod flake;
 pub mod math;
+pub mod texture;

@@ -1,0 +1,308 @@
+//! Exact polygon clipping (spec/method.md section 3, steps 1-1 and 1-3).
+//!
+//! - [`split_into_voxels`]: a convex polygon in grid space is cut by every grid plane
+//!   it crosses (Sutherland-Hodgman against axis-aligned planes, one axis after the
+//!   other), giving one convex sub-polygon per voxel it touches.
+//! - [`union_area`]: the area of the union of convex 2D polygons (the "shadow" of the
+//!   sub-polygons in a voxel seen along one axis), by inclusion-exclusion over exact
+//!   convex intersections, so overlapping polygons count once (section 8, item 6).
+
+use glam::{Vec2, Vec3};
+
+/// Polygons with fewer points or less area than this are dropped as empty.
+const AREA_EPS: f32 = 1e-12;
+
+/// Keeps the part of `poly` where `coord(axis) <= plane` (`keep_below`) or `>= plane`.
+fn clip_axis(poly: &[Vec3], axis: usize, plane: f32, keep_below: bool, out: &mut Vec<Vec3>) {
+    out.clear();
+    let n = poly.len();
+    if n == 0 {
+        return;
+    }
+    let side = |p: &Vec3| {
+        let d = p[axis] - plane;
+        if keep_below {
+            -d
+        } else {
+            d
+        }
+    };
+    for i in 0..n {
+        let a = poly[i];
+        let b = poly[(i + 1) % n];
+        let da = side(&a);
+        let db = side(&b);
+        if da >= 0.0 {
+            out.push(a);
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            let t = da / (da - db);
+            let mut p = a + (b - a) * t;
+            // Land exactly on the plane so that neighbouring voxels share the edge.
+            p[axis] = plane;
+            out.push(p);
+        }
+    }
+}
+
+/// One piece of a polygon inside one voxel.
+#[derive(Debug, Clone)]
+pub struct Piece {
+    /// Voxel coordinates.
+    pub voxel: [u32; 3],
+    /// Vertices in grid space (voxel edge = 1).
+    pub verts: Vec<Vec3>,
+}
+
+/// Splits a convex polygon given in grid space (the grid is `[0, n]^3`, voxel edge 1)
+/// into its pieces per voxel. Parts outside the grid are discarded.
+pub fn split_into_voxels(poly: &[Vec3], n: u32, out: &mut Vec<Piece>) {
+    if poly.len() < 3 {
+        return;
+    }
+    let mut cur: Vec<(Vec<Vec3>, [u32; 3])> = vec![(poly.to_vec(), [0; 3])];
+    let mut below = Vec::new();
+    let mut above = Vec::new();
+    let top = n as f32;
+    for axis in 0..3 {
+        let mut next = Vec::new();
+        for (piece, mut vox) in cur.drain(..) {
+            // Keep what lies inside the grid along this axis.
+            clip_axis(&piece, axis, 0.0, false, &mut above);
+            clip_axis(&above, axis, top, true, &mut below);
+            if below.len() < 3 {
+                continue;
+            }
+            let mut rest = std::mem::take(&mut below);
+            let (lo, hi) = rest
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p[axis]), hi.max(p[axis]))
+                });
+            let first = (lo.floor().max(0.0) as u32).min(n - 1);
+            let last = ((hi.ceil() as u32).max(1) - 1).clamp(first, n - 1);
+            for cell in first..=last {
+                if cell < last {
+                    let plane = (cell + 1) as f32;
+                    clip_axis(&rest, axis, plane, true, &mut below);
+                    clip_axis(&rest, axis, plane, false, &mut above);
+                    std::mem::swap(&mut rest, &mut above);
+                } else {
+                    below.clear();
+                    below.extend_from_slice(&rest);
+                }
+                if below.len() >= 3 {
+                    vox[axis] = cell;
+                    next.push((below.clone(), vox));
+                }
+            }
+        }
+        cur = next;
+    }
+    for (verts, voxel) in cur {
+        if area_vector(&verts).length() > AREA_EPS {
+            out.push(Piece { voxel, verts });
+        }
+    }
+}
+
+/// Newell area vector of a planar polygon (length = area).
+pub fn area_vector(poly: &[Vec3]) -> Vec3 {
+    let mut a = Vec3::ZERO;
+    if poly.len() < 3 {
+        return a;
+    }
+    let o = poly[0];
+    for i in 1..poly.len() - 1 {
+        a += (poly[i] - o).cross(poly[i + 1] - o);
+    }
+    a * 0.5
+}
+
+/// Signed area of a 2D polygon (positive when counter-clockwise).
+pub fn signed_area_2d(poly: &[Vec2]) -> f32 {
+    let n = poly.len();
+    let mut s = 0.0;
+    for i in 0..n {
+        s += poly[i].perp_dot(poly[(i + 1) % n]);
+    }
+    0.5 * s
+}
+
+/// The part of convex `subject` inside convex, counter-clockwise `clip`.
+fn intersect_convex(subject: &[Vec2], clip: &[Vec2], out: &mut Vec<Vec2>) {
+    out.clear();
+    out.extend_from_slice(subject);
+    let mut tmp = Vec::with_capacity(subject.len() + clip.len());
+    let m = clip.len();
+    for i in 0..m {
+        if out.len() < 3 {
+            out.clear();
+            return;
+        }
+        let a = clip[i];
+        let e = clip[(i + 1) % m] - a;
+        tmp.clear();
+        let n = out.len();
+        for j in 0..n {
+            let p = out[j];
+            let q = out[(j + 1) % n];
+            let dp = e.perp_dot(p - a);
+            let dq = e.perp_dot(q - a);
+            if dp >= 0.0 {
+                tmp.push(p);
+            }
+            if (dp >= 0.0) != (dq >= 0.0) {
+                tmp.push(p + (q - p) * (dp / (dp - dq)));
+            }
+        }
+        std::mem::swap(out, &mut tmp);
+    }
+}
+
+/// Most polygons whose union is computed exactly; beyond this the union is estimated
+/// on a 64 x 64 point grid (it happens only where many crystals cross one voxel).
+const EXACT_UNION_MAX: usize = 10;
+
+/// Area of the union of convex 2D polygons (any orientation; degenerate ones ignored).
+pub fn union_area(polys: &[Vec<Vec2>]) -> f32 {
+    let mut ccw: Vec<Vec<Vec2>> = Vec::with_capacity(polys.len());
+    for p in polys {
+        let a = signed_area_2d(p);
+        if a.abs() <= AREA_EPS {
+            continue;
+        }
+        let mut q = p.clone();
+        if a < 0.0 {
+            q.reverse();
+        }
+        ccw.push(q);
+    }
+    match ccw.len() {
+        0 => 0.0,
+        1 => signed_area_2d(&ccw[0]),
+        k if k <= EXACT_UNION_MAX => {
+            let mut total = 0.0;
+            for (i, p) in ccw.iter().enumerate() {
+                inclusion_exclusion(p, &ccw[i + 1..], 1.0, &mut total);
+            }
+            total
+        }
+        _ => union_area_sampled(&ccw),
+    }
+}
+
+/// Adds `sign * area(inter)` and recurses into every intersection with a later polygon.
+fn inclusion_exclusion(inter: &[Vec2], rest: &[Vec<Vec2>], sign: f32, total: &mut f32) {
+    let a = signed_area_2d(inter);
+    if a <= AREA_EPS {
+        return;
+    }
+    *total += sign * a;
+    let mut next = Vec::new();
+    for (i, p) in rest.iter().enumerate() {
+        intersect_convex(inter, p, &mut next);
+        if next.len() >= 3 {
+            let owned = next.clone();
+            inclusion_exclusion(&owned, &rest[i + 1..], -sign, total);
+        }
+    }
+}
+
+fn union_area_sampled(polys: &[Vec<Vec2>]) -> f32 {
+    let (lo, hi) = polys.iter().flatten().fold(
+        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let size = hi - lo;
+    const N: usize = 64;
+    let inside = |poly: &Vec<Vec2>, q: Vec2| {
+        let m = poly.len();
+        (0..m).all(|i| (poly[(i + 1) % m] - poly[i]).perp_dot(q - poly[i]) >= 0.0)
+    };
+    let mut hits = 0usize;
+    for y in 0..N {
+        for x in 0..N {
+            let q = lo + size * Vec2::new((x as f32 + 0.5) / N as f32, (y as f32 + 0.5) / N as f32);
+            if polys.iter().any(|p| inside(p, q)) {
+                hits += 1;
+            }
+        }
+    }
+    hits as f32 / (N * N) as f32 * size.x * size.y
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(x0: f32, y0: f32, s: f32) -> Vec<Vec2> {
+        vec![
+            Vec2::new(x0, y0),
+            Vec2::new(x0 + s, y0),
+            Vec2::new(x0 + s, y0 + s),
+            Vec2::new(x0, y0 + s),
+        ]
+    }
+
+    #[test]
+    fn union_counts_overlap_once() {
+        let a = square(0.0, 0.0, 1.0);
+        assert!((union_area(&[a.clone(), a.clone(), a.clone()]) - 1.0).abs() < 1e-5);
+        let b = square(0.5, 0.0, 1.0);
+        assert!((union_area(&[a.clone(), b]) - 1.5).abs() < 1e-5);
+        let c = square(3.0, 3.0, 1.0);
+        assert!((union_area(&[a.clone(), c]) - 2.0).abs() < 1e-5);
+        // Clockwise input is accepted.
+        let mut cw = a.clone();
+        cw.reverse();
+        assert!((union_area(&[cw]) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn sampled_union_close_to_exact() {
+        let polys: Vec<Vec<Vec2>> = (0..12).map(|i| square(i as f32 * 0.05, 0.0, 0.5)).collect();
+        let exact = 0.5 * (0.5 + 11.0 * 0.05);
+        assert!((union_area(&polys) - exact).abs() < 0.02);
+    }
+
+    #[test]
+    fn split_conserves_area_and_stays_in_voxels() {
+        let tri = [
+            Vec3::new(0.3, 0.2, 0.7),
+            Vec3::new(5.6, 1.1, 2.9),
+            Vec3::new(2.2, 6.3, 4.1),
+        ];
+        let mut pieces = Vec::new();
+        split_into_voxels(&tri, 8, &mut pieces);
+        let total: f32 = pieces.iter().map(|p| area_vector(&p.verts).length()).sum();
+        assert!((total - area_vector(&tri).length()).abs() < 1e-4 * total);
+        for p in &pieces {
+            for v in &p.verts {
+                for a in 0..3 {
+                    let c = p.voxel[a] as f32;
+                    assert!(
+                        v[a] >= c - 1e-4 && v[a] <= c + 1.0 + 1e-4,
+                        "{v:?} outside {:?}",
+                        p.voxel
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn split_discards_outside_the_grid() {
+        let quad = [
+            Vec3::new(-1.0, -1.0, 0.5),
+            Vec3::new(3.0, -1.0, 0.5),
+            Vec3::new(3.0, 3.0, 0.5),
+            Vec3::new(-1.0, 3.0, 0.5),
+        ];
+        let mut pieces = Vec::new();
+        split_into_voxels(&quad, 2, &mut pieces);
+        let total: f32 = pieces.iter().map(|p| area_vector(&p.verts).length()).sum();
+        assert!((total - 4.0).abs() < 1e-5, "{total}");
+        assert_eq!(pieces.len(), 4);
+    }
+}

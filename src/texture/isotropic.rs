@@ -1,0 +1,294 @@
+//! The snowflake-specific (isotropic) 3D texture of spec/method.md section 3: per voxel
+//! a projected-area density and a combined normal, the mip chain by 2x2x2 averaging,
+//! shading by (17).
+//!
+//! Settled here (section 8):
+//! - item 5, normals that survive averaging: a voxel stores the area-weighted normal
+//!   tensor `M = sum A n n^T` instead of a signed normal sum. `n` and `-n` add up
+//!   instead of cancelling, and averaging `M` is linear, so the mip chain and trilinear
+//!   lookups keep a usable normal direction. Shading reads the normalised tensor
+//!   `T = M / tr(M)`: `cos phi = sqrt(L^T T L)` (exactly `|n . L|` for one normal: both
+//!   sides of a thin crystal reflect) and `cos zeta = 2 H^T T H - 1` with `H` the half
+//!   vector of light and eye (exactly the Phong angle between mirrored light and eye
+//!   for a normal in the plane of light and eye).
+//! - item 6: each axis shadow counts overlapping polygons once (see `clip::union_area`),
+//!   so a density never exceeds 1.
+//! - Level `l` is the mean of `2^l x 2^l x 2^l` blocks of the finest grid, which is the
+//!   repeated 2x2x2 averaging of figure 17 done in one pass; it keeps the mean density.
+
+use glam::Vec3;
+
+use super::Voxelization;
+use crate::config::ShadingDesc;
+
+/// One level of an isotropic texture: dense grids of density and normal tensor.
+#[derive(Debug, Clone)]
+pub struct IsoLevel {
+    /// Resolution (voxels per edge).
+    pub n: u32,
+    /// Level index (0 = finest).
+    pub level: u32,
+    density: Vec<f32>,
+    tensor: Vec<[f32; 6]>,
+    /// 1 where a trilinear lookup in this voxel can see a non-zero voxel (the
+    /// occupancy dilated by one voxel): lets the march skip empty space cheaply.
+    occupied: Vec<u8>,
+}
+
+/// The 8 voxels and weights of a trilinear lookup, clamped to the grid's edge voxels.
+struct Corners {
+    index: [usize; 8],
+    weight: [f32; 8],
+}
+
+impl IsoLevel {
+    /// Level `level` from the finest voxelization (block mean over `2^level` voxels).
+    pub fn build(vox: &Voxelization, level: u32) -> IsoLevel {
+        let n0 = vox.frame.resolution;
+        let level = level.min(vox.frame.levels() - 1);
+        let n = n0 >> level;
+        let cells = (n as usize).pow(3);
+        let mut density = vec![0.0f32; cells];
+        let mut tensor = vec![[0.0f32; 6]; cells];
+        let scale = 1.0 / (1u64 << (3 * level)) as f32;
+        for v in &vox.voxels {
+            let i = v.index % n0;
+            let j = (v.index / n0) % n0;
+            let k = v.index / (n0 * n0);
+            let c = ((i >> level) + n * ((j >> level) + n * (k >> level))) as usize;
+            density[c] += v.density * scale;
+            for (t, s) in tensor[c].iter_mut().zip(v.tensor) {
+                *t += s * scale;
+            }
+        }
+        let mut occupied = vec![0u8; cells];
+        let ni = n as i64;
+        for k in 0..ni {
+            for j in 0..ni {
+                for i in 0..ni {
+                    if density[(i + ni * (j + ni * k)) as usize] <= 0.0 {
+                        continue;
+                    }
+                    for dk in -1..=1 {
+                        for dj in -1..=1 {
+                            for di in -1..=1 {
+                                let (x, y, z) = (i + di, j + dj, k + dk);
+                                if x >= 0 && y >= 0 && z >= 0 && x < ni && y < ni && z < ni {
+                                    occupied[(x + ni * (y + ni * z)) as usize] = 1;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        IsoLevel {
+            n,
+            level,
+            density,
+            tensor,
+            occupied,
+        }
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.density.len() * 4 + self.tensor.len() * 24 + self.occupied.len()
+    }
+
+    /// Mean density over all voxels of this level.
+    pub fn mean_density(&self) -> f64 {
+        self.density.iter().map(|&d| d as f64).sum::<f64>() / self.density.len() as f64
+    }
+
+    /// Density of voxel `(i, j, k)`.
+    pub fn voxel_density(&self, i: u32, j: u32, k: u32) -> f32 {
+        self.density[(i + self.n * (j + self.n * k)) as usize]
+    }
+
+    #[inline]
+    pub fn maybe_occupied(&self, g: Vec3) -> bool {
+        let n = self.n as f32;
+        if !(g.x >= 0.0 && g.y >= 0.0 && g.z >= 0.0 && g.x < n && g.y < n && g.z < n) {
+            return false;
+        }
+        let (i, j, k) = (g.x as u32, g.y as u32, g.z as u32);
+        self.occupied[(i + self.n * (j + self.n * k)) as usize] != 0
+    }
+
+    #[inline]
+    fn corners(&self, g: Vec3) -> Corners {
+        let p = g - Vec3::splat(0.5);
+        let f = p.floor();
+        let t = p - f;
+        let (i0, j0, k0) = (f.x as i64, f.y as i64, f.z as i64);
+        let n = self.n as i64;
+        let mut index = [0usize; 8];
+        let mut weight = [0.0f32; 8];
+        for c in 0..8 {
+            let (di, dj, dk) = ((c & 1) as i64, ((c >> 1) & 1) as i64, ((c >> 2) & 1) as i64);
+            // Clamp to the edge voxels: the interpolant then integrates to the sum of
+            // the voxel values, so coarse levels keep the flake's mass.
+            let i = (i0 + di).clamp(0, n - 1);
+            let j = (j0 + dj).clamp(0, n - 1);
+            let k = (k0 + dk).clamp(0, n - 1);
+            let wx = if di == 1 { t.x } else { 1.0 - t.x };
+            let wy = if dj == 1 { t.y } else { 1.0 - t.y };
+            let wz = if dk == 1 { t.z } else { 1.0 - t.z };
+            index[c] = (i + n * (j + n * k)) as usize;
+            weight[c] = wx * wy * wz;
+        }
+        Corners { index, weight }
+    }
+
+    /// Trilinear density at grid point `g` (0 outside the grid, edge values held up
+    /// to the grid's faces).
+    #[inline]
+    pub fn density(&self, g: Vec3) -> f32 {
+        if !self.maybe_occupied(g) {
+            return 0.0;
+        }
+        let c = self.corners(g);
+        (0..8).map(|i| self.density[c.index[i]] * c.weight[i]).sum()
+    }
+
+    /// `(rho, I_r / rho)` of (17) at `g`.
+    #[inline]
+    pub fn shade(
+        &self,
+        g: Vec3,
+        to_light: Vec3,
+        to_eye: Vec3,
+        light: f32,
+        ambient: f32,
+        s: &ShadingDesc,
+    ) -> (f32, f32) {
+        if !self.maybe_occupied(g) {
+            return (0.0, 0.0);
+        }
+        let c = self.corners(g);
+        let mut rho = 0.0;
+        let mut m = [0.0f32; 6];
+        for i in 0..8 {
+            let w = c.weight[i];
+            if w == 0.0 {
+                continue;
+            }
+            rho += self.density[c.index[i]] * w;
+            for (a, b) in m.iter_mut().zip(self.tensor[c.index[i]]) {
+                *a += b * w;
+            }
+        }
+        if rho <= 0.0 {
+            return (0.0, 0.0);
+        }
+        (rho, shade_tensor(&m, to_light, to_eye, light, ambient, s))
+    }
+}
+
+/// `v^T M v` for a symmetric tensor stored as `[xx, yy, zz, xy, xz, yz]`.
+#[inline]
+pub fn quadratic_form(m: &[f32; 6], v: Vec3) -> f32 {
+    m[0] * v.x * v.x
+        + m[1] * v.y * v.y
+        + m[2] * v.z * v.z
+        + 2.0 * (m[3] * v.x * v.y + m[4] * v.x * v.z + m[5] * v.y * v.z)
+}
+
+/// The bracket of (17) for a normal distribution given by tensor `m`:
+/// `I (C_i + C_d cos phi + C_r cos^n zeta) + I_a C_d`.
+#[inline]
+pub fn shade_tensor(
+    m: &[f32; 6],
+    to_light: Vec3,
+    to_eye: Vec3,
+    light: f32,
+    ambient: f32,
+    s: &ShadingDesc,
+) -> f32 {
+    let trace = m[0] + m[1] + m[2];
+    let (cos_phi, cos_zeta) = if trace > 0.0 {
+        let inv = 1.0 / trace;
+        let cos_phi = (quadratic_form(m, to_light) * inv).max(0.0).sqrt();
+        let h = (to_light + to_eye).normalize_or_zero();
+        let cos_zeta = (2.0 * quadratic_form(m, h) * inv - 1.0).max(0.0);
+        (cos_phi.min(1.0), cos_zeta.min(1.0))
+    } else {
+        (0.0, 0.0)
+    };
+    let spec = if s.c_specular > 0.0 && cos_zeta > 0.0 {
+        cos_zeta.powf(s.phong_exponent)
+    } else {
+        0.0
+    };
+    light * (s.c_iso + s.c_diffuse * cos_phi + s.c_specular * spec) + ambient * s.c_diffuse
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flake::{Mesh, Polygon};
+    use crate::texture::{voxelize, GridFrame};
+
+    fn plate(z: f32, flip: bool) -> Polygon {
+        let mut v = vec![
+            Vec3::new(-1.0, -1.0, z),
+            Vec3::new(1.0, -1.0, z),
+            Vec3::new(1.0, 1.0, z),
+            Vec3::new(-1.0, 1.0, z),
+        ];
+        if flip {
+            v.reverse();
+        }
+        Polygon::new(v)
+    }
+
+    fn shading() -> ShadingDesc {
+        ShadingDesc {
+            c_iso: 0.0,
+            c_diffuse: 1.0,
+            c_specular: 0.0,
+            phong_exponent: 10.0,
+            gamma: 1.0,
+            albedo: Vec3::ONE,
+        }
+    }
+
+    #[test]
+    fn opposite_plates_keep_a_usable_normal() {
+        // Two plates a hair apart, facing opposite ways, land in the same voxels.
+        let mesh = Mesh {
+            polygons: vec![plate(0.01, false), plate(0.02, true)],
+        };
+        let frame = GridFrame {
+            half_extent: 2.0,
+            resolution: 8,
+        };
+        let vox = voxelize(&mesh, frame);
+        for level in 0..frame.levels() {
+            let t = IsoLevel::build(&vox, level);
+            let g = frame.grid_from_flake(Vec3::new(0.1, 0.1, 0.015), t.n);
+            let s = shading();
+            let (rho, lit) = t.shade(g, Vec3::Z, Vec3::Z, 1.0, 0.0, &s);
+            assert!(rho > 0.0, "level {level}");
+            // Light along the normal: full diffuse; edge-on: none.
+            assert!((lit - 1.0).abs() < 1e-4, "level {level}: {lit}");
+            let (_, edge) = t.shade(g, Vec3::X, Vec3::Z, 1.0, 0.0, &s);
+            assert!(edge.abs() < 1e-4, "level {level}: {edge}");
+        }
+    }
+
+    #[test]
+    fn quadratic_form_of_one_normal_is_its_cosine_squared() {
+        let n = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let m = [
+            n.x * n.x,
+            n.y * n.y,
+            n.z * n.z,
+            n.x * n.y,
+            n.x * n.z,
+            n.y * n.z,
+        ];
+        let l = Vec3::new(-0.2, 0.9, 0.1).normalize();
+        assert!((quadratic_form(&m, l) - n.dot(l).powi(2)).abs() < 1e-6);
+    }
+}

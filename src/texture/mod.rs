@@ -1,0 +1,381 @@
+//! 3D textures of flakes (spec/method.md section 3): voxelization of a prototype's
+//! polygons, the multi-resolution chain, and the texture methods behind one enum.
+//!
+//! # Grid conventions (written once, here)
+//! - A prototype's texture covers the cube `[-h, h]^3` of flake space (millimetres),
+//!   `h` = [`GridFrame::half_extent`]. Normalised coordinates `u = (p + h) / 2h` lie in
+//!   `[0, 1]^3`; a level of resolution `n` uses grid coordinates `g = u * n`, so a voxel
+//!   edge is 1 and voxel `(i, j, k)` spans `[i, i+1] x [j, j+1] x [k, k+1]` with its
+//!   centre at `(i + 1/2) / n` in `u`.
+//! - Index order: x fastest, `index = i + n * (j + n * k)`.
+//! - Lookups are trilinear between voxel centres; in the outer half voxel the edge
+//!   voxels' values are held (clamp to edge, which keeps each level's total mass);
+//!   outside the grid every value is 0.
+//! - Level `l` has resolution `n0 >> l` (`n0` the finest resolution, a power of two),
+//!   down to level `log2(n0)`, a single voxel.
+//!
+//! # Units (section 8, item 3)
+//! Density `rho` is the method's projected-area density in `[0, 1]` at every level.
+//! The integrator turns it into attenuation and emission per unit length measured in
+//! edges of the *finest* voxel, so that marching a level with voxels `2^l` times larger
+//! gives the same optical depth: a block average of `rho` keeps the integral of `rho`
+//! along any axis-aligned path, hence brightness does not change when the level or the
+//! marching step changes.
+//!
+//! TOML read (via `config`): `[texture] method, resolution`.
+
+pub mod clip;
+pub mod isotropic;
+
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+
+use crate::config::{Method, ShadingDesc};
+use crate::flake::Mesh;
+
+/// Where a prototype's texture sits in flake space, and its finest resolution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridFrame {
+    /// Half the cube's edge, millimetres.
+    pub half_extent: f32,
+    /// Finest resolution `n0` (voxels per edge, a power of two).
+    pub resolution: u32,
+}
+
+impl GridFrame {
+    /// The frame for a mesh: the cube around its largest coordinate, plus a margin of
+    /// one finest voxel so the outermost polygons are not cut by the zero border.
+    pub fn for_mesh(mesh: &Mesh, resolution: u32) -> Self {
+        let max_abs = mesh
+            .polygons
+            .iter()
+            .flat_map(|p| p.verts.iter())
+            .map(|v| v.abs().max_element())
+            .fold(0.0f32, f32::max)
+            .max(1e-3);
+        let n = resolution.max(1) as f32;
+        // Solve h = max_abs + 2h / n (one voxel of margin), for n >= 4; small grids
+        // keep a 10 % margin.
+        let half_extent = if n >= 4.0 {
+            max_abs / (1.0 - 2.0 / n)
+        } else {
+            max_abs * 1.1
+        };
+        GridFrame {
+            half_extent,
+            resolution: resolution.max(1),
+        }
+    }
+
+    /// Number of levels: `log2(n0) + 1`.
+    pub fn levels(&self) -> u32 {
+        self.resolution.trailing_zeros() + 1
+    }
+
+    /// Resolution of level `l`.
+    pub fn level_resolution(&self, level: u32) -> u32 {
+        (self.resolution >> level).max(1)
+    }
+
+    /// Edge of the finest voxel, millimetres.
+    pub fn fine_voxel(&self) -> f32 {
+        2.0 * self.half_extent / self.resolution as f32
+    }
+
+    /// Flake space (mm) to grid coordinates of a level of resolution `n`.
+    pub fn grid_from_flake(&self, p: Vec3, n: u32) -> Vec3 {
+        (p + Vec3::splat(self.half_extent)) * (n as f32 / (2.0 * self.half_extent))
+    }
+}
+
+/// One voxel of the finest grid that holds geometry: the method's per-voxel values
+/// before any averaging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FineVoxel {
+    /// Linear index in the finest grid.
+    pub index: u32,
+    /// Projected-area density: mean over x, y, z of the shadow ratio, in `[0, 1]`.
+    pub density: f32,
+    /// Area-weighted normal tensor `sum A n n^T` (A in voxel-face units):
+    /// `[xx, yy, zz, xy, xz, yz]`. Sign-free, so opposite-facing polygons add up
+    /// instead of cancelling (section 8, item 5).
+    pub tensor: [f32; 6],
+    /// Summed polygon area in the voxel, voxel-face units.
+    pub area: f32,
+}
+
+/// A prototype voxelized at the finest resolution: only the voxels that hold geometry.
+#[derive(Debug, Clone)]
+pub struct Voxelization {
+    pub frame: GridFrame,
+    /// Sorted by `index`.
+    pub voxels: Vec<FineVoxel>,
+    pub build_time: Duration,
+}
+
+impl Voxelization {
+    /// Bytes held by this sparse voxel list.
+    pub fn bytes(&self) -> usize {
+        self.voxels.len() * std::mem::size_of::<FineVoxel>()
+    }
+}
+
+/// Steps 1-1 to 1-3 of section 3 at the finest resolution: clip every polygon to every
+/// voxel it touches, combine the normals per voxel, and take the mean of the three
+/// axis shadow ratios as the density.
+pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
+    let start = Instant::now();
+    let n = frame.resolution;
+    // Step 1-1: clip every polygon into per-voxel pieces.
+    let mut pieces = Vec::new();
+    let mut grid_poly = Vec::new();
+    for poly in &mesh.polygons {
+        grid_poly.clear();
+        grid_poly.extend(poly.verts.iter().map(|&v| frame.grid_from_flake(v, n)));
+        clip::split_into_voxels(&grid_poly, n, &mut pieces);
+    }
+    let index_of = |v: [u32; 3]| v[0] + n * (v[1] + n * v[2]);
+    pieces.sort_by_key(|p| index_of(p.voxel));
+
+    // Steps 1-2 and 1-3 per voxel.
+    let mut voxels = Vec::new();
+    let mut start_i = 0;
+    let mut shadow: [Vec<Vec<glam::Vec2>>; 3] = Default::default();
+    while start_i < pieces.len() {
+        let index = index_of(pieces[start_i].voxel);
+        let mut end = start_i;
+        while end < pieces.len() && index_of(pieces[end].voxel) == index {
+            end += 1;
+        }
+        let corner = Vec3::from_array(pieces[start_i].voxel.map(|c| c as f32));
+        let mut tensor = [0.0f32; 6];
+        let mut area = 0.0;
+        for s in shadow.iter_mut() {
+            s.clear();
+        }
+        for piece in &pieces[start_i..end] {
+            let av = clip::area_vector(&piece.verts);
+            let a = av.length();
+            if a <= 0.0 {
+                continue;
+            }
+            let nrm = av / a;
+            area += a;
+            tensor[0] += a * nrm.x * nrm.x;
+            tensor[1] += a * nrm.y * nrm.y;
+            tensor[2] += a * nrm.z * nrm.z;
+            tensor[3] += a * nrm.x * nrm.y;
+            tensor[4] += a * nrm.x * nrm.z;
+            tensor[5] += a * nrm.y * nrm.z;
+            for (axis, s) in shadow.iter_mut().enumerate() {
+                let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+                s.push(
+                    piece
+                        .verts
+                        .iter()
+                        .map(|p| glam::Vec2::new(p[u] - corner[u], p[v] - corner[v]))
+                        .collect(),
+                );
+            }
+        }
+        if area > 0.0 {
+            let density = shadow
+                .iter()
+                .map(|s| clip::union_area(s).clamp(0.0, 1.0))
+                .sum::<f32>()
+                / 3.0;
+            voxels.push(FineVoxel {
+                index,
+                density,
+                tensor,
+                area,
+            });
+        }
+        start_i = end;
+    }
+    Voxelization {
+        frame,
+        voxels,
+        build_time: start.elapsed(),
+    }
+}
+
+/// A texture at one level of detail, by method.
+#[derive(Debug, Clone)]
+pub enum Texture {
+    Isotropic(isotropic::IsoLevel),
+}
+
+impl Texture {
+    /// Builds level `level` of `method` from a prototype's voxelization.
+    pub fn build(method: Method, vox: &Voxelization, level: u32) -> Texture {
+        match method {
+            Method::Isotropic => Texture::Isotropic(isotropic::IsoLevel::build(vox, level)),
+        }
+    }
+
+    pub fn resolution(&self) -> u32 {
+        match self {
+            Texture::Isotropic(t) => t.n,
+        }
+    }
+
+    /// Bytes held in memory.
+    pub fn bytes(&self) -> usize {
+        match self {
+            Texture::Isotropic(t) => t.bytes(),
+        }
+    }
+
+    /// Density at grid point `g`, seen along `dir` (unit, flake space; ignored by the
+    /// isotropic method).
+    #[inline]
+    pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {
+        match self {
+            Texture::Isotropic(t) => {
+                let _ = dir;
+                t.density(g)
+            }
+        }
+    }
+
+    /// Emission per unit density of (17) at `g`: `rho { I (C_i + C_d cos phi + C_r cos^n zeta) + I_a C_d }`
+    /// with `light` the light reaching the point, `to_light` and `to_eye` unit vectors in
+    /// flake space. Returns `(rho, I_r)`.
+    #[inline]
+    pub fn shade(
+        &self,
+        g: Vec3,
+        to_light: Vec3,
+        to_eye: Vec3,
+        light: f32,
+        ambient: f32,
+        shading: &ShadingDesc,
+    ) -> (f32, f32) {
+        match self {
+            Texture::Isotropic(t) => t.shade(g, to_light, to_eye, light, ambient, shading),
+        }
+    }
+
+    /// Whether the trilinear cell around `g` can hold any density (cheap test).
+    #[inline]
+    pub fn maybe_occupied(&self, g: Vec3) -> bool {
+        match self {
+            Texture::Isotropic(t) => t.maybe_occupied(g),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flake::Polygon;
+    use rand::{Rng, SeedableRng};
+
+    fn random_mesh(seed: u64, count: usize) -> Mesh {
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut polygons = Vec::new();
+        for _ in 0..count {
+            let c = Vec3::new(
+                r.random_range(-2.0..2.0),
+                r.random_range(-2.0..2.0),
+                r.random_range(-2.0..2.0),
+            );
+            let a = Vec3::new(
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+            );
+            let b = Vec3::new(
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+            );
+            polygons.push(Polygon::new(vec![c, c + a, c + b]));
+        }
+        Mesh { polygons }
+    }
+
+    #[test]
+    fn clipped_areas_sum_to_the_polygon_area() {
+        let mesh = random_mesh(1, 40);
+        let frame = GridFrame::for_mesh(&mesh, 16);
+        let vox = voxelize(&mesh, frame);
+        let voxel_area = frame.fine_voxel().powi(2);
+        let clipped: f32 = vox.voxels.iter().map(|v| v.area).sum::<f32>() * voxel_area;
+        let exact = mesh.area();
+        assert!(
+            (clipped - exact).abs() < 1e-3 * exact,
+            "{clipped} vs {exact}"
+        );
+    }
+
+    #[test]
+    fn density_stays_in_unit_range_even_where_polygons_stack() {
+        // Ten copies of the same square in one voxel: each axis shadow counts once.
+        let sq = Polygon::new(vec![
+            Vec3::new(-0.4, -0.4, 0.0),
+            Vec3::new(0.4, -0.4, 0.0),
+            Vec3::new(0.4, 0.4, 0.0),
+            Vec3::new(-0.4, 0.4, 0.0),
+        ]);
+        let mesh = Mesh {
+            polygons: vec![sq; 10],
+        };
+        let frame = GridFrame {
+            half_extent: 0.5,
+            resolution: 1,
+        };
+        let vox = voxelize(&mesh, frame);
+        assert_eq!(vox.voxels.len(), 1);
+        let d = vox.voxels[0].density;
+        assert!((d - 0.64 / 3.0).abs() < 1e-4, "{d}");
+        for v in voxelize(
+            &random_mesh(2, 200),
+            GridFrame::for_mesh(&random_mesh(2, 200), 32),
+        )
+        .voxels
+        {
+            assert!((0.0..=1.0).contains(&v.density), "{}", v.density);
+        }
+    }
+
+    #[test]
+    fn each_mip_level_keeps_the_mean_density() {
+        let mesh = random_mesh(3, 60);
+        let frame = GridFrame::for_mesh(&mesh, 32);
+        let vox = voxelize(&mesh, frame);
+        let fine = isotropic::IsoLevel::build(&vox, 0).mean_density();
+        assert!(fine > 0.0);
+        for level in 1..frame.levels() {
+            let t = isotropic::IsoLevel::build(&vox, level);
+            assert_eq!(t.n, 32 >> level);
+            let m = t.mean_density();
+            assert!(
+                (m - fine).abs() < 1e-5 * fine,
+                "level {level}: {m} vs {fine}"
+            );
+            // Every level equals 2x2x2 averaging of the level above.
+            if level == 1 {
+                let up = isotropic::IsoLevel::build(&vox, 0);
+                let mut s = 0.0;
+                for (di, dj, dk) in (0..8).map(|c| (c & 1, (c >> 1) & 1, c >> 2)) {
+                    s += up.voxel_density(6 + di, 8 + dj, 10 + dk);
+                }
+                assert!((t.voxel_density(3, 4, 5) - s / 8.0).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn grid_frame_covers_the_mesh_with_a_margin() {
+        let mesh = random_mesh(4, 10);
+        let frame = GridFrame::for_mesh(&mesh, 64);
+        let n = frame.resolution;
+        for p in mesh.polygons.iter().flat_map(|p| p.verts.iter()) {
+            let g = frame.grid_from_flake(*p, n);
+            assert!(g.min_element() >= 1.0 - 1e-3 && g.max_element() <= n as f32 - 1.0 + 1e-3);
+        }
+    }
+}
