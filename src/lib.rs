@@ -2,9 +2,17 @@
 //! flake by marching multi-resolution 3D textures made from its polygons
 //! (see `spec/method.md`, summarised in README.md).
 
+pub mod accel;
+pub mod cache;
+pub mod camera;
+pub mod cli;
 pub mod config;
 pub mod error;
 pub mod fall;
+pub mod film;
 pub mod flake;
+pub mod integrator;
 pub mod math;
+pub mod render;
+pub mod scene;
 pub mod texture;

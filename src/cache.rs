@@ -1,0 +1,165 @@
+//! The multi-resolution texture cache: textures keyed by (prototype, level), built on
+//! first use, shared by every instance and frame. A level that no flake needs is never
+//! built; a prototype's finest-grid voxelization (sparse: only voxels holding geometry)
+//! is made once, the first time any of its levels is needed, and every level is the
+//! block mean of it. Every build is recorded (what, bytes, time) for the run summary.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+
+use crate::config::Method;
+use crate::flake::Prototype;
+use crate::texture::{voxelize, GridFrame, Texture, Voxelization};
+
+/// One texture the cache built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BuildRecord {
+    pub prototype: u32,
+    pub method: Method,
+    pub level: u32,
+    pub resolution: u32,
+    pub bytes: usize,
+    /// Time to build this level from the voxelization.
+    pub time: Duration,
+}
+
+pub struct TextureCache {
+    method: Method,
+    prototypes: Arc<Vec<Prototype>>,
+    frames: Vec<GridFrame>,
+    voxelizations: Vec<OnceLock<Arc<Voxelization>>>,
+    levels: Mutex<HashMap<(u32, u32), Arc<Texture>>>,
+    records: Mutex<Vec<BuildRecord>>,
+}
+
+impl TextureCache {
+    pub fn new(prototypes: Arc<Vec<Prototype>>, method: Method, resolution: u32) -> Self {
+        let frames = prototypes
+            .iter()
+            .map(|p| GridFrame::for_mesh(&p.mesh, resolution))
+            .collect();
+        let voxelizations = prototypes.iter().map(|_| OnceLock::new()).collect();
+        TextureCache {
+            method,
+            prototypes,
+            frames,
+            voxelizations,
+            levels: Mutex::new(HashMap::new()),
+            records: Mutex::new(Vec::new()),
+        }
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Where prototype `p`'s texture sits in flake space (known without building).
+    pub fn frame(&self, p: u32) -> GridFrame {
+        self.frames[p as usize]
+    }
+
+    fn voxelization(&self, p: u32) -> &Arc<Voxelization> {
+        self.voxelizations[p as usize].get_or_init(|| {
+            Arc::new(voxelize(
+                &self.prototypes[p as usize].mesh,
+                self.frames[p as usize],
+            ))
+        })
+    }
+
+    /// Builds every key of `needed` (prototype, level) that is not cached yet, in
+    /// parallel. The result does not depend on the order or the thread count.
+    pub fn ensure(&self, needed: &[(u32, u32)]) {
+        let mut missing: Vec<(u32, u32)> = {
+            let levels = self.levels.lock().unwrap_or_else(|e| e.into_inner());
+            needed
+                .iter()
+                .copied()
+                .filter(|k| !levels.contains_key(k))
+                .collect()
+        };
+        missing.sort_unstable();
+        missing.dedup();
+        if missing.is_empty() {
+            return;
+        }
+        let built: Vec<((u32, u32), Arc<Texture>, BuildRecord)> = missing
+            .par_iter()
+            .map(|&(p, level)| {
+                let vox = self.voxelization(p);
+                let start = Instant::now();
+                let tex = Texture::build(self.method, vox, level);
+                let record = BuildRecord {
+                    prototype: p,
+                    method: self.method,
+                    level,
+                    resolution: tex.resolution(),
+                    bytes: tex.bytes(),
+                    time: start.elapsed(),
+                };
+                ((p, level), Arc::new(tex), record)
+            })
+            .collect();
+        let mut levels = self.levels.lock().unwrap_or_else(|e| e.into_inner());
+        let mut records = self.records.lock().unwrap_or_else(|e| e.into_inner());
+        for (key, tex, record) in built {
+            levels.insert(key, tex);
+            records.push(record);
+        }
+    }
+
+    /// The texture of (prototype, level), building it if needed.
+    pub fn get(&self, p: u32, level: u32) -> Arc<Texture> {
+        if let Some(t) = self
+            .levels
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&(p, level))
+        {
+            return t.clone();
+        }
+        self.ensure(&[(p, level)]);
+        self.levels
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&(p, level))
+            .cloned()
+            .unwrap_or_else(|| Arc::new(Texture::build(self.method, self.voxelization(p), level)))
+    }
+
+    /// What was built so far, sorted by (prototype, level).
+    pub fn records(&self) -> Vec<BuildRecord> {
+        let mut r = self
+            .records
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone();
+        r.sort_by_key(|r| (r.prototype, r.level));
+        r
+    }
+
+    /// Voxelizations made so far: (prototype, sparse voxel count, bytes, time).
+    pub fn voxelization_records(&self) -> Vec<(u32, usize, usize, Duration)> {
+        self.voxelizations
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| {
+                v.get()
+                    .map(|v| (i as u32, v.voxels.len(), v.bytes(), v.build_time))
+            })
+            .collect()
+    }
+
+    /// Bytes held by all built levels.
+    pub fn bytes(&self) -> usize {
+        self.levels
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .map(|t| t.bytes())
+            .sum()
+    }
+}

@@ -1,0 +1,132 @@
+//! The pinhole camera: primary rays and the pixel footprint that picks a flake's level
+//! of detail.
+//!
+//! Rendering happens in camera-relative world space: the camera sits at the origin and
+//! every flake position is taken relative to it, so a scene placed at 1e6 m keeps the
+//! precision of one placed at the origin.
+//!
+//! TOML read (via `config`): `[camera] position, target, up, fov_deg`, `[output] width, height`.
+
+use glam::Vec3;
+
+use crate::config::{CameraDesc, OutputDesc};
+use crate::math::Ray;
+
+#[derive(Debug, Clone)]
+pub struct Camera {
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    pub width: u32,
+    pub height: u32,
+    /// `tan(fov / 2)` of the vertical field of view.
+    pub tan_half: f32,
+}
+
+impl Camera {
+    pub fn new(desc: &CameraDesc, output: &OutputDesc) -> Camera {
+        let forward = (desc.target - desc.position).normalize();
+        let right = forward.cross(desc.up).normalize();
+        let up = right.cross(forward);
+        Camera {
+            forward,
+            right,
+            up,
+            width: output.width,
+            height: output.height,
+            tan_half: (desc.fov_deg.to_radians() * 0.5).tan(),
+        }
+    }
+
+    pub fn aspect(&self) -> f32 {
+        self.width as f32 / self.height as f32
+    }
+
+    /// The primary ray through image point `(x, y)` in pixels (`(0, 0)` the top-left
+    /// corner, pixel centres at half-integers); unit direction, origin at the camera.
+    pub fn ray(&self, x: f32, y: f32) -> Ray {
+        let sx = (2.0 * x / self.width as f32 - 1.0) * self.tan_half * self.aspect();
+        let sy = (1.0 - 2.0 * y / self.height as f32) * self.tan_half;
+        Ray::new(
+            Vec3::ZERO,
+            (self.forward + self.right * sx + self.up * sy).normalize(),
+        )
+    }
+
+    /// Edge of one pixel at `distance` metres, in metres.
+    pub fn footprint(&self, distance: f32) -> f32 {
+        distance * 2.0 * self.tan_half / self.height as f32
+    }
+
+    /// Vertical position in the frame of a direction, 0 at the top, 1 at the bottom.
+    pub fn screen_v(&self, dir: Vec3) -> f32 {
+        let z = dir.dot(self.forward).max(1e-6);
+        (0.5 - 0.5 * dir.dot(self.up) / (z * self.tan_half)).clamp(0.0, 1.0)
+    }
+
+    /// Whether a sphere (camera-relative centre, radius) can be seen.
+    pub fn sees_sphere(&self, center: Vec3, radius: f32) -> bool {
+        let z = center.dot(self.forward);
+        if z < -radius {
+            return false;
+        }
+        let x = center.dot(self.right);
+        let y = center.dot(self.up);
+        let th = self.tan_half;
+        let tw = th * self.aspect();
+        // Distance to each side plane of the frustum (planes through the origin).
+        let side = |a: f32, t: f32| (a.abs() - t * z) / (1.0 + t * t).sqrt();
+        side(x, tw) <= radius && side(y, th) <= radius
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ViewMode;
+
+    fn cam() -> Camera {
+        Camera::new(
+            &CameraDesc {
+                position: Vec3::new(3.0, 1.0, 2.0),
+                target: Vec3::new(3.0, 1.0, 5.0),
+                up: Vec3::Y,
+                fov_deg: 90.0,
+                near: 0.1,
+                far: 10.0,
+            },
+            &OutputDesc {
+                width: 200,
+                height: 100,
+                frames: 1,
+                fps: 24.0,
+                exposure: 1.0,
+                view: ViewMode::Shaded,
+            },
+        )
+    }
+
+    #[test]
+    fn centre_ray_looks_at_the_target_and_corners_span_the_fov() {
+        let c = cam();
+        let r = c.ray(100.0, 50.0);
+        assert!((r.dir - Vec3::Z).length() < 1e-6);
+        let top = c.ray(100.0, 0.0).dir;
+        assert!((top.y / top.z - 1.0).abs() < 1e-5, "90 degree vertical fov");
+        let left = c.ray(0.0, 50.0).dir;
+        assert!(
+            (left.x / left.z - 2.0).abs() < 1e-5,
+            "aspect 2, x to the right is +x"
+        );
+        assert!((c.footprint(1.0) - 0.02).abs() < 1e-6);
+    }
+
+    #[test]
+    fn frustum_test_keeps_visible_spheres() {
+        let c = cam();
+        assert!(c.sees_sphere(Vec3::new(0.0, 0.0, 5.0), 0.01));
+        assert!(!c.sees_sphere(Vec3::new(0.0, 0.0, -5.0), 0.01));
+        assert!(!c.sees_sphere(Vec3::new(0.0, 6.0, 5.0), 0.01));
+        assert!(c.sees_sphere(Vec3::new(0.0, 5.005, 5.0), 0.01));
+    }
+}

@@ -1,0 +1,171 @@
+//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]`.
+//!
+//! Everything a user passes is checked before anything is written: a bad config or
+//! flag is an input error (exit code 2) and leaves no file behind.
+
+use std::ops::Range;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+
+use crate::config;
+use crate::error::{Error, Result};
+use crate::render::{render_sequence, SequenceOptions};
+use crate::scene::Scene;
+
+/// Falling-snow scenes rendered with multi-resolution 3D textures of each flake.
+#[derive(Debug, Parser)]
+#[command(name = "snowfall", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Render a scene's frames as PNG files (out/<scene>/frame_0000.png, ...).
+    Render(RenderArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// The scene config (TOML); every key is documented in README.md.
+    pub config: PathBuf,
+    /// Frames to render, as a Rust range: `A..B` renders A up to but not including B;
+    /// `A..` runs to the end of the shot, `..B` starts at 0, `K` renders frame K alone.
+    /// Default: the whole shot.
+    #[arg(long, value_name = "A..B")]
+    pub frames: Option<String>,
+    /// The folder that receives the frames. Default: out/<scene name>.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Worker threads. Default: one per core. The images do not depend on it.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Print no progress bar and no summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Parses `A..B`, `A..`, `..B`, `..` or `K` against a shot of `total` frames.
+pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
+    let err = |why: &str| {
+        Error::input(format!(
+            "'{text}' {why}; allowed: A..B with 0 <= A < B <= {total} (the shot has {total} frames), A.., ..B, or one frame K < {total}"
+        ))
+        .at("--frames")
+    };
+    let num = |s: &str| -> Result<u32> {
+        s.trim()
+            .parse::<u32>()
+            .map_err(|_| err("is not a frame range"))
+    };
+    let range = match text.split_once("..") {
+        Some((a, b)) => {
+            let a = if a.trim().is_empty() { 0 } else { num(a)? };
+            let b = if b.trim().is_empty() { total } else { num(b)? };
+            a..b
+        }
+        None => {
+            let k = num(text)?;
+            k..k.saturating_add(1)
+        }
+    };
+    if range.start >= range.end {
+        return Err(err("is empty"));
+    }
+    if range.end > total {
+        return Err(err("goes beyond the shot"));
+    }
+    Ok(range)
+}
+
+/// Runs the command line; returns the process exit code's error, if any.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Render(args) => render(args),
+    }
+}
+
+fn render(args: RenderArgs) -> Result<()> {
+    let start = Instant::now();
+    // Step 1: check everything the user gave before anything is written.
+    let desc = config::load(&args.config)?;
+    let frames = match &args.frames {
+        Some(f) => parse_frames(f, desc.output.frames)?,
+        None => 0..desc.output.frames,
+    };
+    if args.threads == Some(0) {
+        return Err(Error::input("0 threads; allowed: a whole number >= 1").at("--threads"));
+    }
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&desc.name));
+    if out_dir.exists() && !out_dir.is_dir() {
+        return Err(Error::input("exists and is not a folder")
+            .at("--out")
+            .in_file(&out_dir));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::input(format!("cannot start threads: {e}")).at("--threads"))?;
+
+    // Step 2: build the scene and render.
+    pool.install(|| {
+        let scene = Scene::new(&desc);
+        let setup = start.elapsed();
+        let bar = if args.quiet {
+            indicatif::ProgressBar::hidden()
+        } else {
+            let bar = indicatif::ProgressBar::new(frames.len() as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} frames  {elapsed} elapsed, {eta} left",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            bar.set_prefix(format!("rendering {}", desc.name));
+            bar
+        };
+        let progress = |done: u64, _total: u64| bar.set_position(done);
+        let result = render_sequence(
+            &scene,
+            &SequenceOptions {
+                frames: frames.clone(),
+                out_dir: &out_dir,
+                progress: &progress,
+            },
+        );
+        bar.finish_and_clear();
+        let mut summary = result?;
+        summary.setup = setup;
+        summary.total = start.elapsed();
+        if !args.quiet {
+            eprintln!("{}", summary.report(&desc.name));
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_ranges_follow_rust_syntax() {
+        assert_eq!(parse_frames("2..5", 10).unwrap(), 2..5);
+        assert_eq!(parse_frames("..3", 10).unwrap(), 0..3);
+        assert_eq!(parse_frames("7..", 10).unwrap(), 7..10);
+        assert_eq!(parse_frames("..", 10).unwrap(), 0..10);
+        assert_eq!(parse_frames("4", 10).unwrap(), 4..5);
+        for bad in ["5..5", "6..2", "0..11", "10", "a..b", "-1..3", ""] {
+            let e = parse_frames(bad, 10).unwrap_err();
+            assert_eq!(e.exit_code(), 2);
+            assert!(e.to_string().starts_with("--frames: "), "{e}");
+        }
+    }
+}

@@ -1,0 +1,303 @@
+//! The volume integrator: equations (16) and (17) of spec/method.md, made independent
+//! of the marching step (section 8, item 3).
+//!
+//! Along a ray every flake bound it crosses gives an interval; the ray is cut at every
+//! interval end, and within each piece all flakes present are marched together, so
+//! overlapping bounds composite correctly front to back. Per step of length `dt` (in
+//! finest-voxel edges, `dt = step * 2^level`), with density `rho` (summed over the
+//! flakes present) and emission `e = sum rho_f I_r,f` from (17):
+//!
+//! - optical depth `x = gamma * rho * dt`, transmittance across the step `exp(-x)`;
+//! - radiance added `T * e * dt * (1 - exp(-x)) / x` (the exact integral for constant
+//!   values across the step; `-> e dt` as `x -> 0`, so gamma 0 is finite, and bounded
+//!   by `e / (gamma rho)` as `x` grows, so large gamma is finite).
+//!
+//! The light reaching a sample, `I(t) = I_0 exp(-gamma sum rho)` of (17), is marched
+//! through the flake itself toward the light (and, with `light.shadows`, through every
+//! other flake the shadow ray crosses).
+//!
+//! TOML read (via `config`): `[shading]`, `[light]`, `[sky]`, `[texture] step`.
+
+use glam::Vec3;
+
+use super::level_colour;
+use crate::math::Ray;
+use crate::scene::{Frame, Instance, Scene};
+
+/// What a sample emits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Emit {
+    Shaded,
+    Level,
+}
+
+/// Per-thread buffers reused across rays.
+#[derive(Default)]
+pub struct Scratch {
+    hits: Vec<Hit>,
+    active: Vec<Active>,
+    shadow_hits: Vec<Hit>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    instance: u32,
+    t_in: f32,
+    t_out: f32,
+}
+
+/// A flake the ray is inside of, with its grid-space ray.
+#[derive(Debug, Clone, Copy)]
+struct Active {
+    instance: u32,
+    t_out: f32,
+    origin: Vec3,
+    dir: Vec3,
+    /// Grid voxels per unit of world `t`.
+    speed: f32,
+    to_eye: Vec3,
+}
+
+/// `(1 - exp(-x)) / x`, stable at 0.
+#[inline]
+pub fn one_minus_exp_over(x: f32) -> f32 {
+    if x < 1e-4 {
+        1.0 - 0.5 * x
+    } else {
+        -(-x).exp_m1() / x
+    }
+}
+
+/// Collects the flakes `ray` crosses within `[0, t_max]`, sorted by entry (then id).
+fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: Option<u32>, out: &mut Vec<Hit>) {
+    out.clear();
+    frame.bvh.candidates(ray, t_max, |i| {
+        if Some(i) == exclude {
+            return;
+        }
+        if let Some((_, t_in, t_out)) = frame.instances[i as usize].enter(ray, t_max) {
+            if t_out > t_in {
+                out.push(Hit {
+                    instance: i,
+                    t_in,
+                    t_out,
+                });
+            }
+        }
+    });
+    out.sort_by(|a, b| a.t_in.total_cmp(&b.t_in).then(a.instance.cmp(&b.instance)));
+}
+
+/// Linear radiance along a camera ray.
+pub fn radiance(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    emit: Emit,
+    scratch: &mut Scratch,
+) -> Vec3 {
+    let background = match emit {
+        Emit::Shaded => {
+            let sky = &scene.desc.sky;
+            let v = scene.camera.screen_v(ray.dir);
+            sky.top.lerp(sky.bottom, v)
+        }
+        Emit::Level => Vec3::ZERO,
+    };
+    let Scratch {
+        hits,
+        active,
+        shadow_hits,
+    } = scratch;
+    collect_hits(frame, ray, f32::INFINITY, None, hits);
+    if hits.is_empty() {
+        return background;
+    }
+    let shading = &scene.desc.shading;
+    let light = &scene.desc.light;
+    let step = scene.desc.texture.step;
+    let gamma = shading.gamma;
+    let mut radiance = Vec3::ZERO;
+    let mut transmittance = 1.0f32;
+    let mut next_hit = 0;
+    active.clear();
+    let mut t = hits[0].t_in;
+    loop {
+        // Step 1: bring in every flake that starts here.
+        while next_hit < hits.len() && hits[next_hit].t_in <= t {
+            let h = hits[next_hit];
+            next_hit += 1;
+            let inst = &frame.instances[h.instance as usize];
+            let origin = inst.grid_from_world.transform_point3(ray.origin);
+            let dir = inst.grid_from_world.transform_vector3(ray.dir);
+            let speed = dir.length();
+            active.push(Active {
+                instance: h.instance,
+                t_out: h.t_out,
+                origin,
+                dir,
+                speed,
+                to_eye: -dir / speed,
+            });
+        }
+        if active.is_empty() {
+            if next_hit >= hits.len() {
+                break;
+            }
+            t = hits[next_hit].t_in;
+            continue;
+        }
+        // Step 2: march the piece up to the next interval end with the finest step
+        // that any flake present asks for.
+        let piece_end = active
+            .iter()
+            .map(|a| a.t_out)
+            .fold(f32::INFINITY, f32::min)
+            .min(hits.get(next_hit).map_or(f32::INFINITY, |h| h.t_in));
+        let dt_target = active
+            .iter()
+            .map(|a| step / a.speed)
+            .fold(f32::INFINITY, f32::min);
+        let len = piece_end - t;
+        if len > 0.0 && dt_target > 0.0 {
+            let steps = ((len / dt_target).ceil() as u32).clamp(1, 1 << 20);
+            let dt = len / steps as f32;
+            for s in 0..steps {
+                let ts = t + (s as f32 + 0.5) * dt;
+                let mut depth = 0.0f32;
+                let mut emission = Vec3::ZERO;
+                for a in active.iter() {
+                    let inst = &frame.instances[a.instance as usize];
+                    let g = a.origin + a.dir * ts;
+                    if !inst.texture.maybe_occupied(g) {
+                        continue;
+                    }
+                    // Length of this step in finest-voxel edges.
+                    let fine = dt * a.speed * inst.fine_per_voxel;
+                    let (rho, bracket) = match emit {
+                        Emit::Shaded => {
+                            let rho = inst.texture.density(g, a.to_eye) * inst.density_scale;
+                            if rho <= 0.0 {
+                                continue;
+                            }
+                            let lit = light.intensity
+                                * light_transmittance(
+                                    scene,
+                                    frame,
+                                    inst,
+                                    a.instance,
+                                    g,
+                                    ray.at(ts),
+                                    shadow_hits,
+                                );
+                            let (_, b) = inst.texture.shade(
+                                g,
+                                inst.to_light,
+                                a.to_eye,
+                                lit,
+                                light.ambient,
+                                shading,
+                            );
+                            (rho, Vec3::splat(b) * shading.albedo)
+                        }
+                        Emit::Level => {
+                            let rho = inst.texture.density(g, a.to_eye) * inst.density_scale;
+                            (rho, level_colour(inst.level))
+                        }
+                    };
+                    depth += gamma * rho * fine;
+                    emission += bracket * (rho * fine);
+                }
+                if depth > 0.0 || emission != Vec3::ZERO {
+                    radiance += emission * (transmittance * one_minus_exp_over(depth));
+                    transmittance *= (-depth).exp();
+                }
+            }
+        }
+        if transmittance < 1e-4 {
+            transmittance = 0.0;
+            break;
+        }
+        // Step 3: drop the flakes that end here.
+        t = piece_end;
+        active.retain(|a| a.t_out > t);
+        if active.is_empty() && next_hit >= hits.len() {
+            break;
+        }
+    }
+    radiance + background * transmittance
+}
+
+/// `exp(-gamma * sum rho)` from grid point `g` of `inst` toward the light: through the
+/// flake itself and, if shadows are on, through every other flake on the way.
+fn light_transmittance(
+    scene: &Scene,
+    frame: &Frame,
+    inst: &Instance,
+    instance: u32,
+    g: Vec3,
+    world: Vec3,
+    shadow_hits: &mut Vec<Hit>,
+) -> f32 {
+    let gamma = scene.desc.shading.gamma;
+    if gamma == 0.0 {
+        return 1.0;
+    }
+    let mut depth = self_depth(inst, g, inst.to_light);
+    if scene.desc.light.shadows {
+        let ray = Ray::new(world, scene.to_light);
+        collect_hits(frame, &ray, f32::INFINITY, Some(instance), shadow_hits);
+        for h in shadow_hits.iter() {
+            let other = &frame.instances[h.instance as usize];
+            let o = other.grid_from_world.transform_point3(world);
+            let d = other.grid_from_world.transform_vector3(scene.to_light);
+            let speed = d.length();
+            let len = (h.t_out - h.t_in) * speed;
+            depth += march_depth(other, o + d * h.t_in, d / speed, len);
+            if gamma * depth > 30.0 {
+                return 0.0;
+            }
+        }
+    }
+    (-gamma * depth).exp()
+}
+
+/// Summed `rho * length` (finest-voxel edges) from `g` to the grid's exit along `dir`.
+fn self_depth(inst: &Instance, g: Vec3, dir: Vec3) -> f32 {
+    let n = inst.n as f32;
+    let exit = crate::math::Bounds::new(Vec3::ZERO, Vec3::splat(n))
+        .intersect(&Ray::new(g, dir), 0.0, f32::INFINITY)
+        .map_or(0.0, |(_, t1)| t1);
+    march_depth(inst, g, dir, exit)
+}
+
+/// Midpoint-rule `sum rho * length` in finest-voxel edges along a grid-space segment of
+/// `len` voxels from `start` along the unit `dir`, one voxel per step.
+fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
+    if len <= 0.0 {
+        return 0.0;
+    }
+    let steps = (len.ceil() as u32).clamp(1, 4096);
+    let dt = len / steps as f32;
+    let mut sum = 0.0;
+    for s in 0..steps {
+        let p = start + dir * ((s as f32 + 0.5) * dt);
+        if inst.texture.maybe_occupied(p) {
+            sum += inst.texture.density(p, dir);
+        }
+    }
+    sum * dt * inst.fine_per_voxel * inst.density_scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn step_integral_is_finite_and_exact_at_the_limits() {
+        assert_eq!(one_minus_exp_over(0.0), 1.0);
+        assert!((one_minus_exp_over(1.0) - (1.0 - (-1.0f32).exp())).abs() < 1e-6);
+        assert!(one_minus_exp_over(1e30).is_finite());
+        assert!((one_minus_exp_over(1e-5) - 1.0).abs() < 1e-5);
+    }
+}

@@ -1,0 +1,194 @@
+//! The frame loop: prepare each frame (fall paths, textures, BVH), render its pixels in
+//! parallel with rayon (one ray per pixel; every pixel depends only on the scene, the
+//! frame index and its own position, so the bytes do not depend on the thread count or
+//! on which frames are rendered together), write the PNG, and keep per-phase times.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use rayon::prelude::*;
+
+use crate::accel::FlakeBvh;
+use crate::cache::BuildRecord;
+use crate::error::{Error, Result};
+use crate::film::Film;
+use crate::integrator::{Integrator, Scratch};
+use crate::scene::{Frame, PrepareTimes, Scene};
+
+/// What a run did and how long each phase took.
+#[derive(Debug, Clone, Default)]
+pub struct RunSummary {
+    pub frames: Vec<u32>,
+    pub flakes_total: usize,
+    pub in_view: Vec<usize>,
+    pub prepare: PrepareTimes,
+    pub setup: Duration,
+    pub rendering: Duration,
+    pub writing: Duration,
+    pub total: Duration,
+    pub textures: Vec<BuildRecord>,
+    pub voxelizations: Vec<(u32, usize, usize, Duration)>,
+    pub out_dir: PathBuf,
+}
+
+/// The file name of frame `k` in a shot of `frames` frames.
+pub fn frame_file_name(k: u32, frames: u32) -> String {
+    let width = (frames.saturating_sub(1).max(1) as f64).log10().floor() as usize + 1;
+    format!("frame_{:0w$}.png", k, w = width.max(4))
+}
+
+/// Renders one prepared frame into a film.
+pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let mut film = Film::new(w, h);
+    film.pixels
+        .par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each_init(Scratch::default, |scratch, (y, row)| {
+            for (x, px) in row.iter_mut().enumerate() {
+                let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+                *px = integrator.radiance(scene, frame, &ray, scratch);
+            }
+        });
+    film
+}
+
+/// Renders frame `index` from scratch (prepare and render), e.g. for tests.
+pub fn render_one(scene: &Scene, index: u32) -> Film {
+    let mut times = PrepareTimes::default();
+    let frame = scene.prepare(index, FlakeBvh::new(), &mut times);
+    render_frame(scene, &frame, Integrator::for_scene(&scene.desc))
+}
+
+/// Options of a sequence render.
+pub struct SequenceOptions<'a> {
+    pub frames: Range<u32>,
+    pub out_dir: &'a Path,
+    /// Called after each frame with (frames done, frames total).
+    pub progress: &'a dyn Fn(u64, u64),
+}
+
+/// Renders `frames` of `scene` into `out_dir` (created if missing).
+pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSummary> {
+    let start = Instant::now();
+    std::fs::create_dir_all(opts.out_dir).map_err(|e| Error::io(opts.out_dir, &e))?;
+    let integrator = Integrator::for_scene(&scene.desc);
+    let mut summary = RunSummary {
+        flakes_total: scene.flakes.len(),
+        out_dir: opts.out_dir.to_path_buf(),
+        ..Default::default()
+    };
+    let mut bvh = FlakeBvh::new();
+    let total = opts.frames.len() as u64;
+    for (done, k) in opts.frames.clone().enumerate() {
+        let frame = scene.prepare(k, bvh, &mut summary.prepare);
+        let t = Instant::now();
+        let film = render_frame(scene, &frame, integrator);
+        summary.rendering += t.elapsed();
+        let t = Instant::now();
+        let path = opts
+            .out_dir
+            .join(frame_file_name(k, scene.desc.output.frames));
+        film.write_png(&path, scene.desc.output.exposure)?;
+        summary.writing += t.elapsed();
+        summary.frames.push(k);
+        summary.in_view.push(frame.instances.len());
+        bvh = frame.bvh;
+        (opts.progress)(done as u64 + 1, total);
+    }
+    summary.textures = scene.cache.records();
+    summary.voxelizations = scene.cache.voxelization_records();
+    summary.total = start.elapsed();
+    Ok(summary)
+}
+
+fn secs(d: Duration) -> String {
+    format!("{:.2} s", d.as_secs_f64())
+}
+
+impl RunSummary {
+    /// The short report printed at the end of a run.
+    pub fn report(&self, scene_name: &str) -> String {
+        let mut s = String::new();
+        let n = self.frames.len().max(1);
+        let range = match (self.frames.first(), self.frames.last()) {
+            (Some(a), Some(b)) => format!("{}..{}", a, b + 1),
+            _ => "none".into(),
+        };
+        s += &format!(
+            "rendered {} frame(s) {} of '{}' into {} in {}\n",
+            self.frames.len(),
+            range,
+            scene_name,
+            self.out_dir.display(),
+            secs(self.total)
+        );
+        let (min, max) = (
+            self.in_view.iter().min().copied().unwrap_or(0),
+            self.in_view.iter().max().copied().unwrap_or(0),
+        );
+        let mean = self.in_view.iter().sum::<usize>() as f64 / n as f64;
+        s += &format!(
+            "flakes: {} simulated; in view per frame min {} / mean {:.0} / max {}\n",
+            self.flakes_total, min, mean, max
+        );
+        let vox_bytes: usize = self.voxelizations.iter().map(|v| v.2).sum();
+        let vox_time: Duration = self.voxelizations.iter().map(|v| v.3).sum();
+        s += &format!(
+            "voxelized {} prototype(s): {:.1} KiB sparse, {} of work\n",
+            self.voxelizations.len(),
+            vox_bytes as f64 / 1024.0,
+            secs(vox_time)
+        );
+        let tex_bytes: usize = self.textures.iter().map(|t| t.bytes).sum();
+        s += &format!(
+            "textures built: {} ({:.1} MiB)",
+            self.textures.len(),
+            tex_bytes as f64 / (1024.0 * 1024.0)
+        );
+        let mut by_level: std::collections::BTreeMap<u32, (u32, usize, usize, Duration)> =
+            Default::default();
+        for t in &self.textures {
+            let e = by_level
+                .entry(t.level)
+                .or_insert((t.resolution, 0, 0, Duration::ZERO));
+            e.1 += 1;
+            e.2 += t.bytes;
+            e.3 += t.time;
+        }
+        for (level, (res, count, bytes, time)) in by_level {
+            s += &format!(
+                "\n  level {level} ({res}^3): {count} prototype(s), {:.1} KiB, {:.1} ms",
+                bytes as f64 / 1024.0,
+                time.as_secs_f64() * 1e3
+            );
+        }
+        s += "\n";
+        s += &format!(
+            "phases: setup {}, fall paths {}, textures {}, BVH {}, rendering {}, writing {}\n",
+            secs(self.setup),
+            secs(self.prepare.fall),
+            secs(self.prepare.textures),
+            secs(self.prepare.bvh),
+            secs(self.rendering),
+            secs(self.writing)
+        );
+        let frame_ms = (self.total.as_secs_f64() * 1e3) / n as f64;
+        let render_ms = self.rendering.as_secs_f64() * 1e3 / n as f64;
+        s += &format!("per frame: {frame_ms:.1} ms in all, {render_ms:.1} ms rendering");
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_names_sort_and_widen() {
+        assert_eq!(frame_file_name(7, 48), "frame_0007.png");
+        assert_eq!(frame_file_name(12345, 20000), "frame_12345.png");
+        assert_eq!(frame_file_name(0, 1), "frame_0000.png");
+    }
+}

@@ -1,0 +1,268 @@
+//! A scene and its frames: the prototypes, the falling flakes, the texture cache, and
+//! for each frame the flakes in view with their level of detail and the BVH over them.
+//!
+//! # Level of detail (the documented rule)
+//! A flake at distance `d` from the camera covers pixels of edge `f = d * 2 tan(fov/2) / height`
+//! metres. Level `l` of its texture has voxels of edge `e_l = e_0 * 2^l` (`e_0` the finest
+//! voxel in metres). The level picked is the one whose voxel best matches the pixel
+//! footprint in log scale, shifted by `texture.lod_bias`:
+//! `l = clamp(round(log2(f / e_0) + lod_bias), 0, levels - 1)`. It is non-decreasing in `d`.
+//! Where even the one-voxel level is smaller than a pixel, the flake is drawn as a
+//! pixel-sized blob with its density divided by the area ratio (see
+//! [`Instance::density_scale`]), so sub-pixel flakes cover the pixels they touch
+//! smoothly instead of flickering between hit and miss.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use glam::{Affine3A, DVec3, Mat3, Quat, Vec3};
+use rand::Rng;
+
+use crate::accel::FlakeBvh;
+use crate::cache::TextureCache;
+use crate::camera::Camera;
+use crate::config::SceneDesc;
+use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
+use crate::flake::{generate_prototypes, Prototype};
+use crate::math::{rng, Bounds, Ray, Stream};
+use crate::texture::Texture;
+
+/// One falling flake: which prototype it instances and how it falls.
+#[derive(Debug, Clone, Copy)]
+pub struct Flake {
+    pub prototype: u32,
+    pub path: FallPath,
+}
+
+/// The whole scene, built once per run.
+pub struct Scene {
+    pub desc: SceneDesc,
+    pub camera: Camera,
+    pub prototypes: Arc<Vec<Prototype>>,
+    pub cache: TextureCache,
+    pub fall: FallModel,
+    pub flakes: Vec<Flake>,
+    /// Unit direction toward the light, world space.
+    pub to_light: Vec3,
+}
+
+/// A flake in one frame.
+#[derive(Debug, Clone)]
+pub struct Instance {
+    pub flake: u32,
+    pub prototype: u32,
+    pub level: u32,
+    pub texture: Arc<Texture>,
+    /// Camera-relative world (m) to the level's grid coordinates.
+    pub grid_from_world: Affine3A,
+    /// Resolution of the level.
+    pub n: u32,
+    /// Finest voxels per voxel of this level: `2^level`.
+    pub fine_per_voxel: f32,
+    /// Density multiplier: 1, or `1 / k^2` for a sub-pixel flake drawn `k` times larger.
+    pub density_scale: f32,
+    /// Unit direction toward the light, in grid space.
+    pub to_light: Vec3,
+    /// Distance from the camera to the flake centre, metres.
+    pub distance: f32,
+    /// Camera-relative world bounds.
+    pub bounds: Bounds,
+}
+
+/// What one frame needs to be rendered.
+pub struct Frame {
+    pub index: u32,
+    pub instances: Vec<Instance>,
+    pub bvh: FlakeBvh,
+}
+
+/// Time spent preparing a frame, by phase.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PrepareTimes {
+    pub fall: Duration,
+    pub textures: Duration,
+    pub bvh: Duration,
+}
+
+impl Scene {
+    pub fn new(desc: &SceneDesc) -> Scene {
+        let camera = Camera::new(&desc.camera, &desc.output);
+        let prototypes = Arc::new(generate_prototypes(&desc.snow, desc.seed));
+        let cache = TextureCache::new(
+            prototypes.clone(),
+            desc.texture.method,
+            desc.texture.resolution,
+        );
+        let max_radius_m = prototypes
+            .iter()
+            .map(|p| p.size_mm * 0.5e-3)
+            .fold(0.0, f32::max);
+        let region = Region::around_view(&desc.camera, camera.aspect(), 2.0 * max_radius_m);
+        let fall = FallModel::new(&desc.fall, desc.seed, region);
+        let count = (desc.snow.density as f64 * region.volume() as f64).round() as u64;
+        let count = count.min(u32::MAX as u64) as u32;
+        let flakes = (0..count)
+            .map(|id| {
+                let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
+                let prototype = r.random_range(0..prototypes.len() as u32);
+                let proto = &prototypes[prototype as usize];
+                let speed = terminal_velocity(proto.kind, proto.size_mm);
+                Flake {
+                    prototype,
+                    path: fall.path(id, speed),
+                }
+            })
+            .collect();
+        Scene {
+            desc: desc.clone(),
+            camera,
+            prototypes,
+            cache,
+            fall,
+            flakes,
+            to_light: -desc.light.direction.normalize(),
+        }
+    }
+
+    /// Time of frame `k`, seconds.
+    pub fn time(&self, frame: u32) -> f64 {
+        frame as f64 / self.desc.output.fps as f64
+    }
+
+    /// Camera-relative position of flake `path` at time `t`, wrapped into the region.
+    /// Computed in f64 so a scene far from the origin keeps its precision.
+    fn relative_position(&self, path: &FallPath, t: f64) -> Vec3 {
+        let region = self.fall.region();
+        let p = self.fall.position_unwrapped(path, t);
+        let axes = region.axes.as_dmat3();
+        let center = region.center.as_dvec3();
+        let half = region.half.as_dvec3();
+        let local = axes.transpose() * (p - center);
+        let size = half * 2.0;
+        let wrapped = DVec3::new(
+            (local.x + half.x).rem_euclid(size.x) - half.x,
+            (local.y + half.y).rem_euclid(size.y) - half.y,
+            (local.z + half.z).rem_euclid(size.z) - half.z,
+        );
+        let rel = center - self.desc.camera.position.as_dvec3() + axes * wrapped;
+        rel.as_vec3()
+    }
+
+    /// The level of detail for a flake whose finest voxel is `fine_voxel_m` metres at
+    /// `distance` metres, and the blow-up factor `k >= 1` for sub-pixel flakes.
+    pub fn pick_level(&self, fine_voxel_m: f32, levels: u32, distance: f32) -> (u32, f32) {
+        let footprint = self.camera.footprint(distance.max(1e-9));
+        let ideal = (footprint / fine_voxel_m).log2() + self.desc.texture.lod_bias;
+        let level = ideal.round().clamp(0.0, (levels - 1) as f32) as u32;
+        let coarsest = fine_voxel_m * (1u64 << (levels - 1)) as f32;
+        (level, (footprint / coarsest).max(1.0))
+    }
+
+    /// Everything frame `index` needs: flakes in view, their levels, the textures
+    /// they use (built now if new), and the BVH over their bounds.
+    pub fn prepare(&self, index: u32, bvh: FlakeBvh, times: &mut PrepareTimes) -> Frame {
+        let t = self.time(index);
+        let start = Instant::now();
+        let cam = &self.desc.camera;
+        // Step 1: positions and orientations; keep what the camera can see.
+        let mut placed = Vec::new();
+        for (id, flake) in self.flakes.iter().enumerate() {
+            let rel = self.relative_position(&flake.path, t);
+            let frame = self.cache.frame(flake.prototype);
+            let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt();
+            let distance = rel.length();
+            if distance < cam.near || distance > cam.far {
+                continue;
+            }
+            let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
+            if !self.camera.sees_sphere(rel, radius_m * k) {
+                continue;
+            }
+            placed.push((id as u32, rel, level, k));
+        }
+        times.fall += start.elapsed();
+
+        // Step 2: make sure every (prototype, level) in use is built.
+        let start = Instant::now();
+        let mut needed: Vec<(u32, u32)> = placed
+            .iter()
+            .map(|&(id, _, level, _)| (self.flakes[id as usize].prototype, level))
+            .collect();
+        needed.sort_unstable();
+        needed.dedup();
+        self.cache.ensure(&needed);
+        times.textures += start.elapsed();
+
+        // Step 3: instances and their bounds, then the BVH.
+        let start = Instant::now();
+        let instances: Vec<Instance> = placed
+            .iter()
+            .map(|&(id, rel, level, k)| {
+                let flake = &self.flakes[id as usize];
+                let rotation: Quat = self.fall.rotation(&flake.path, t);
+                self.instance(id, flake.prototype, rel, rotation, level, k)
+            })
+            .collect();
+        let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
+        let mut bvh = bvh;
+        bvh.build(&bounds);
+        times.bvh += start.elapsed();
+        Frame {
+            index,
+            instances,
+            bvh,
+        }
+    }
+
+    /// An instance of prototype `p` at camera-relative `rel` with `rotation`
+    /// (flake to world), drawn at `level`, blown up by `k`.
+    pub fn instance(
+        &self,
+        flake: u32,
+        p: u32,
+        rel: Vec3,
+        rotation: Quat,
+        level: u32,
+        k: f32,
+    ) -> Instance {
+        let frame = self.cache.frame(p);
+        let texture = self.cache.get(p, level);
+        let n = texture.resolution();
+        let half_m = frame.half_extent * 1e-3 * k;
+        // world = rel + R * (scale * (g - n/2)), scale = 2 half_m / n metres per voxel.
+        let scale = 2.0 * half_m / n as f32;
+        let world_from_grid = Affine3A::from_scale_rotation_translation(
+            Vec3::splat(scale),
+            rotation,
+            rel - rotation * Vec3::splat(scale * n as f32 * 0.5),
+        );
+        let r = Mat3::from_quat(rotation);
+        let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
+        let ext = abs * Vec3::splat(half_m);
+        Instance {
+            flake,
+            prototype: p,
+            level,
+            texture,
+            grid_from_world: world_from_grid.inverse(),
+            n,
+            fine_per_voxel: (1u64 << level) as f32,
+            density_scale: 1.0 / (k * k),
+            to_light: rotation.inverse() * self.to_light,
+            distance: rel.length(),
+            bounds: Bounds::new(rel - ext, rel + ext),
+        }
+    }
+}
+
+impl Instance {
+    /// The ray in this instance's grid space and the parameter interval inside the
+    /// grid cube, clipped to `[0, t_max]`. Parameters are the world ray's.
+    pub fn enter(&self, ray: &Ray, t_max: f32) -> Option<(Ray, f32, f32)> {
+        let o = self.grid_from_world.transform_point3(ray.origin);
+        let d = self.grid_from_world.transform_vector3(ray.dir);
+        let g = Ray::new(o, d);
+        let cube = Bounds::new(Vec3::ZERO, Vec3::splat(self.n as f32));
+        cube.intersect(&g, 0.0, t_max).map(|(a, b)| (g, a, b))
+    }
+}

@@ -1,0 +1,217 @@
+//! The binary as a user runs it: frames on disk, determinism byte for byte, and bad
+//! input that exits with code 2 and writes nothing.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_snowfall"))
+}
+
+/// A fresh temporary folder for one test.
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("snowfall-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn write_config(dir: &Path, text: &str) -> PathBuf {
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn render(config: &Path, out: &Path, extra: &[&str]) -> Output {
+    let out = bin()
+        .arg("render")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "render failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+#[test]
+fn renders_a_sequence_with_a_summary() {
+    let dir = temp("sequence");
+    let config = write_config(&dir, common::SMALL);
+    let out = dir.join("frames");
+    let run = bin()
+        .arg("render")
+        .arg(&config)
+        .args(["--frames", "1..4", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    assert_eq!(
+        files(&out),
+        ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    for part in [
+        "rendered 3 frame(s) 1..4",
+        "in view per frame",
+        "textures built",
+        "fall paths",
+        "BVH",
+        "rendering",
+        "writing",
+        "per frame",
+    ] {
+        assert!(stderr.contains(part), "summary lacks '{part}':\n{stderr}");
+    }
+    let img = image::open(out.join("frame_0002.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (64, 48));
+}
+
+#[test]
+fn same_bytes_whatever_the_thread_count_and_frame_subset() {
+    let dir = temp("determinism");
+    let config = write_config(&dir, common::SMALL);
+    let (one, two, alone) = (dir.join("one"), dir.join("two"), dir.join("alone"));
+    render(&config, &one, &["--frames", "0..4", "--threads", "1"]);
+    render(&config, &two, &["--frames", "0..4", "--threads", "2"]);
+    render(&config, &alone, &["--frames", "2..3", "--threads", "2"]);
+    for k in 0..4 {
+        let name = format!("frame_{k:04}.png");
+        let a = std::fs::read(one.join(&name)).unwrap();
+        let b = std::fs::read(two.join(&name)).unwrap();
+        assert!(a == b, "{name} differs between 1 and 2 threads");
+    }
+    let a = std::fs::read(one.join("frame_0002.png")).unwrap();
+    let c = std::fs::read(alone.join("frame_0002.png")).unwrap();
+    assert!(
+        a == c,
+        "frame 2 rendered alone differs from frame 2 of 0..4"
+    );
+    assert_ne!(
+        std::fs::read(one.join("frame_0001.png")).unwrap(),
+        a,
+        "frames differ over time"
+    );
+}
+
+#[test]
+fn a_different_seed_changes_the_image() {
+    let dir = temp("seed");
+    let a = write_config(&dir, common::SMALL);
+    let other = dir.join("other.toml");
+    std::fs::write(&other, common::SMALL.replace("seed = 11", "seed = 12")).unwrap();
+    render(&a, &dir.join("a"), &["--frames", "0..1"]);
+    render(&other, &dir.join("b"), &["--frames", "0..1"]);
+    assert_ne!(
+        std::fs::read(dir.join("a/frame_0000.png")).unwrap(),
+        std::fs::read(dir.join("b/frame_0000.png")).unwrap()
+    );
+}
+
+/// Runs `render` on a broken input and checks the exit code, the one-line message and
+/// that no output folder appeared.
+fn assert_rejected(config_text: Option<&str>, extra: &[&str], expect: &[&str]) {
+    let dir = temp(&format!(
+        "bad-{:x}",
+        fxhash(config_text.unwrap_or(""), extra)
+    ));
+    let config = match config_text {
+        Some(t) => write_config(&dir, t),
+        None => dir.join("missing.toml"),
+    };
+    let out = dir.join("out");
+    let run = bin()
+        .arg("render")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .args(extra)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(
+        run.status.code(),
+        Some(2),
+        "exit code for {expect:?}: {stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "one line: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for e in expect {
+        assert!(stderr.contains(e), "message lacks '{e}': {stderr}");
+    }
+    assert!(!out.exists(), "nothing written for {expect:?}");
+}
+
+fn fxhash(a: &str, b: &[&str]) -> u64 {
+    let mut h: u64 = 1469598103934665603;
+    for byte in a.bytes().chain(b.iter().flat_map(|s| s.bytes())) {
+        h = (h ^ byte as u64).wrapping_mul(1099511628211);
+    }
+    h
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_and_writes_nothing() {
+    assert_rejected(None, &[], &["missing.toml"]);
+    assert_rejected(Some("[output\nwidth = 3"), &[], &["scene.toml", "line 1"]);
+    assert_rejected(
+        Some("[camera]\nfovdeg = 30"),
+        &[],
+        &["camera.fovdeg", "fov_deg"],
+    );
+    assert_rejected(
+        Some("[output]\nwidth = \"640\""),
+        &[],
+        &["output.width", "integer"],
+    );
+    assert_rejected(Some("[snow]\ndensity = -1"), &[], &["snow.density"]);
+    assert_rejected(
+        Some("[texture]\nresolution = 0"),
+        &[],
+        &["texture.resolution"],
+    );
+    assert_rejected(
+        Some("[camera]\nposition = [0,0,0]\ntarget = [0,1,0]\nup = [0,1,0]"),
+        &[],
+        &["camera.up", "parallel"],
+    );
+    assert_rejected(
+        Some(common::SMALL),
+        &["--frames", "4..99"],
+        &["--frames", "beyond"],
+    );
+    assert_rejected(Some(common::SMALL), &["--frames", "x"], &["--frames"]);
+    assert_rejected(Some(common::SMALL), &["--threads", "0"], &["--threads"]);
+}
+
+#[test]
+fn help_explains_every_flag() {
+    let run = bin().args(["render", "--help"]).output().unwrap();
+    assert!(run.status.success());
+    let text = String::from_utf8_lossy(&run.stdout);
+    for flag in ["--frames", "--out", "--threads", "--quiet", "A..B"] {
+        assert!(text.contains(flag), "help lacks {flag}:\n{text}");
+    }
+    let run = bin().arg("--help").output().unwrap();
+    assert!(String::from_utf8_lossy(&run.stdout).contains("render"));
+}

@@ -1,0 +1,77 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use std::path::Path;
+
+use snowfall::config::{self, SceneDesc};
+
+/// A small, fast scene: 64 x 48 pixels, a few hundred flakes, some near the camera.
+pub const SMALL: &str = r#"
+[scene]
+name = "small"
+seed = 11
+[output]
+width = 64
+height = 48
+frames = 6
+fps = 12
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 12
+near = 0.05
+far = 2.0
+[snow]
+density = 3000
+prototypes = 3
+size_mm = [3.0, 6.0]
+[texture]
+resolution = 32
+"#;
+
+/// Parses `text` as a config, panicking with the error (tests only).
+pub fn scene(text: &str) -> SceneDesc {
+    config::parse(text, Path::new("test.toml")).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// `SMALL` with keys set or replaced per section, e.g.
+/// `small_with(&[("shading", "gamma = 0.0")])` (several keys: separate lines).
+pub fn small_with(edits: &[(&str, &str)]) -> SceneDesc {
+    scene(&edit(SMALL, edits))
+}
+
+/// `base` with keys set or replaced per section.
+pub fn edit(base: &str, edits: &[(&str, &str)]) -> String {
+    let key_of = |line: &str| line.split('=').next().unwrap_or("").trim().to_string();
+    let mut text = String::new();
+    let mut pending: Vec<(&str, &str)> = edits.to_vec();
+    let mut section = String::new();
+    for line in base.lines() {
+        if let Some(s) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = s.to_string();
+            text.push_str(line);
+            text.push('\n');
+            pending.retain(|(s, extra)| {
+                if *s == section {
+                    text.push_str(extra);
+                    text.push('\n');
+                    false
+                } else {
+                    true
+                }
+            });
+            continue;
+        }
+        let replaced = edits
+            .iter()
+            .any(|(s, extra)| *s == section && extra.lines().any(|l| key_of(l) == key_of(line)));
+        if !replaced || !line.contains('=') {
+            text.push_str(line);
+            text.push('\n');
+        }
+    }
+    for (s, extra) in pending {
+        text.push_str(&format!("[{s}]\n{extra}\n"));
+    }
+    text
+}

@@ -1,0 +1,151 @@
+//! End-to-end rendering through the library: images a user relies on.
+
+mod common;
+
+use common::{small_with, SMALL};
+use glam::Vec3;
+use snowfall::film::Film;
+use snowfall::render::render_one;
+use snowfall::scene::Scene;
+
+fn mean(film: &Film) -> Vec3 {
+    film.pixels.iter().copied().sum::<Vec3>() / film.pixels.len() as f32
+}
+
+fn rms_diff(a: &Film, b: &Film) -> f32 {
+    let s: f32 = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(x, y)| (*x - *y).length_squared())
+        .sum();
+    (s / a.pixels.len() as f32).sqrt()
+}
+
+fn assert_finite(film: &Film) {
+    for (i, p) in film.pixels.iter().enumerate() {
+        assert!(p.is_finite() && p.min_element() >= 0.0, "pixel {i}: {p:?}");
+    }
+}
+
+/// Pixels where flakes are drawn: brighter than the sky by a margin.
+fn flake_pixels(film: &Film, sky: &Film) -> usize {
+    film.pixels
+        .iter()
+        .zip(&sky.pixels)
+        .filter(|(p, s)| (**p - **s).max_element() > 0.02)
+        .count()
+}
+
+#[test]
+fn small_frames_show_flakes_and_every_pixel_is_finite() {
+    let desc = common::scene(SMALL);
+    let scene = Scene::new(&desc);
+    let empty = Scene::new(&small_with(&[("snow", "density = 0")]));
+    let sky = render_one(&empty, 0);
+    for k in 0..3 {
+        let film = render_one(&scene, k);
+        assert_finite(&film);
+        let drawn = flake_pixels(&film, &sky);
+        assert!(drawn > 50, "frame {k}: only {drawn} flake pixels");
+    }
+}
+
+#[test]
+fn no_flakes_at_all_gives_the_sky() {
+    let scene = Scene::new(&small_with(&[("snow", "density = 0")]));
+    assert!(scene.flakes.is_empty());
+    let film = render_one(&scene, 0);
+    assert_finite(&film);
+    // Top row is the sky's top colour, bottom row its bottom colour.
+    let top = film.pixels[32];
+    let bottom = film.pixels[47 * 64 + 32];
+    assert!((top - scene.desc.sky.top).length() < 0.01, "{top:?}");
+    assert!(
+        (bottom - scene.desc.sky.bottom).length() < 0.01,
+        "{bottom:?}"
+    );
+}
+
+#[test]
+fn frames_move_over_time() {
+    let scene = Scene::new(&common::scene(SMALL));
+    let a = render_one(&scene, 0);
+    let b = render_one(&scene, 1);
+    assert!(rms_diff(&a, &b) > 1e-3, "flakes fall between frames");
+}
+
+#[test]
+fn result_does_not_depend_on_the_marching_step() {
+    let coarse = render_one(&Scene::new(&small_with(&[("texture", "step = 0.5")])), 0);
+    let fine = render_one(&Scene::new(&small_with(&[("texture", "step = 0.125")])), 0);
+    let sky = render_one(&Scene::new(&small_with(&[("snow", "density = 0")])), 0);
+    let signal = rms_diff(&fine, &sky);
+    let err = rms_diff(&coarse, &fine);
+    eprintln!("step 0.5 vs 0.125: rms {err:.5}, signal {signal:.5}");
+    assert!(
+        err < 0.05 * signal,
+        "step 0.5 vs 0.125: rms {err} of signal {signal}"
+    );
+    let (mc, mf) = (mean(&coarse), mean(&fine));
+    assert!((mc - mf).length() < 0.01 * mf.length(), "{mc:?} vs {mf:?}");
+}
+
+#[test]
+fn extreme_gamma_and_light_stay_finite() {
+    for extra in [
+        "gamma = 0.0",
+        "gamma = 1e-6",
+        "gamma = 1e6",
+        "gamma = 1e9",
+        "c_specular = 100.0\nphong_exponent = 0.0",
+    ] {
+        let film = render_one(&Scene::new(&small_with(&[("shading", extra)])), 0);
+        assert_finite(&film);
+    }
+    let film = render_one(
+        &Scene::new(&small_with(&[("light", "shadows = true\nintensity = 1e6")])),
+        0,
+    );
+    assert_finite(&film);
+}
+
+#[test]
+fn flakes_shadow_each_other_only_when_asked() {
+    let off = render_one(&Scene::new(&small_with(&[("snow", "density = 20000")])), 0);
+    let on = render_one(
+        &Scene::new(&small_with(&[
+            ("snow", "density = 20000"),
+            ("light", "shadows = true"),
+        ])),
+        0,
+    );
+    assert_finite(&on);
+    let (m_off, m_on) = (mean(&off).length(), mean(&on).length());
+    eprintln!("mean with shadows {m_on:.4}, without {m_off:.4}");
+    assert!(m_on < m_off, "shadows darken: {m_on} vs {m_off}");
+    assert!(m_on > 0.5 * m_off, "but not to black: {m_on} vs {m_off}");
+}
+
+#[test]
+fn coarser_levels_keep_the_brightness() {
+    // The same frame with every flake forced one and two levels coarser: the image
+    // blurs, but its mean brightness over the sky stays close.
+    let sky = mean(&render_one(
+        &Scene::new(&small_with(&[("snow", "density = 0")])),
+        0,
+    ));
+    let base = mean(&render_one(&Scene::new(&common::scene(SMALL)), 0)) - sky;
+    for bias in ["lod_bias = 1.0", "lod_bias = 2.0"] {
+        let m = mean(&render_one(
+            &Scene::new(&small_with(&[("texture", bias)])),
+            0,
+        )) - sky;
+        let rel = (m - base).length() / base.length();
+        eprintln!("{bias}: relative change of the flakes' mean brightness {rel:.4}");
+        assert!(
+            rel < 0.15,
+            "{bias}: excess brightness {m:?} vs {base:?} ({rel})"
+        );
+    }
+}
