@@ -7,10 +7,12 @@
 //! voxel in metres). The level picked is the one whose voxel best matches the pixel
 //! footprint in log scale, shifted by `texture.lod_bias`:
 //! `l = clamp(round(log2(f / e_0) + lod_bias), 0, levels - 1)`. It is non-decreasing in `d`.
-//! Where even the one-voxel level is smaller than a pixel, the flake is drawn as a
-//! pixel-sized blob with its density divided by the area ratio (see
-//! [`Instance::density_scale`]), so sub-pixel flakes cover the pixels they touch
-//! smoothly instead of flickering between hit and miss.
+//! Where even the one-voxel level is smaller than a pixel, its voxel is widened to the
+//! pixel footprint (by `k = f / e_coarsest`) and its density divided by `k^2`, which
+//! keeps the flake's projected mass (see [`Instance::density_scale`]). Coarse levels
+//! are reconstructed with soft edges (see `texture::isotropic`), so a flake a few
+//! pixels wide or smaller adds the same light to the image wherever it falls between
+//! pixel centres instead of flickering between hit and miss.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -175,7 +177,10 @@ impl Scene {
                 continue;
             }
             let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
-            if !self.camera.sees_sphere(rel, radius_m * k) {
+            // A level's grid spans its halo too.
+            let core = frame.level_resolution(level) as f32;
+            let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
+            if !self.camera.sees_sphere(rel, radius_m * k * halo_scale) {
                 continue;
             }
             placed.push((id as u32, rel, level, k));
@@ -228,13 +233,15 @@ impl Scene {
         let frame = self.cache.frame(p);
         let texture = self.cache.get(p, level);
         let n = texture.resolution();
-        let half_m = frame.half_extent * 1e-3 * k;
-        // world = rel + R * (scale * (g - n/2)), scale = 2 half_m / n metres per voxel.
-        let scale = 2.0 * half_m / n as f32;
+        let core = n - 2 * texture.halo();
+        // Voxel edge in metres; the grid [0, n]^3 is centred on the flake.
+        let voxel_m = 2.0 * frame.half_extent * 1e-3 * k / core as f32;
+        let half_m = 0.5 * voxel_m * n as f32;
+        // world = rel + R * (voxel_m * (g - n/2)).
         let world_from_grid = Affine3A::from_scale_rotation_translation(
-            Vec3::splat(scale),
+            Vec3::splat(voxel_m),
             rotation,
-            rel - rotation * Vec3::splat(scale * n as f32 * 0.5),
+            rel - rotation * Vec3::splat(half_m),
         );
         let r = Mat3::from_quat(rotation);
         let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
@@ -264,5 +271,34 @@ impl Instance {
         let g = Ray::new(o, d);
         let cube = Bounds::new(Vec3::ZERO, Vec3::splat(self.n as f32));
         cube.intersect(&g, 0.0, t_max).map(|(a, b)| (g, a, b))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_level_never_gets_finer_as_the_distance_grows() {
+        for bias in [-3.0, 0.0, 0.4, 2.5] {
+            let text = format!("[texture]\nlod_bias = {bias}\n[snow]\ndensity = 0");
+            let desc = crate::config::parse(&text, Path::new("t.toml")).expect("valid");
+            let scene = Scene::new(&desc);
+            let mut last = (0, 1.0);
+            for i in 0..400 {
+                let d = 1e-3 * 1.05f32.powi(i);
+                let (level, k) = scene.pick_level(1e-4, 7, d);
+                assert!(
+                    level >= last.0,
+                    "bias {bias}, d {d}: {level} after {}",
+                    last.0
+                );
+                assert!(k >= last.1 && k >= 1.0, "blow-up grows with distance");
+                assert!(level <= 6);
+                last = (level, k);
+            }
+            assert_eq!(last.0, 6, "far away: the one-voxel level");
+        }
     }
 }

@@ -130,22 +130,26 @@ fn flakes_shadow_each_other_only_when_asked() {
 #[test]
 fn coarser_levels_keep_the_brightness() {
     // The same frame with every flake forced one and two levels coarser: the image
-    // blurs, but its mean brightness over the sky stays close.
-    let sky = mean(&render_one(
-        &Scene::new(&small_with(&[("snow", "density = 0")])),
-        0,
-    ));
-    let base = mean(&render_one(&Scene::new(&common::scene(SMALL)), 0)) - sky;
-    for bias in ["lod_bias = 1.0", "lod_bias = 2.0"] {
-        let m = mean(&render_one(
-            &Scene::new(&small_with(&[("texture", bias)])),
+    // blurs, but the light the flakes add over the sky stays. In the optically thin
+    // limit (small gamma) every level carries the same mass, so the change is small;
+    // at the default gamma, what remains is the nonlinearity of exp() on averaged
+    // density (coarser flakes absorb less of their own light).
+    for (gamma, tolerance) in [(0.02, 0.03), (2.0, 0.25)] {
+        let g = format!("gamma = {gamma}");
+        let sky = mean(&render_one(
+            &Scene::new(&small_with(&[("snow", "density = 0")])),
             0,
-        )) - sky;
-        let rel = (m - base).length() / base.length();
-        eprintln!("{bias}: relative change of the flakes' mean brightness {rel:.4}");
-        assert!(
-            rel < 0.15,
-            "{bias}: excess brightness {m:?} vs {base:?} ({rel})"
-        );
+        ));
+        let base = mean(&render_one(&Scene::new(&small_with(&[("shading", &g)])), 0)) - sky;
+        for bias in ["lod_bias = 1.0", "lod_bias = 2.0"] {
+            let desc = small_with(&[("texture", bias), ("shading", &g)]);
+            let m = mean(&render_one(&Scene::new(&desc), 0)) - sky;
+            let rel = (m - base).length() / base.length();
+            eprintln!("gamma {gamma}, {bias}: relative change of the flakes' light {rel:.4}");
+            assert!(
+                rel < tolerance,
+                "gamma {gamma}, {bias}: {m:?} vs {base:?} ({rel})"
+            );
+        }
     }
 }

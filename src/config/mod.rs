@@ -12,7 +12,7 @@
 //! configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
 //! ```
 //!
-//! The full list of keys is in `docs/config-reference.md`. A small scene:
+//! The full list of keys is in README.md, section "Config reference". A small scene:
 //!
 //! ```toml
 //! [scene]

@@ -66,11 +66,11 @@ fn empty_file_gives_the_defaults() {
 
 #[test]
 fn reference_example_matches_the_defaults() {
-    let doc = include_str!("../../docs/config-reference.md");
+    let doc = include_str!("../../README.md");
     let start = doc.find("```toml\n").map(|i| i + 8);
     let block = start.and_then(|s| doc[s..].find("```").map(|e| &doc[s..s + e]));
     let Some(block) = block else {
-        panic!("docs/config-reference.md has no ```toml block");
+        panic!("README.md has no ```toml block");
     };
     let mut from_doc = ok(block);
     from_doc.name = "x".into();

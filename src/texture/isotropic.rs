@@ -22,10 +22,19 @@ use super::Voxelization;
 use crate::config::ShadingDesc;
 
 /// One level of an isotropic texture: dense grids of density and normal tensor.
+///
+/// Coarse levels are stored with a halo of one empty voxel on every side (see
+/// [`super::GridFrame::halo`]): the trilinear reconstruction then falls to 0 over one voxel
+/// outside the texture instead of ending in a hard edge, and integrates to exactly
+/// the voxels' total. Sampled by one ray per pixel, such a soft texture a few pixels
+/// wide adds the same light wherever it falls between pixel centres, where a hard
+/// edge would be hit by more or fewer pixel centres (see `scene`).
 #[derive(Debug, Clone)]
 pub struct IsoLevel {
-    /// Resolution (voxels per edge).
+    /// Stored resolution (voxels per edge), halo included.
     pub n: u32,
+    /// Empty voxels around the texture on each side.
+    pub halo: u32,
     /// Level index (0 = finest).
     pub level: u32,
     density: Vec<f32>,
@@ -46,7 +55,9 @@ impl IsoLevel {
     pub fn build(vox: &Voxelization, level: u32) -> IsoLevel {
         let n0 = vox.frame.resolution;
         let level = level.min(vox.frame.levels() - 1);
-        let n = n0 >> level;
+        let halo = vox.frame.halo(level);
+        let core = n0 >> level;
+        let n = core + 2 * halo;
         let cells = (n as usize).pow(3);
         let mut density = vec![0.0f32; cells];
         let mut tensor = vec![[0.0f32; 6]; cells];
@@ -55,7 +66,12 @@ impl IsoLevel {
             let i = v.index % n0;
             let j = (v.index / n0) % n0;
             let k = v.index / (n0 * n0);
-            let c = ((i >> level) + n * ((j >> level) + n * (k >> level))) as usize;
+            let (ci, cj, ck) = (
+                (i >> level) + halo,
+                (j >> level) + halo,
+                (k >> level) + halo,
+            );
+            let c = (ci + n * (cj + n * ck)) as usize;
             density[c] += v.density * scale;
             for (t, s) in tensor[c].iter_mut().zip(v.tensor) {
                 *t += s * scale;
@@ -84,6 +100,7 @@ impl IsoLevel {
         }
         IsoLevel {
             n,
+            halo,
             level,
             density,
             tensor,
@@ -95,14 +112,20 @@ impl IsoLevel {
         self.density.len() * 4 + self.tensor.len() * 24 + self.occupied.len()
     }
 
-    /// Mean density over all voxels of this level.
-    pub fn mean_density(&self) -> f64 {
-        self.density.iter().map(|&d| d as f64).sum::<f64>() / self.density.len() as f64
+    /// Voxels per edge without the halo.
+    pub fn core(&self) -> u32 {
+        self.n - 2 * self.halo
     }
 
-    /// Density of voxel `(i, j, k)`.
+    /// Mean density over the voxels of this level (the halo, always empty, excluded).
+    pub fn mean_density(&self) -> f64 {
+        self.density.iter().map(|&d| d as f64).sum::<f64>() / (self.core() as f64).powi(3)
+    }
+
+    /// Density of voxel `(i, j, k)` of the level (halo excluded from the indexing).
     pub fn voxel_density(&self, i: u32, j: u32, k: u32) -> f32 {
-        self.density[(i + self.n * (j + self.n * k)) as usize]
+        let h = self.halo;
+        self.density[((i + h) + self.n * ((j + h) + self.n * (k + h))) as usize]
     }
 
     #[inline]
@@ -126,8 +149,8 @@ impl IsoLevel {
         let mut weight = [0.0f32; 8];
         for c in 0..8 {
             let (di, dj, dk) = ((c & 1) as i64, ((c >> 1) & 1) as i64, ((c >> 2) & 1) as i64);
-            // Clamp to the edge voxels: the interpolant then integrates to the sum of
-            // the voxel values, so coarse levels keep the flake's mass.
+            // Clamp to the edge voxels, which are empty (halo or margin): the outer half
+            // voxel reads 0 and the interpolant integrates to the voxels' total.
             let i = (i0 + di).clamp(0, n - 1);
             let j = (j0 + dj).clamp(0, n - 1);
             let k = (k0 + dk).clamp(0, n - 1);

@@ -8,11 +8,14 @@
 //!   edge is 1 and voxel `(i, j, k)` spans `[i, i+1] x [j, j+1] x [k, k+1]` with its
 //!   centre at `(i + 1/2) / n` in `u`.
 //! - Index order: x fastest, `index = i + n * (j + n * k)`.
-//! - Lookups are trilinear between voxel centres; in the outer half voxel the edge
-//!   voxels' values are held (clamp to edge, which keeps each level's total mass);
-//!   outside the grid every value is 0.
+//! - Lookups are trilinear between voxel centres, clamped to the edge voxels (which
+//!   are empty: margin or halo, below); outside the grid every value is 0.
 //! - Level `l` has resolution `n0 >> l` (`n0` the finest resolution, a power of two),
-//!   down to level `log2(n0)`, a single voxel.
+//!   down to level `log2(n0)`, a single voxel. Every level whose edge voxels may hold
+//!   geometry is stored with one empty voxel around it on every side (the halo, see
+//!   [`GridFrame::halo`]): its grid coordinates then span `[0, n + 2]^3` and cover a
+//!   correspondingly larger cube, so the reconstruction falls softly to 0 outside the
+//!   texture and keeps the level's total mass.
 //!
 //! # Units (section 8, item 3)
 //! Density `rho` is the method's projected-area density in `[0, 1]` at every level.
@@ -76,6 +79,13 @@ impl GridFrame {
     /// Resolution of level `l`.
     pub fn level_resolution(&self, level: u32) -> u32 {
         (self.resolution >> level).max(1)
+    }
+
+    /// Empty voxels stored around level `level` on each side: 0 at the finest level
+    /// (whose outer voxels are empty by the margin of [`GridFrame::for_mesh`]), 1 for
+    /// every coarser level and for grids too small to have that margin.
+    pub fn halo(&self, level: u32) -> u32 {
+        u32::from(level > 0 || self.resolution < 4)
     }
 
     /// Edge of the finest voxel, millimetres.
@@ -215,9 +225,17 @@ impl Texture {
         }
     }
 
+    /// Stored voxels per edge, halo included: the grid space is `[0, n]^3`.
     pub fn resolution(&self) -> u32 {
         match self {
             Texture::Isotropic(t) => t.n,
+        }
+    }
+
+    /// Empty voxels stored around the level on each side (see [`GridFrame::halo`]).
+    pub fn halo(&self) -> u32 {
+        match self {
+            Texture::Isotropic(t) => t.halo,
         }
     }
 
@@ -350,7 +368,7 @@ mod tests {
         assert!(fine > 0.0);
         for level in 1..frame.levels() {
             let t = isotropic::IsoLevel::build(&vox, level);
-            assert_eq!(t.n, 32 >> level);
+            assert_eq!(t.core(), 32 >> level);
             let m = t.mean_density();
             assert!(
                 (m - fine).abs() < 1e-5 * fine,
