@@ -11,6 +11,7 @@
 use glam::Vec3A;
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
+use obvhs::cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh};
 use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 
 use crate::math::{Bounds, Ray};
@@ -19,8 +20,10 @@ use crate::math::{Bounds, Ray};
 pub struct FlakeBvh {
     builder: PlocBuilder,
     bvh: Bvh2,
+    /// The wide BVH that rays traverse, converted from `bvh` after each build.
+    cwbvh: CwBvh,
     aabbs: Vec<Aabb>,
-    /// Instance index of each BVH primitive slot.
+    /// Instance index of each wide-BVH primitive slot.
     slot_instance: Vec<u32>,
 }
 
@@ -35,6 +38,7 @@ impl FlakeBvh {
         FlakeBvh {
             builder: PlocBuilder::new(),
             bvh: Bvh2::default(),
+            cwbvh: CwBvh::default(),
             aabbs: Vec::new(),
             slot_instance: Vec::new(),
         }
@@ -48,6 +52,7 @@ impl FlakeBvh {
         self.slot_instance.clear();
         if self.aabbs.is_empty() {
             self.bvh = Bvh2::default();
+            self.cwbvh = CwBvh::default();
             return;
         }
         self.builder.build_with_bvh(
@@ -58,10 +63,17 @@ impl FlakeBvh {
             SortPrecision::U64,
             0,
         );
-        self.slot_instance
-            .extend(self.bvh.primitive_indices.iter().copied());
         // A fresh tree: the leaf lookup of `refit` must be recomputed.
         self.bvh.primitives_to_nodes.clear();
+        self.convert();
+    }
+
+    /// The wide BVH from the binary one, and the slot-to-instance map.
+    fn convert(&mut self) {
+        self.cwbvh = bvh2_to_cwbvh(&self.bvh, 3, true, false);
+        self.slot_instance.clear();
+        self.slot_instance
+            .extend(self.cwbvh.primitive_indices.iter().copied());
     }
 
     /// Refits the last build to new `bounds` of the same instances (same count and
@@ -81,6 +93,7 @@ impl FlakeBvh {
             self.bvh.nodes[node].set_aabb(aabb);
         }
         self.bvh.refit_all();
+        self.convert();
     }
 
     pub fn len(&self) -> usize {
@@ -98,7 +111,7 @@ impl FlakeBvh {
             return;
         }
         let r = obvhs::ray::Ray::new(Vec3A::from(ray.origin), Vec3A::from(ray.dir), 0.0, t_max);
-        self.bvh.ray_traverse_anyhit(r, |_, slot| {
+        self.cwbvh.ray_traverse_anyhit(r, |_, slot| {
             f(self.slot_instance[slot]);
         });
     }

@@ -13,8 +13,9 @@
 //!   by `e / (gamma rho)` as `x` grows, so large gamma is finite).
 //!
 //! The light reaching a sample, `I(t) = I_0 exp(-gamma sum rho)` of (17), is marched
-//! through the flake itself toward the light (and, with `light.shadows`, through every
-//! other flake the shadow ray crosses).
+//! through the flake itself toward the light from every sample, and, with
+//! `light.shadows`, through every other flake the shadow ray crosses, once per flake
+//! per camera ray.
 //!
 //! TOML read (via `config`): `[shading]`, `[light]`, `[sky]`, `[texture] step`.
 
@@ -56,6 +57,9 @@ struct Active {
     /// Grid voxels per unit of world `t`.
     speed: f32,
     to_eye: Vec3,
+    /// Transmittance toward the light through the other flakes, found at the first
+    /// sample of this flake on this ray (negative: not yet).
+    shadow: f32,
 }
 
 /// `(1 - exp(-x)) / x`, stable at 0.
@@ -138,6 +142,7 @@ pub fn radiance(
                 dir,
                 speed,
                 to_eye: -dir / speed,
+                shadow: -1.0,
             });
         }
         if active.is_empty() {
@@ -166,7 +171,7 @@ pub fn radiance(
                 let ts = t + (s as f32 + 0.5) * dt;
                 let mut depth = 0.0f32;
                 let mut emission = Vec3::ZERO;
-                for a in active.iter() {
+                for a in active.iter_mut() {
                     let inst = &frame.instances[a.instance as usize];
                     let g = a.origin + a.dir * ts;
                     if !inst.texture.maybe_occupied(g) {
@@ -180,16 +185,18 @@ pub fn radiance(
                             if rho <= 0.0 {
                                 continue;
                             }
-                            let lit = light.intensity
-                                * light_transmittance(
+                            if a.shadow < 0.0 {
+                                a.shadow = shadow_transmittance(
                                     scene,
                                     frame,
-                                    inst,
                                     a.instance,
-                                    g,
                                     ray.at(ts),
                                     shadow_hits,
                                 );
+                            }
+                            let lit = light.intensity
+                                * a.shadow
+                                * (-gamma * self_depth(inst, g, inst.to_light)).exp();
                             let (_, b) = inst.texture.shade(
                                 g,
                                 inst.to_light,
@@ -228,35 +235,34 @@ pub fn radiance(
     radiance + background * transmittance
 }
 
-/// `exp(-gamma * sum rho)` from grid point `g` of `inst` toward the light: through the
-/// flake itself and, if shadows are on, through every other flake on the way.
-fn light_transmittance(
+/// `exp(-gamma * sum rho)` from the world point `world` toward the light through every
+/// flake but `instance` (1 when `light.shadows` is off). It is evaluated once per flake
+/// per camera ray, at the first sample where the ray meets the flake's density: the
+/// shadow another flake casts varies over millimetres, a pixel's footprint on the
+/// flake, not along the few voxels the ray crosses inside it.
+fn shadow_transmittance(
     scene: &Scene,
     frame: &Frame,
-    inst: &Instance,
     instance: u32,
-    g: Vec3,
     world: Vec3,
     shadow_hits: &mut Vec<Hit>,
 ) -> f32 {
     let gamma = scene.desc.shading.gamma;
-    if gamma == 0.0 {
+    if gamma == 0.0 || !scene.desc.light.shadows {
         return 1.0;
     }
-    let mut depth = self_depth(inst, g, inst.to_light);
-    if scene.desc.light.shadows {
-        let ray = Ray::new(world, scene.to_light);
-        collect_hits(frame, &ray, f32::INFINITY, Some(instance), shadow_hits);
-        for h in shadow_hits.iter() {
-            let other = &frame.instances[h.instance as usize];
-            let o = other.grid_from_world.transform_point3(world);
-            let d = other.grid_from_world.transform_vector3(scene.to_light);
-            let speed = d.length();
-            let len = (h.t_out - h.t_in) * speed;
-            depth += march_depth(other, o + d * h.t_in, d / speed, len);
-            if gamma * depth > 30.0 {
-                return 0.0;
-            }
+    let ray = Ray::new(world, scene.to_light);
+    collect_hits(frame, &ray, f32::INFINITY, Some(instance), shadow_hits);
+    let mut depth = 0.0;
+    for h in shadow_hits.iter() {
+        let other = &frame.instances[h.instance as usize];
+        let o = other.grid_from_world.transform_point3(world);
+        let d = other.grid_from_world.transform_vector3(scene.to_light);
+        let speed = d.length();
+        let len = (h.t_out - h.t_in) * speed;
+        depth += march_depth(other, o + d * h.t_in, d / speed, len);
+        if gamma * depth > 30.0 {
+            return 0.0;
         }
     }
     (-gamma * depth).exp()
