@@ -56,7 +56,7 @@ fn bvh(c: &mut Criterion) {
 
 fn quickstart_frame(c: &mut Criterion) {
     let desc = config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
-    let scene = Scene::new(&desc);
+    let scene = Scene::new(&desc).unwrap();
     let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
     let integrator = Integrator::for_scene(&desc);
     let mut g = c.benchmark_group("quickstart_frame0");

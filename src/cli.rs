@@ -115,7 +115,7 @@ fn render(args: RenderArgs) -> Result<()> {
 
     // Step 2: build the scene and render.
     pool.install(|| {
-        let scene = Scene::new(&desc);
+        let scene = Scene::new(&desc).map_err(|e| e.in_file(&args.config))?;
         let setup = start.elapsed();
         let bar = if args.quiet {
             indicatif::ProgressBar::hidden()

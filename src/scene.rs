@@ -23,7 +23,8 @@ use rand::Rng;
 use crate::accel::FlakeBvh;
 use crate::cache::TextureCache;
 use crate::camera::Camera;
-use crate::config::SceneDesc;
+use crate::config::{SceneDesc, MAX_FLAKES};
+use crate::error::{Error, Result};
 use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
 use crate::flake::{generate_prototypes, Prototype};
 use crate::math::{rng, Bounds, Ray, Stream};
@@ -87,7 +88,9 @@ pub struct PrepareTimes {
 }
 
 impl Scene {
-    pub fn new(desc: &SceneDesc) -> Scene {
+    /// The scene of `desc`; an input error if it would simulate more than
+    /// [`crate::config::MAX_FLAKES`] flakes.
+    pub fn new(desc: &SceneDesc) -> Result<Scene> {
         let camera = Camera::new(&desc.camera, &desc.output);
         let prototypes = Arc::new(generate_prototypes(&desc.snow, desc.seed));
         let cache = TextureCache::new(
@@ -101,8 +104,22 @@ impl Scene {
             .fold(0.0, f32::max);
         let region = Region::around_view(&desc.camera, camera.aspect(), 2.0 * max_radius_m);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
-        let count = (desc.snow.density as f64 * region.volume() as f64).round() as u64;
-        let count = count.min(u32::MAX as u64) as u32;
+        let count = match desc.snow.count {
+            Some(c) => c as f64,
+            None => (desc.snow.density as f64 * region.volume() as f64).round(),
+        };
+        if count > MAX_FLAKES as f64 {
+            return Err(Error::key(
+                "snow.density",
+                format!(
+                    "{} flakes per cubic metre in the {:.1} cubic metres the camera sees (near to far) make {:.3e} flakes; allowed: at most {MAX_FLAKES} (lower snow.density or camera.far, or set snow.count)",
+                    desc.snow.density,
+                    region.volume(),
+                    count
+                ),
+            ));
+        }
+        let count = count as u32;
         let flakes = (0..count)
             .map(|id| {
                 let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
@@ -115,7 +132,7 @@ impl Scene {
                 }
             })
             .collect();
-        Scene {
+        Ok(Scene {
             desc: desc.clone(),
             camera,
             prototypes,
@@ -123,7 +140,7 @@ impl Scene {
             fall,
             flakes,
             to_light: -desc.light.direction.normalize(),
-        }
+        })
     }
 
     /// Time of frame `k`, seconds.
@@ -284,7 +301,7 @@ mod tests {
         for bias in [-3.0, 0.0, 0.4, 2.5] {
             let text = format!("[texture]\nlod_bias = {bias}\n[snow]\ndensity = 0");
             let desc = crate::config::parse(&text, Path::new("t.toml")).expect("valid");
-            let scene = Scene::new(&desc);
+            let scene = Scene::new(&desc).expect("scene");
             let mut last = (0, 1.0);
             for i in 0..400 {
                 let d = 1e-3 * 1.05f32.powi(i);
@@ -300,5 +317,15 @@ mod tests {
             }
             assert_eq!(last.0, 6, "far away: the one-voxel level");
         }
+    }
+
+    #[test]
+    fn a_count_fixes_the_number_of_flakes() {
+        let desc = crate::config::parse("[snow]\ncount = 123", Path::new("t.toml")).expect("valid");
+        assert_eq!(Scene::new(&desc).expect("scene").flakes.len(), 123);
+        let desc = crate::config::parse("[snow]\ndensity = 2", Path::new("t.toml")).expect("valid");
+        let scene = Scene::new(&desc).expect("scene");
+        let expected = 2.0 * scene.fall.region().volume();
+        assert!((scene.flakes.len() as f32 - expected).abs() <= 1.0);
     }
 }

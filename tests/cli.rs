@@ -215,3 +215,12 @@ fn help_explains_every_flag() {
     let run = bin().arg("--help").output().unwrap();
     assert!(String::from_utf8_lossy(&run.stdout).contains("render"));
 }
+
+#[test]
+fn too_many_flakes_is_refused_before_anything_is_written() {
+    assert_rejected(
+        Some("[snow]\ndensity = 1e6\n[camera]\nfar = 100"),
+        &[],
+        &["scene.toml", "snow.density", "at most 4000000"],
+    );
+}

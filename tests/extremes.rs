@@ -18,6 +18,7 @@ fn empty_scene() -> Scene {
         "snow",
         "density = 0\nprototypes = 1",
     )]))
+    .unwrap()
 }
 
 /// A frame holding prototype 0 at camera-relative `rel` with `rotation`, at the level
@@ -150,7 +151,8 @@ fn far_flakes_keep_their_light_across_level_switches() {
     let scene = Scene::new(&common::small_with(&[
         ("snow", "density = 0\nprototypes = 1"),
         ("shading", "gamma = 0.02"),
-    ]));
+    ]))
+    .unwrap();
     let mut fluxes = Vec::new();
     let mut levels = Vec::new();
     for i in 0..27 {

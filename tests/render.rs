@@ -40,8 +40,8 @@ fn flake_pixels(film: &Film, sky: &Film) -> usize {
 #[test]
 fn small_frames_show_flakes_and_every_pixel_is_finite() {
     let desc = common::scene(SMALL);
-    let scene = Scene::new(&desc);
-    let empty = Scene::new(&small_with(&[("snow", "density = 0")]));
+    let scene = Scene::new(&desc).unwrap();
+    let empty = Scene::new(&small_with(&[("snow", "density = 0")])).unwrap();
     let sky = render_one(&empty, 0);
     for k in 0..3 {
         let film = render_one(&scene, k);
@@ -53,7 +53,7 @@ fn small_frames_show_flakes_and_every_pixel_is_finite() {
 
 #[test]
 fn no_flakes_at_all_gives_the_sky() {
-    let scene = Scene::new(&small_with(&[("snow", "density = 0")]));
+    let scene = Scene::new(&small_with(&[("snow", "density = 0")])).unwrap();
     assert!(scene.flakes.is_empty());
     let film = render_one(&scene, 0);
     assert_finite(&film);
@@ -69,7 +69,7 @@ fn no_flakes_at_all_gives_the_sky() {
 
 #[test]
 fn frames_move_over_time() {
-    let scene = Scene::new(&common::scene(SMALL));
+    let scene = Scene::new(&common::scene(SMALL)).unwrap();
     let a = render_one(&scene, 0);
     let b = render_one(&scene, 1);
     assert!(rms_diff(&a, &b) > 1e-3, "flakes fall between frames");
@@ -77,9 +77,18 @@ fn frames_move_over_time() {
 
 #[test]
 fn result_does_not_depend_on_the_marching_step() {
-    let coarse = render_one(&Scene::new(&small_with(&[("texture", "step = 0.5")])), 0);
-    let fine = render_one(&Scene::new(&small_with(&[("texture", "step = 0.125")])), 0);
-    let sky = render_one(&Scene::new(&small_with(&[("snow", "density = 0")])), 0);
+    let coarse = render_one(
+        &Scene::new(&small_with(&[("texture", "step = 0.5")])).unwrap(),
+        0,
+    );
+    let fine = render_one(
+        &Scene::new(&small_with(&[("texture", "step = 0.125")])).unwrap(),
+        0,
+    );
+    let sky = render_one(
+        &Scene::new(&small_with(&[("snow", "density = 0")])).unwrap(),
+        0,
+    );
     let signal = rms_diff(&fine, &sky);
     let err = rms_diff(&coarse, &fine);
     eprintln!("step 0.5 vs 0.125: rms {err:.5}, signal {signal:.5}");
@@ -100,11 +109,11 @@ fn extreme_gamma_and_light_stay_finite() {
         "gamma = 1e9",
         "c_specular = 100.0\nphong_exponent = 0.0",
     ] {
-        let film = render_one(&Scene::new(&small_with(&[("shading", extra)])), 0);
+        let film = render_one(&Scene::new(&small_with(&[("shading", extra)])).unwrap(), 0);
         assert_finite(&film);
     }
     let film = render_one(
-        &Scene::new(&small_with(&[("light", "shadows = true\nintensity = 1e6")])),
+        &Scene::new(&small_with(&[("light", "shadows = true\nintensity = 1e6")])).unwrap(),
         0,
     );
     assert_finite(&film);
@@ -112,12 +121,16 @@ fn extreme_gamma_and_light_stay_finite() {
 
 #[test]
 fn flakes_shadow_each_other_only_when_asked() {
-    let off = render_one(&Scene::new(&small_with(&[("snow", "density = 20000")])), 0);
+    let off = render_one(
+        &Scene::new(&small_with(&[("snow", "density = 20000")])).unwrap(),
+        0,
+    );
     let on = render_one(
         &Scene::new(&small_with(&[
             ("snow", "density = 20000"),
             ("light", "shadows = true"),
-        ])),
+        ]))
+        .unwrap(),
         0,
     );
     assert_finite(&on);
@@ -137,13 +150,16 @@ fn coarser_levels_keep_the_brightness() {
     for (gamma, tolerance) in [(0.02, 0.03), (2.0, 0.25)] {
         let g = format!("gamma = {gamma}");
         let sky = mean(&render_one(
-            &Scene::new(&small_with(&[("snow", "density = 0")])),
+            &Scene::new(&small_with(&[("snow", "density = 0")])).unwrap(),
             0,
         ));
-        let base = mean(&render_one(&Scene::new(&small_with(&[("shading", &g)])), 0)) - sky;
+        let base = mean(&render_one(
+            &Scene::new(&small_with(&[("shading", &g)])).unwrap(),
+            0,
+        )) - sky;
         for bias in ["lod_bias = 1.0", "lod_bias = 2.0"] {
             let desc = small_with(&[("texture", bias), ("shading", &g)]);
-            let m = mean(&render_one(&Scene::new(&desc), 0)) - sky;
+            let m = mean(&render_one(&Scene::new(&desc).unwrap(), 0)) - sky;
             let rel = (m - base).length() / base.length();
             eprintln!("gamma {gamma}, {bias}: relative change of the flakes' light {rel:.4}");
             assert!(

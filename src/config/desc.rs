@@ -105,6 +105,8 @@ pub enum CrystalKind {
 pub struct SnowDesc {
     /// Number density in flakes per cubic metre of the simulated region.
     pub density: f32,
+    /// A fixed number of flakes instead of `density` (the region is the same).
+    pub count: Option<u32>,
     /// Number of prototype flakes that the falling flakes instance.
     pub prototypes: u32,
     /// Relative weights of the prototype kinds (normalised by the generator).

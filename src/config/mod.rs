@@ -70,6 +70,10 @@ pub fn method_name(method: Method) -> &'static str {
 }
 
 /// Read and validate the scene file at `path`.
+/// Most flakes a scene may simulate (by `snow.count`, or `snow.density` times the
+/// volume of the region the camera sees): about 100 bytes each.
+pub const MAX_FLAKES: u32 = 4_000_000;
+
 pub fn load(path: &Path) -> Result<SceneDesc> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
@@ -214,6 +218,17 @@ fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
         400.0,
         &Float::closed(0.0, 1e6).unit("flakes per cubic metre"),
     )?;
+    let count = if s.has("count") {
+        if s.has("density") {
+            return Err(s.error(
+                "count",
+                "both density and count are given; allowed: one of them",
+            ));
+        }
+        Some(s.get("count", 0, &Int::range(0, MAX_FLAKES as i64))? as u32)
+    } else {
+        None
+    };
     let prototypes = s.get("prototypes", 8, &Int::range(1, 256))? as u32;
     let size_mm = s.pair(
         "size_mm",
@@ -261,6 +276,7 @@ fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
 
     let snow = SnowDesc {
         density,
+        count,
         prototypes,
         mix_dendrite: mix[0],
         mix_plate: mix[1],

@@ -194,6 +194,7 @@ fn full_file_sets_every_field() {
         },
         snow: SnowDesc {
             density: 100.5,
+            count: None,
             prototypes: 16,
             mix_dendrite: 1.0,
             mix_plate: 0.0,
@@ -310,6 +311,8 @@ const BROKEN: &[(&str, &str, &str)] = &[
     ("[scene]\nname = \"\"\n", "scene.name", "\"\" is empty"),
     ("[scene]\nseed = -1\n", "scene.seed", "-1 is out of range; allowed: an integer >= 0"),
     // out of range
+    ("[snow]\ncount = 10\ndensity = 5\n", "snow.count", "both density and count are given"),
+    ("[snow]\ncount = -3\n", "snow.count", "-3 is out of range"),
     ("[snow]\ndensity = -1\n", "snow.density", "-1 is out of range; allowed: a number of flakes per cubic metre in [0, 1e6]"),
     ("[texture]\nresolution = 0\n", "texture.resolution", "0 is out of range; allowed: a power of two from 1 to 512"),
     ("[texture]\nresolution = 48\n", "texture.resolution", "48 is not a power of two"),

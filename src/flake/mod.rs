@@ -305,6 +305,7 @@ pub(crate) mod tests {
     pub(crate) fn snow() -> SnowDesc {
         SnowDesc {
             density: 400.0,
+            count: None,
             prototypes: 24,
             mix_dendrite: 0.4,
             mix_plate: 0.2,
