@@ -40,13 +40,16 @@ pub struct RenderArgs {
     /// The folder that receives the frames. Default: out/<scene name>.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Worker threads. Default: one per core. The images do not depend on it.
+    /// Worker threads, 1 to 256. Default: one per core. The images do not depend on it.
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
     /// Print no progress bar and no summary.
     #[arg(long)]
     pub quiet: bool,
 }
+
+/// Most worker threads `--threads` accepts (each thread has its own stack).
+pub const MAX_THREADS: usize = 256;
 
 /// Parses `A..B`, `A..`, `..B`, `..` or `K` against a shot of `total` frames.
 pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
@@ -96,8 +99,13 @@ fn render(args: RenderArgs) -> Result<()> {
         Some(f) => parse_frames(f, desc.output.frames)?,
         None => 0..desc.output.frames,
     };
-    if args.threads == Some(0) {
-        return Err(Error::input("0 threads; allowed: a whole number >= 1").at("--threads"));
+    if let Some(n) = args.threads {
+        if !(1..=MAX_THREADS).contains(&n) {
+            return Err(Error::input(format!(
+                "{n} threads; allowed: a whole number from 1 to {MAX_THREADS}"
+            ))
+            .at("--threads"));
+        }
     }
     let out_dir = args
         .out

@@ -30,6 +30,10 @@ use crate::flake::{generate_prototypes, Prototype};
 use crate::math::{rng, Bounds, Ray, Stream};
 use crate::texture::Texture;
 
+/// Most bytes the finest textures of all prototypes may take together.
+pub const MAX_TEXTURE_BYTES: u64 = 8 << 30;
+const GIB: f64 = (1u64 << 30) as f64;
+
 /// One falling flake: which prototype it instances and how it falls.
 #[derive(Debug, Clone, Copy)]
 pub struct Flake {
@@ -91,19 +95,28 @@ impl Scene {
     /// The scene of `desc`; an input error if it would simulate more than
     /// [`crate::config::MAX_FLAKES`] flakes.
     pub fn new(desc: &SceneDesc) -> Result<Scene> {
+        // Step 1: what the scene would hold must fit in memory, checked before any
+        // large allocation.
         let camera = Camera::new(&desc.camera, &desc.output);
-        let prototypes = Arc::new(generate_prototypes(&desc.snow, desc.seed));
-        let cache = TextureCache::new(
-            prototypes.clone(),
-            desc.texture.method,
-            desc.texture.resolution,
-        );
-        let max_radius_m = prototypes
-            .iter()
-            .map(|p| p.size_mm * 0.5e-3)
-            .fold(0.0, f32::max);
-        let region = Region::around_view(&desc.camera, camera.aspect(), 2.0 * max_radius_m);
-        let fall = FallModel::new(&desc.fall, desc.seed, region);
+        let n = desc.texture.resolution as f64;
+        let finest = n.powi(3) * crate::texture::isotropic::BYTES_PER_VOXEL as f64;
+        let worst = finest * desc.snow.prototypes as f64;
+        if worst > MAX_TEXTURE_BYTES as f64 {
+            return Err(Error::key(
+                "texture.resolution",
+                format!(
+                    "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most {:.0} GiB (lower texture.resolution or snow.prototypes)",
+                    desc.texture.resolution,
+                    desc.snow.prototypes,
+                    worst / GIB,
+                    MAX_TEXTURE_BYTES as f64 / GIB
+                ),
+            ));
+        }
+        // The region uses the largest flake a prototype can be; an aggregate's
+        // crystals may reach out to twice the largest crystal diameter.
+        let margin = 2.0 * desc.snow.size_mm.1 * 1e-3;
+        let region = Region::around_view(&desc.camera, camera.aspect(), margin);
         let count = match desc.snow.count {
             Some(c) => c as f64,
             None => (desc.snow.density as f64 * region.volume() as f64).round(),
@@ -120,6 +133,15 @@ impl Scene {
             ));
         }
         let count = count as u32;
+
+        // Step 2: prototypes, cache and fall paths.
+        let prototypes = Arc::new(generate_prototypes(&desc.snow, desc.seed));
+        let cache = TextureCache::new(
+            prototypes.clone(),
+            desc.texture.method,
+            desc.texture.resolution,
+        );
+        let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
             .map(|id| {
                 let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
@@ -222,7 +244,9 @@ impl Scene {
             .map(|&(id, rel, level, k)| {
                 let flake = &self.flakes[id as usize];
                 let rotation: Quat = self.fall.rotation(&flake.path, t);
-                self.instance(id, flake.prototype, rel, rotation, level, k)
+                let mut inst = self.instance(id, flake.prototype, rel, rotation, level, k);
+                inst.density_scale *= self.fade(inst.distance);
+                inst
             })
             .collect();
         let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
@@ -234,6 +258,20 @@ impl Scene {
             instances,
             bvh,
         }
+    }
+
+    /// Density factor that fades flakes in and out at the ends of the simulated
+    /// distance range, so none pops in or out at `near` or `far`: a smoothstep over
+    /// `[near, 1.5 near]` and over the last 10 % before `far`.
+    pub fn fade(&self, distance: f32) -> f32 {
+        let smooth = |x: f32| {
+            let x = x.clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        };
+        let (near, far) = (self.desc.camera.near, self.desc.camera.far);
+        let fade_in = smooth((distance - near) / (0.5 * near));
+        let fade_out = smooth((far - distance) / (0.1 * (far - near)));
+        fade_in * fade_out
     }
 
     /// An instance of prototype `p` at camera-relative `rel` with `rotation`
@@ -327,5 +365,21 @@ mod tests {
         let scene = Scene::new(&desc).expect("scene");
         let expected = 2.0 * scene.fall.region().volume();
         assert!((scene.flakes.len() as f32 - expected).abs() <= 1.0);
+    }
+
+    #[test]
+    fn flakes_fade_in_and_out_at_the_ends_of_the_range_without_jumps() {
+        let desc = crate::config::parse("[camera]\nnear = 0.1\nfar = 5", Path::new("t.toml"))
+            .expect("valid");
+        let scene = Scene::new(&desc).expect("scene");
+        assert_eq!(scene.fade(0.1), 0.0);
+        assert_eq!(scene.fade(5.0), 0.0);
+        assert_eq!(scene.fade(1.0), 1.0);
+        let mut prev = 0.0;
+        for i in 0..=10_000 {
+            let f = scene.fade(0.1 + 4.9 * i as f32 / 10_000.0);
+            assert!((0.0..=1.0).contains(&f) && (f - prev).abs() < 0.02);
+            prev = f;
+        }
     }
 }

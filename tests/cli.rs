@@ -202,6 +202,11 @@ fn bad_input_exits_2_with_one_line_and_writes_nothing() {
     );
     assert_rejected(Some(common::SMALL), &["--frames", "x"], &["--frames"]);
     assert_rejected(Some(common::SMALL), &["--threads", "0"], &["--threads"]);
+    assert_rejected(
+        Some(common::SMALL),
+        &["--threads", "100000"],
+        &["--threads", "1 to 256"],
+    );
 }
 
 #[test]
@@ -222,5 +227,14 @@ fn too_many_flakes_is_refused_before_anything_is_written() {
         Some("[snow]\ndensity = 1e6\n[camera]\nfar = 100"),
         &[],
         &["scene.toml", "snow.density", "at most 4000000"],
+    );
+}
+
+#[test]
+fn textures_too_large_for_memory_are_refused_before_anything_is_written() {
+    assert_rejected(
+        Some("[texture]\nresolution = 512\n[snow]\nprototypes = 8"),
+        &[],
+        &["scene.toml", "texture.resolution", "GiB"],
     );
 }

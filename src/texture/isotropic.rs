@@ -44,6 +44,9 @@ pub struct IsoLevel {
     occupied: Vec<u8>,
 }
 
+/// Bytes one stored voxel takes: density, normal tensor, occupancy flag.
+pub const BYTES_PER_VOXEL: usize = 4 + 24 + 1;
+
 /// The 8 voxels and weights of a trilinear lookup, clamped to the grid's edge voxels.
 struct Corners {
     index: [usize; 8],
@@ -109,7 +112,7 @@ impl IsoLevel {
     }
 
     pub fn bytes(&self) -> usize {
-        self.density.len() * 4 + self.tensor.len() * 24 + self.occupied.len()
+        self.density.len() * BYTES_PER_VOXEL
     }
 
     /// Voxels per edge without the halo.
