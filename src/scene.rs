@@ -66,8 +66,13 @@ pub struct Instance {
     pub n: u32,
     /// Finest voxels per voxel of this level: `2^level`.
     pub fine_per_voxel: f32,
-    /// Density multiplier: 1, or `1 / k^2` for a sub-pixel flake drawn `k` times larger.
+    /// Density multiplier: 1, or for a sub-pixel flake drawn `k` times larger the
+    /// factor that keeps the light it absorbs and sends over its whole area (see
+    /// [`blow_up_density_scale`]); also the fade at the ends of the range.
     pub density_scale: f32,
+    /// `k`: how many times larger than its one-voxel level the flake is drawn (1 for
+    /// every flake whose texture is at least a pixel).
+    pub blow_up: f32,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
     /// Distance from the camera to the flake centre, metres.
@@ -301,6 +306,12 @@ impl Scene {
         let r = Mat3::from_quat(rotation);
         let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
         let ext = abs * Vec3::splat(half_m);
+        let density_scale = if k > 1.0 {
+            let tau = self.desc.shading.gamma * texture.peak_density() * (1u64 << level) as f32;
+            blow_up_density_scale(tau, k)
+        } else {
+            1.0
+        };
         Instance {
             flake,
             prototype: p,
@@ -309,12 +320,29 @@ impl Scene {
             grid_from_world: world_from_grid.inverse(),
             n,
             fine_per_voxel: (1u64 << level) as f32,
-            density_scale: 1.0 / (k * k),
+            density_scale,
+            blow_up: k,
             to_light: rotation.inverse() * self.to_light,
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),
         }
     }
+}
+
+/// The density factor `s` for a flake drawn `k` times wider (its one-voxel level
+/// widened to a pixel): a path through the flake's centre has optical depth `tau`;
+/// over `k^2` times the area, the widened flake must absorb (and, as emission is
+/// proportional to density, send) the same light: `k^2 (1 - exp(-s tau)) = 1 - exp(-tau)`,
+/// so `s = -ln(1 - (1 - exp(-tau)) / k^2) / tau`, which tends to `1 / k^2` for a thin
+/// flake.
+pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
+    let k2 = (k as f64) * (k as f64);
+    let tau = tau as f64;
+    if tau < 1e-6 {
+        return (1.0 / k2) as f32;
+    }
+    let absorbed = -(-tau).exp_m1();
+    (-(-absorbed / k2).ln_1p() / tau) as f32
 }
 
 impl Instance {

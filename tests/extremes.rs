@@ -145,47 +145,63 @@ fn grazing_rays_and_rays_along_voxel_faces_edges_and_corners() {
 
 #[test]
 fn far_flakes_keep_their_light_across_level_switches() {
-    // Light added by one flake times distance squared is the flake's flux: in the
-    // optically thin limit it must not jump as the flake recedes through the levels
-    // and past the point where even the one-voxel level is smaller than a pixel.
-    let scene = Scene::new(&common::small_with(&[
-        ("snow", "density = 0\nprototypes = 1"),
-        ("shading", "gamma = 0.02"),
-    ]))
-    .unwrap();
-    let mut fluxes = Vec::new();
-    let mut levels = Vec::new();
-    for i in 0..27 {
-        let d = 0.05 * 1.25f32.powi(i);
-        let frame = one_flake(
-            &scene,
-            Vec3::new(0.0011 * d, -0.0007 * d, d),
-            Quat::from_rotation_y(0.7),
-            None,
-        );
-        levels.push(frame.instances[0].level);
-        let film = render_frame(&scene, &frame, Integrator::Volume);
-        assert_finite(&film);
-        fluxes.push(excess(&scene, &film) * d * d);
-    }
-    assert_eq!(levels.first(), Some(&0));
-    assert_eq!(levels.last(), Some(&(scene.cache.frame(0).levels() - 1)));
-    assert!(
-        levels.windows(2).all(|w| w[0] <= w[1]),
-        "levels never finer farther: {levels:?}"
-    );
-    eprintln!("levels {levels:?}\nflux {fluxes:?}");
-    let median = {
-        let mut f = fluxes.clone();
-        f.sort_by(f32::total_cmp);
-        f[f.len() / 2]
-    };
-    for (i, f) in fluxes.iter().enumerate() {
+    // Light added by one flake times distance squared is the flake's flux: it must
+    // not jump as the flake recedes through the levels and past the point where even
+    // the one-voxel level is smaller than a pixel and is widened to it. In the
+    // optically thin limit every level carries the same mass, so the flux stays
+    // within 10 % of its median everywhere. At gamma 2 a coarser level absorbs less
+    // of its own light (exp() of averaged density), so the flux steps up at each level
+    // switch (measured: 0.15 at level 0 to 0.48 at the one-voxel level); within one
+    // level, and across the widening of the one-voxel level to the pixel, it must
+    // still change smoothly.
+    for gamma in [0.02f32, 2.0] {
+        let scene = Scene::new(&common::small_with(&[
+            ("snow", "density = 0\nprototypes = 1"),
+            ("shading", &format!("gamma = {gamma}")),
+        ]))
+        .unwrap();
+        let mut fluxes = Vec::new();
+        let mut levels = Vec::new();
+        for i in 0..27 {
+            let d = 0.05 * 1.25f32.powi(i);
+            let rel = Vec3::new(0.0011 * d, -0.0007 * d, d);
+            let frame = one_flake(&scene, rel, Quat::from_rotation_y(0.7), None);
+            levels.push(frame.instances[0].level);
+            let film = render_frame(&scene, &frame, Integrator::Volume);
+            assert_finite(&film);
+            fluxes.push(excess(&scene, &film) * d * d);
+        }
+        eprintln!("gamma {gamma}: levels {levels:?}\nflux {fluxes:?}");
+        assert_eq!(levels.first(), Some(&0));
+        assert_eq!(levels.last(), Some(&(scene.cache.frame(0).levels() - 1)));
         assert!(
-            (f / median - 1.0).abs() < 0.1,
-            "distance step {i} (level {}): flux {f} vs median {median}",
-            levels[i]
+            levels.windows(2).all(|w| w[0] <= w[1]),
+            "never finer farther: {levels:?}"
         );
+        let median = {
+            let mut f = fluxes.clone();
+            f.sort_by(f32::total_cmp);
+            f[f.len() / 2]
+        };
+        for (i, f) in fluxes.iter().enumerate() {
+            if gamma < 0.1 {
+                let dev = (f / median - 1.0).abs();
+                assert!(
+                    dev < 0.1,
+                    "gamma {gamma}, step {i} (level {}): flux {f} vs median {median}",
+                    levels[i]
+                );
+            }
+            if i > 0 && levels[i] == levels[i - 1] {
+                let step = (f / fluxes[i - 1] - 1.0).abs();
+                assert!(
+                    step < 0.1,
+                    "gamma {gamma}, step {i} (level {}): {} -> {f}",
+                    levels[i],
+                    fluxes[i - 1]
+                );
+            }
+        }
     }
 }
 

@@ -92,7 +92,49 @@ fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: Option<u32>, out:
     out.sort_by(|a, b| a.t_in.total_cmp(&b.t_in).then(a.instance.cmp(&b.instance)));
 }
 
+/// What the march carries along a ray: the light gathered so far and the
+/// transmittance from the eye.
+#[derive(Debug, Clone, Copy)]
+struct Gathered {
+    radiance: Vec3,
+    transmittance: f32,
+}
+
+/// The sky behind the flakes (black in the level view).
+fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
+    match emit {
+        Emit::Shaded => {
+            let sky = &scene.desc.sky;
+            sky.top.lerp(sky.bottom, scene.camera.screen_v(ray.dir))
+        }
+        Emit::Level => Vec3::ZERO,
+    }
+}
+
+/// The state of one flake on one ray.
+fn activate(frame: &Frame, ray: &Ray, h: Hit) -> Active {
+    let inst = &frame.instances[h.instance as usize];
+    let origin = inst.grid_from_world.transform_point3(ray.origin);
+    let dir = inst.grid_from_world.transform_vector3(ray.dir);
+    let speed = dir.length();
+    Active {
+        instance: h.instance,
+        t_out: h.t_out,
+        origin,
+        dir,
+        speed,
+        to_eye: -dir / speed,
+        shadow: -1.0,
+    }
+}
+
 /// Linear radiance along a camera ray.
+///
+/// Flakes drawn at their pixel-sized blow-up (`Instance::blow_up > 1`, far away and
+/// optically thin by construction) are composited one by one at their entry point;
+/// all others present on a piece of the ray are marched together. Marching the
+/// blown-up ones together too would cost the product of their counts on rays that
+/// cross thousands of them (small images, deep views).
 pub fn radiance(
     scene: &Scene,
     frame: &Frame,
@@ -100,139 +142,149 @@ pub fn radiance(
     emit: Emit,
     scratch: &mut Scratch,
 ) -> Vec3 {
-    let background = match emit {
-        Emit::Shaded => {
-            let sky = &scene.desc.sky;
-            let v = scene.camera.screen_v(ray.dir);
-            sky.top.lerp(sky.bottom, v)
-        }
-        Emit::Level => Vec3::ZERO,
-    };
     let Scratch {
         hits,
         active,
         shadow_hits,
     } = scratch;
     collect_hits(frame, ray, f32::INFINITY, None, hits);
-    if hits.is_empty() {
-        return background;
-    }
-    let shading = &scene.desc.shading;
-    let light = &scene.desc.light;
-    let step = scene.desc.texture.step;
-    let gamma = shading.gamma;
-    let mut radiance = Vec3::ZERO;
-    let mut transmittance = 1.0f32;
+    let cx = RayContext {
+        scene,
+        frame,
+        ray,
+        emit,
+    };
+    let mut acc = Gathered {
+        radiance: Vec3::ZERO,
+        transmittance: 1.0,
+    };
     let mut next_hit = 0;
     active.clear();
-    let mut t = hits[0].t_in;
-    loop {
-        // Step 1: bring in every flake that starts here.
+    let mut t = hits.first().map_or(0.0, |h| h.t_in);
+    while next_hit < hits.len() || !active.is_empty() {
+        // Step 1: bring in every flake that starts here; composite blown-up ones.
         while next_hit < hits.len() && hits[next_hit].t_in <= t {
             let h = hits[next_hit];
             next_hit += 1;
-            let inst = &frame.instances[h.instance as usize];
-            let origin = inst.grid_from_world.transform_point3(ray.origin);
-            let dir = inst.grid_from_world.transform_vector3(ray.dir);
-            let speed = dir.length();
-            active.push(Active {
-                instance: h.instance,
-                t_out: h.t_out,
-                origin,
-                dir,
-                speed,
-                to_eye: -dir / speed,
-                shadow: -1.0,
-            });
+            let a = activate(frame, ray, h);
+            if frame.instances[h.instance as usize].blow_up > 1.0 {
+                let mut alone = [a];
+                march(cx, &mut alone, (h.t_in, h.t_out), &mut acc, shadow_hits);
+            } else {
+                active.push(a);
+            }
         }
         if active.is_empty() {
-            if next_hit >= hits.len() {
-                break;
+            match hits.get(next_hit) {
+                Some(h) => {
+                    t = h.t_in;
+                    continue;
+                }
+                None => break,
             }
-            t = hits[next_hit].t_in;
-            continue;
         }
-        // Step 2: march the piece up to the next interval end with the finest step
-        // that any flake present asks for.
+        // Step 2: march the piece up to the next interval end.
         let piece_end = active
             .iter()
             .map(|a| a.t_out)
             .fold(f32::INFINITY, f32::min)
             .min(hits.get(next_hit).map_or(f32::INFINITY, |h| h.t_in));
-        let dt_target = active
-            .iter()
-            .map(|a| step / a.speed)
-            .fold(f32::INFINITY, f32::min);
-        let len = piece_end - t;
-        if len > 0.0 && dt_target > 0.0 {
-            let steps = ((len / dt_target).ceil() as u32).clamp(1, 1 << 20);
-            let dt = len / steps as f32;
-            for s in 0..steps {
-                let ts = t + (s as f32 + 0.5) * dt;
-                let mut depth = 0.0f32;
-                let mut emission = Vec3::ZERO;
-                for a in active.iter_mut() {
-                    let inst = &frame.instances[a.instance as usize];
-                    let g = a.origin + a.dir * ts;
-                    if !inst.texture.maybe_occupied(g) {
-                        continue;
-                    }
-                    // Length of this step in finest-voxel edges.
-                    let fine = dt * a.speed * inst.fine_per_voxel;
-                    let (rho, bracket) = match emit {
-                        Emit::Shaded => {
-                            let rho = inst.texture.density(g, a.to_eye) * inst.density_scale;
-                            if rho <= 0.0 {
-                                continue;
-                            }
-                            if a.shadow < 0.0 {
-                                a.shadow = shadow_transmittance(
-                                    scene,
-                                    frame,
-                                    a.instance,
-                                    ray.at(ts),
-                                    shadow_hits,
-                                );
-                            }
-                            let lit = light.intensity
-                                * a.shadow
-                                * (-gamma * self_depth(inst, g, inst.to_light)).exp();
-                            let (_, b) = inst.texture.shade(
-                                g,
-                                inst.to_light,
-                                a.to_eye,
-                                lit,
-                                light.ambient,
-                                shading,
-                            );
-                            (rho, Vec3::splat(b) * shading.albedo)
-                        }
-                        Emit::Level => {
-                            let rho = inst.texture.density(g, a.to_eye) * inst.density_scale;
-                            (rho, level_colour(inst.level))
-                        }
-                    };
-                    depth += gamma * rho * fine;
-                    emission += bracket * (rho * fine);
-                }
-                if depth > 0.0 || emission != Vec3::ZERO {
-                    radiance += emission * (transmittance * one_minus_exp_over(depth));
-                    transmittance *= (-depth).exp();
-                }
-            }
-        }
-        if transmittance < 1e-4 {
-            transmittance = 0.0;
+        march(cx, active, (t, piece_end), &mut acc, shadow_hits);
+        if acc.transmittance < 1e-4 {
+            acc.transmittance = 0.0;
             break;
         }
         // Step 3: drop the flakes that end here.
         t = piece_end;
         active.retain(|a| a.t_out > t);
-        if active.is_empty() && next_hit >= hits.len() {
-            break;
+    }
+    acc.radiance + background(scene, ray, emit) * acc.transmittance
+}
+
+/// One camera ray and what it is marched through.
+#[derive(Clone, Copy)]
+struct RayContext<'a> {
+    scene: &'a Scene,
+    frame: &'a Frame,
+    ray: &'a Ray,
+    emit: Emit,
+}
+
+/// Marches `[t0, t1]` of the ray through the flakes in `active` together, with the
+/// finest step any of them asks for, and adds what it gathers to `acc`.
+fn march(
+    cx: RayContext,
+    active: &mut [Active],
+    (t0, t1): (f32, f32),
+    acc: &mut Gathered,
+    shadow_hits: &mut Vec<Hit>,
+) {
+    let RayContext {
+        scene,
+        frame,
+        ray,
+        emit,
+    } = cx;
+    let shading = &scene.desc.shading;
+    let light = &scene.desc.light;
+    let gamma = shading.gamma;
+    let step = scene.desc.texture.step;
+    let dt_target = active
+        .iter()
+        .map(|a| step / a.speed)
+        .fold(f32::INFINITY, f32::min);
+    let len = t1 - t0;
+    if !(len > 0.0 && dt_target > 0.0) {
+        return;
+    }
+    let steps = ((len / dt_target).ceil() as u32).clamp(1, 1 << 20);
+    let dt = len / steps as f32;
+    for s in 0..steps {
+        let ts = t0 + (s as f32 + 0.5) * dt;
+        let mut depth = 0.0f32;
+        let mut emission = Vec3::ZERO;
+        for a in active.iter_mut() {
+            let inst = &frame.instances[a.instance as usize];
+            let g = a.origin + a.dir * ts;
+            if !inst.texture.maybe_occupied(g) {
+                continue;
+            }
+            let sample = inst.texture.lookup(g, a.to_eye);
+            let rho = sample.density() * inst.density_scale;
+            if rho <= 0.0 {
+                continue;
+            }
+            // Length of this step in finest-voxel edges.
+            let fine = dt * a.speed * inst.fine_per_voxel;
+            let bracket = match emit {
+                Emit::Shaded => {
+                    if a.shadow < 0.0 {
+                        a.shadow =
+                            shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits);
+                    }
+                    let lit = light.intensity
+                        * a.shadow
+                        * (-gamma * self_depth(inst, g, inst.to_light)).exp();
+                    let b = inst.texture.shade(
+                        &sample,
+                        inst.to_light,
+                        a.to_eye,
+                        lit,
+                        light.ambient,
+                        shading,
+                    );
+                    Vec3::splat(b) * shading.albedo
+                }
+                Emit::Level => level_colour(inst.level),
+            };
+            depth += gamma * rho * fine;
+            emission += bracket * (rho * fine);
+        }
+        if depth > 0.0 || emission != Vec3::ZERO {
+            acc.radiance += emission * (acc.transmittance * one_minus_exp_over(depth));
+            acc.transmittance *= (-depth).exp();
         }
     }
-    radiance + background * transmittance
 }
 
 /// `exp(-gamma * sum rho)` from the world point `world` toward the light through every

@@ -166,49 +166,42 @@ impl IsoLevel {
         Corners { index, weight }
     }
 
-    /// Trilinear density at grid point `g` (0 outside the grid, edge values held up
-    /// to the grid's faces).
+    /// Trilinear density and normal tensor at grid point `g` (0 outside the grid).
     #[inline]
-    pub fn density(&self, g: Vec3) -> f32 {
+    pub fn lookup(&self, g: Vec3) -> IsoSample {
+        let mut out = IsoSample {
+            density: 0.0,
+            tensor: [0.0; 6],
+        };
         if !self.maybe_occupied(g) {
-            return 0.0;
+            return out;
         }
         let c = self.corners(g);
-        (0..8).map(|i| self.density[c.index[i]] * c.weight[i]).sum()
-    }
-
-    /// `(rho, I_r / rho)` of (17) at `g`.
-    #[inline]
-    pub fn shade(
-        &self,
-        g: Vec3,
-        to_light: Vec3,
-        to_eye: Vec3,
-        light: f32,
-        ambient: f32,
-        s: &ShadingDesc,
-    ) -> (f32, f32) {
-        if !self.maybe_occupied(g) {
-            return (0.0, 0.0);
-        }
-        let c = self.corners(g);
-        let mut rho = 0.0;
-        let mut m = [0.0f32; 6];
         for i in 0..8 {
             let w = c.weight[i];
             if w == 0.0 {
                 continue;
             }
-            rho += self.density[c.index[i]] * w;
-            for (a, b) in m.iter_mut().zip(self.tensor[c.index[i]]) {
+            out.density += self.density[c.index[i]] * w;
+            for (a, b) in out.tensor.iter_mut().zip(self.tensor[c.index[i]]) {
                 *a += b * w;
             }
         }
-        if rho <= 0.0 {
-            return (0.0, 0.0);
-        }
-        (rho, shade_tensor(&m, to_light, to_eye, light, ambient, s))
+        out
     }
+
+    /// The largest voxel density.
+    pub fn peak_density(&self) -> f32 {
+        self.density.iter().copied().fold(0.0, f32::max)
+    }
+}
+
+/// An isotropic texture's values at one point.
+#[derive(Debug, Clone, Copy)]
+pub struct IsoSample {
+    pub density: f32,
+    /// Area-weighted normal tensor, `[xx, yy, zz, xy, xz, yz]`.
+    pub tensor: [f32; 6],
 }
 
 /// `v^T M v` for a symmetric tensor stored as `[xx, yy, zz, xy, xz, yz]`.
@@ -241,7 +234,9 @@ pub fn shade_tensor(
     } else {
         (0.0, 0.0)
     };
-    let spec = if s.c_specular > 0.0 && cos_zeta > 0.0 {
+    let spec = if s.phong_exponent == 0.0 {
+        1.0
+    } else if s.c_specular > 0.0 && cos_zeta > 0.0 {
         cos_zeta.powf(s.phong_exponent)
     } else {
         0.0
@@ -292,13 +287,14 @@ mod tests {
         let vox = voxelize(&mesh, frame);
         for level in 0..frame.levels() {
             let t = IsoLevel::build(&vox, level);
-            let g = frame.grid_from_flake(Vec3::new(0.1, 0.1, 0.015), t.n);
+            let g = frame.grid_from_flake(Vec3::new(0.9, -0.7, 0.015), level);
             let s = shading();
-            let (rho, lit) = t.shade(g, Vec3::Z, Vec3::Z, 1.0, 0.0, &s);
-            assert!(rho > 0.0, "level {level}");
+            let sample = t.lookup(g);
+            assert!(sample.density > 0.0, "level {level}");
+            let lit = shade_tensor(&sample.tensor, Vec3::Z, Vec3::Z, 1.0, 0.0, &s);
             // Light along the normal: full diffuse; edge-on: none.
             assert!((lit - 1.0).abs() < 1e-4, "level {level}: {lit}");
-            let (_, edge) = t.shade(g, Vec3::X, Vec3::Z, 1.0, 0.0, &s);
+            let edge = shade_tensor(&sample.tensor, Vec3::X, Vec3::Z, 1.0, 0.0, &s);
             assert!(edge.abs() < 1e-4, "level {level}: {edge}");
         }
     }

@@ -93,9 +93,17 @@ impl GridFrame {
         2.0 * self.half_extent / self.resolution as f32
     }
 
-    /// Flake space (mm) to grid coordinates of a level of resolution `n`.
-    pub fn grid_from_flake(&self, p: Vec3, n: u32) -> Vec3 {
+    /// Flake space (mm) to the coordinates of a grid of `n` voxels spanning the cube,
+    /// without halo (`[0, n]^3`): what voxelization cuts against.
+    pub fn core_from_flake(&self, p: Vec3, n: u32) -> Vec3 {
         (p + Vec3::splat(self.half_extent)) * (n as f32 / (2.0 * self.half_extent))
+    }
+
+    /// Flake space (mm) to the stored grid coordinates of level `level`, halo
+    /// included: what a texture lookup of that level takes.
+    pub fn grid_from_flake(&self, p: Vec3, level: u32) -> Vec3 {
+        let core = self.level_resolution(level);
+        self.core_from_flake(p, core) + Vec3::splat(self.halo(level) as f32)
     }
 }
 
@@ -142,7 +150,7 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
     let mut grid_poly = Vec::new();
     for poly in &mesh.polygons {
         grid_poly.clear();
-        grid_poly.extend(poly.verts.iter().map(|&v| frame.grid_from_flake(v, n)));
+        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n)));
         clip::split_into_voxels(&grid_poly, n, &mut pieces);
     }
     let index_of = |v: [u32; 3]| v[0] + n * (v[1] + n * v[2]);
@@ -211,6 +219,22 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
     }
 }
 
+/// What a texture holds at one point, by method.
+#[derive(Debug, Clone, Copy)]
+pub enum Lookup {
+    Isotropic(isotropic::IsoSample),
+}
+
+impl Lookup {
+    /// The density (method units, `[0, 1]`-scaled projected area).
+    #[inline]
+    pub fn density(&self) -> f32 {
+        match self {
+            Lookup::Isotropic(s) => s.density,
+        }
+    }
+}
+
 /// A texture at one level of detail, by method.
 #[derive(Debug, Clone)]
 pub enum Texture {
@@ -250,29 +274,45 @@ impl Texture {
     /// isotropic method).
     #[inline]
     pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {
+        self.lookup(g, dir).density()
+    }
+
+    /// Everything the texture holds at grid point `g` seen along `dir`, interpolated
+    /// once for both the density and the shading.
+    #[inline]
+    pub fn lookup(&self, g: Vec3, dir: Vec3) -> Lookup {
         match self {
             Texture::Isotropic(t) => {
                 let _ = dir;
-                t.density(g)
+                Lookup::Isotropic(t.lookup(g))
             }
         }
     }
 
-    /// Emission per unit density of (17) at `g`: `rho { I (C_i + C_d cos phi + C_r cos^n zeta) + I_a C_d }`
-    /// with `light` the light reaching the point, `to_light` and `to_eye` unit vectors in
-    /// flake space. Returns `(rho, I_r)`.
+    /// The bracket of (17) for a lookup: `I (C_i + C_d cos phi + C_r cos^n zeta) + I_a C_d`,
+    /// with `light` the light reaching the point (`I`) and `to_light`, `to_eye` unit
+    /// vectors in flake (grid) space.
     #[inline]
     pub fn shade(
         &self,
-        g: Vec3,
+        sample: &Lookup,
         to_light: Vec3,
         to_eye: Vec3,
         light: f32,
         ambient: f32,
         shading: &ShadingDesc,
-    ) -> (f32, f32) {
+    ) -> f32 {
+        match sample {
+            Lookup::Isotropic(s) => {
+                isotropic::shade_tensor(&s.tensor, to_light, to_eye, light, ambient, shading)
+            }
+        }
+    }
+
+    /// The largest voxel density of this level.
+    pub fn peak_density(&self) -> f32 {
         match self {
-            Texture::Isotropic(t) => t.shade(g, to_light, to_eye, light, ambient, shading),
+            Texture::Isotropic(t) => t.peak_density(),
         }
     }
 
@@ -392,7 +432,7 @@ mod tests {
         let frame = GridFrame::for_mesh(&mesh, 64);
         let n = frame.resolution;
         for p in mesh.polygons.iter().flat_map(|p| p.verts.iter()) {
-            let g = frame.grid_from_flake(*p, n);
+            let g = frame.core_from_flake(*p, n);
             assert!(g.min_element() >= 1.0 - 1e-3 && g.max_element() <= n as f32 - 1.0 + 1e-3);
         }
     }
