@@ -4,8 +4,9 @@
 //!   it crosses (Sutherland-Hodgman against axis-aligned planes, one axis after the
 //!   other), giving one convex sub-polygon per voxel it touches.
 //! - [`union_area`]: the area of the union of convex 2D polygons (the "shadow" of the
-//!   sub-polygons in a voxel seen along one axis), by inclusion-exclusion over exact
-//!   convex intersections, so overlapping polygons count once (section 8, item 6).
+//!   sub-polygons in a voxel seen along one axis), exactly: by inclusion-exclusion over
+//!   convex intersections for a few polygons, by a sweep for more, so overlapping
+//!   polygons count once (section 8, item 6).
 
 use glam::{Vec2, Vec3};
 
@@ -160,9 +161,9 @@ fn intersect_convex(subject: &[Vec2], clip: &[Vec2], out: &mut Vec<Vec2>) {
     }
 }
 
-/// Most polygons whose union is computed exactly; beyond this the union is estimated
-/// on a 64 x 64 point grid (it happens only where many crystals cross one voxel).
-const EXACT_UNION_MAX: usize = 10;
+/// Most polygons whose union is computed by inclusion-exclusion (2^k - 1 terms at
+/// most, pruned where intersections vanish); beyond this a sweep does it, also exactly.
+const INCLUSION_EXCLUSION_MAX: usize = 8;
 
 /// Area of the union of convex 2D polygons (any orientation; degenerate ones ignored).
 pub fn union_area(polys: &[Vec<Vec2>]) -> f32 {
@@ -181,14 +182,14 @@ pub fn union_area(polys: &[Vec<Vec2>]) -> f32 {
     match ccw.len() {
         0 => 0.0,
         1 => signed_area_2d(&ccw[0]),
-        k if k <= EXACT_UNION_MAX => {
+        k if k <= INCLUSION_EXCLUSION_MAX => {
             let mut total = 0.0;
             for (i, p) in ccw.iter().enumerate() {
                 inclusion_exclusion(p, &ccw[i + 1..], 1.0, &mut total);
             }
             total
         }
-        _ => union_area_sampled(&ccw),
+        _ => union_area_sweep(&ccw),
     }
 }
 
@@ -209,27 +210,90 @@ fn inclusion_exclusion(inter: &[Vec2], rest: &[Vec<Vec2>], sign: f32, total: &mu
     }
 }
 
-fn union_area_sampled(polys: &[Vec<Vec2>]) -> f32 {
-    let (lo, hi) = polys.iter().flatten().fold(
-        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    let size = hi - lo;
-    const N: usize = 64;
-    let inside = |poly: &Vec<Vec2>, q: Vec2| {
-        let m = poly.len();
-        (0..m).all(|i| (poly[(i + 1) % m] - poly[i]).perp_dot(q - poly[i]) >= 0.0)
-    };
-    let mut hits = 0usize;
-    for y in 0..N {
-        for x in 0..N {
-            let q = lo + size * Vec2::new((x as f32 + 0.5) / N as f32, (y as f32 + 0.5) / N as f32);
-            if polys.iter().any(|p| inside(p, q)) {
-                hits += 1;
+/// Exact union area of convex counter-clockwise polygons by a sweep along x: between
+/// consecutive event abscissae (every vertex, every crossing of two edges) each
+/// polygon's cross-section is one interval whose ends move linearly and keep their
+/// order, so the length of the union of the intervals is linear in x and its
+/// integral over the slab is its value at the slab's middle times the slab's width.
+pub fn union_area_sweep(polys: &[Vec<Vec2>]) -> f32 {
+    // Step 1: events.
+    let edges: Vec<(Vec2, Vec2)> = polys
+        .iter()
+        .flat_map(|p| (0..p.len()).map(move |i| (p[i], p[(i + 1) % p.len()])))
+        .collect();
+    let mut xs: Vec<f64> = polys.iter().flatten().map(|v| v.x as f64).collect();
+    for (i, &(a, b)) in edges.iter().enumerate() {
+        for &(c, d) in &edges[i + 1..] {
+            let r = b - a;
+            let q = d - c;
+            let den = r.perp_dot(q);
+            if den.abs() < 1e-20 {
+                continue;
+            }
+            let t = (c - a).perp_dot(q) / den;
+            let u = (c - a).perp_dot(r) / den;
+            if (0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&u) {
+                xs.push((a.x + r.x * t) as f64);
             }
         }
     }
-    hits as f32 / (N * N) as f32 * size.x * size.y
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    // Step 2: the union length at each slab's middle.
+    let mut intervals: Vec<(f64, f64)> = Vec::with_capacity(polys.len());
+    let mut area = 0.0f64;
+    for w in xs.windows(2) {
+        let (x0, x1) = (w[0], w[1]);
+        if x1 - x0 <= 0.0 {
+            continue;
+        }
+        let xm = 0.5 * (x0 + x1);
+        intervals.clear();
+        for p in polys {
+            if let Some(iv) = cross_section(p, xm) {
+                intervals.push(iv);
+            }
+        }
+        intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut length = 0.0;
+        let mut cur: Option<(f64, f64)> = None;
+        for &(lo, hi) in intervals.iter() {
+            match cur {
+                Some((clo, chi)) if lo <= chi => cur = Some((clo, chi.max(hi))),
+                Some((clo, chi)) => {
+                    length += chi - clo;
+                    cur = Some((lo, hi));
+                }
+                None => cur = Some((lo, hi)),
+            }
+        }
+        if let Some((clo, chi)) = cur {
+            length += chi - clo;
+        }
+        area += length * (x1 - x0);
+    }
+    area as f32
+}
+
+/// The interval `[y_lo, y_hi]` where the vertical line at `x` crosses convex `poly`.
+fn cross_section(poly: &[Vec2], x: f64) -> Option<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    let n = poly.len();
+    for i in 0..n {
+        let (a, b) = (poly[i].as_dvec2(), poly[(i + 1) % n].as_dvec2());
+        if (a.x <= x && x <= b.x) || (b.x <= x && x <= a.x) {
+            let (y0, y1) = if b.x == a.x {
+                (a.y.min(b.y), a.y.max(b.y))
+            } else {
+                let y = a.y + (b.y - a.y) * (x - a.x) / (b.x - a.x);
+                (y, y)
+            };
+            lo = lo.min(y0);
+            hi = hi.max(y1);
+        }
+    }
+    (hi > lo).then_some((lo, hi))
 }
 
 #[cfg(test)]
@@ -260,10 +324,51 @@ mod tests {
     }
 
     #[test]
-    fn sampled_union_close_to_exact() {
+    fn many_polygons_union_is_exact() {
         let polys: Vec<Vec<Vec2>> = (0..12).map(|i| square(i as f32 * 0.05, 0.0, 0.5)).collect();
         let exact = 0.5 * (0.5 + 11.0 * 0.05);
-        assert!((union_area(&polys) - exact).abs() < 0.02);
+        assert!(
+            (union_area(&polys) - exact).abs() < 1e-5,
+            "{}",
+            union_area(&polys)
+        );
+    }
+
+    #[test]
+    fn sweep_agrees_with_inclusion_exclusion() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        for case in 0..200 {
+            let k = 1 + case % 7;
+            let polys: Vec<Vec<Vec2>> = (0..k)
+                .map(|_| {
+                    // A random convex polygon: points on an ellipse, in angle order.
+                    let c = Vec2::new(r.random_range(0.0..1.0), r.random_range(0.0..1.0));
+                    let (rx, ry) = (r.random_range(0.05..0.6), r.random_range(0.05..0.6));
+                    let m = r.random_range(3..7);
+                    let mut angles: Vec<f32> = (0..m)
+                        .map(|_| r.random_range(0.0..std::f32::consts::TAU))
+                        .collect();
+                    angles.sort_by(f32::total_cmp);
+                    angles
+                        .iter()
+                        .map(|a| c + Vec2::new(rx * a.cos(), ry * a.sin()))
+                        .collect()
+                })
+                .collect();
+            let ie = union_area(&polys);
+            let sweep = union_area_sweep(
+                &polys
+                    .iter()
+                    .filter(|p| signed_area_2d(p) > AREA_EPS)
+                    .cloned()
+                    .collect::<Vec<_>>(),
+            );
+            assert!(
+                (ie - sweep).abs() < 1e-4 * ie.max(1e-3),
+                "case {case}: {ie} vs {sweep}"
+            );
+        }
     }
 
     #[test]
