@@ -163,7 +163,9 @@ fn heymsfield_westbrook(mass_kg: f64, d_m: f64, area_ratio: f64) -> f64 {
 /// rotation: [`Region::around_view`] gives (right, up, forward), a left-handed frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Region {
-    pub center: Vec3,
+    /// World position of the box's centre, f64 so that it keeps its place relative
+    /// to the camera anywhere in the world.
+    pub center: DVec3,
     pub axes: Mat3,
     pub half: Vec3,
 }
@@ -209,7 +211,7 @@ impl Region {
         let half_z = 0.5 * (far - near);
 
         Region {
-            center: camera.position + forward * (0.5 * (near + far)),
+            center: camera.position.as_dvec3() + forward.as_dvec3() * (0.5 * (near + far)) as f64,
             axes: Mat3::from_cols(right, up, forward),
             half: Vec3::new(half_x, half_y, half_z) + Vec3::splat(margin),
         }
@@ -224,8 +226,15 @@ impl Region {
     /// inside the box up to the f32 rounding of world coordinates (see
     /// [`Region::contains`]). An axis of zero or non-finite size maps to its centre.
     pub fn wrap(&self, p: DVec3) -> Vec3 {
+        self.wrap_relative(p, DVec3::ZERO)
+    }
+
+    /// [`Region::wrap`], returned relative to `origin` (the camera, for rendering):
+    /// the subtraction happens in f64, so a scene far from the world origin keeps
+    /// the precision of one at it.
+    pub fn wrap_relative(&self, p: DVec3, origin: DVec3) -> Vec3 {
         let axes = self.axes.as_dmat3();
-        let center = self.center.as_dvec3();
+        let center = self.center;
         let half = self.half.as_dvec3();
         let local = axes.transpose() * (p - center);
         let mut wrapped = DVec3::ZERO;
@@ -238,14 +247,14 @@ impl Region {
             let u = (u - size * (u / size).floor()).clamp(0.0, size);
             wrapped[a] = u - half[a];
         }
-        (center + axes * wrapped).as_vec3()
+        ((center - origin) + axes * wrapped).as_vec3()
     }
 
     /// Whether `p` is in the box, allowing for the f32 rounding of world coordinates
     /// (a few units in the last place of the box's largest coordinate).
     pub fn contains(&self, p: Vec3) -> bool {
         let axes = self.axes.as_dmat3();
-        let center = self.center.as_dvec3();
+        let center = self.center;
         let half = self.half.as_dvec3();
         let local = axes.transpose() * (p.as_dvec3() - center);
         let scale = center.abs().max_element() + half.max_element();
@@ -340,7 +349,7 @@ impl FallModel {
             r.random_range(-1.0..1.0),
             r.random_range(-1.0..1.0),
         ) * self.region.half.as_dvec3();
-        let start = self.region.center.as_dvec3() + self.region.axes.as_dmat3() * local;
+        let start = self.region.center + self.region.axes.as_dmat3() * local;
 
         // Step 2: steady drift.
         let speed = f64::from(finite_or(speed, 0.0)) * f64::from(finite_or(d.speed_scale, 1.0));
@@ -646,7 +655,8 @@ mod tests {
     #[test]
     fn wrap_is_periodic_and_keeps_inside_points() {
         let region = Region::around_view(&camera(), 1.5, 0.3);
-        let inside = region.center + region.axes * (region.half * Vec3::new(0.3, -0.8, 0.5));
+        let inside =
+            region.center.as_vec3() + region.axes * (region.half * Vec3::new(0.3, -0.8, 0.5));
         let w = region.wrap(inside.as_dvec3());
         assert!((w - inside).length() < 1e-5);
         let size = (region.half * 2.0).as_dvec3();
@@ -684,8 +694,7 @@ mod tests {
             let mut cells = [0u32; 64];
             for p in &paths {
                 let x = m.position(p, t).as_dvec3();
-                let u =
-                    (axes.transpose() * (x - region.center.as_dvec3())) / region.half.as_dvec3();
+                let u = (axes.transpose() * (x - region.center)) / region.half.as_dvec3();
                 let bin = |c: f64, n: usize| (((c + 1.0) * 0.5 * n as f64) as usize).min(n - 1);
                 octants[bin(u.x, 2) + 2 * bin(u.y, 2) + 4 * bin(u.z, 2)] += 1;
                 cells[bin(u.x, 4) + 4 * bin(u.y, 4) + 16 * bin(u.z, 4)] += 1;
@@ -799,7 +808,7 @@ mod tests {
     #[test]
     fn late_times_and_far_regions_stay_inside_and_finite() {
         let region = Region {
-            center: Vec3::new(1e6, 250.0, -1e6),
+            center: DVec3::new(1e6, 250.0, -1e6),
             axes: Region::around_view(&camera(), 1.0, 0.0).axes,
             half: Vec3::new(6.0, 4.0, 5.0),
         };

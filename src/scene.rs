@@ -17,7 +17,7 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use glam::{Affine3A, DVec3, Mat3, Quat, Vec3};
+use glam::{Affine3A, Mat3, Quat, Vec3};
 use rand::Rng;
 
 use crate::accel::FlakeBvh;
@@ -177,21 +177,11 @@ impl Scene {
 
     /// Camera-relative position of flake `path` at time `t`, wrapped into the region.
     /// Computed in f64 so a scene far from the origin keeps its precision.
-    fn relative_position(&self, path: &FallPath, t: f64) -> Vec3 {
-        let region = self.fall.region();
+    pub fn relative_position(&self, path: &FallPath, t: f64) -> Vec3 {
         let p = self.fall.position_unwrapped(path, t);
-        let axes = region.axes.as_dmat3();
-        let center = region.center.as_dvec3();
-        let half = region.half.as_dvec3();
-        let local = axes.transpose() * (p - center);
-        let size = half * 2.0;
-        let wrapped = DVec3::new(
-            (local.x + half.x).rem_euclid(size.x) - half.x,
-            (local.y + half.y).rem_euclid(size.y) - half.y,
-            (local.z + half.z).rem_euclid(size.z) - half.z,
-        );
-        let rel = center - self.desc.camera.position.as_dvec3() + axes * wrapped;
-        rel.as_vec3()
+        self.fall
+            .region()
+            .wrap_relative(p, self.desc.camera.position.as_dvec3())
     }
 
     /// The level of detail for a flake whose finest voxel is `fine_voxel_m` metres at

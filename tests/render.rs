@@ -169,3 +169,17 @@ fn coarser_levels_keep_the_brightness() {
         }
     }
 }
+
+#[test]
+fn a_scene_a_million_metres_from_the_origin_renders_like_one_at_it() {
+    let at_origin = render_one(&Scene::new(&common::scene(SMALL)).unwrap(), 2);
+    let far = common::small_with(&[(
+        "camera",
+        "position = [1e6, 0.0, -1e6]\ntarget = [1e6, 0.0, -999999.0]",
+    )]);
+    let moved = render_one(&Scene::new(&far).unwrap(), 2);
+    assert_finite(&moved);
+    let err = rms_diff(&at_origin, &moved);
+    eprintln!("1e6 m away vs at the origin: rms {err}");
+    assert!(err < 1e-3, "rms {err}");
+}
