@@ -84,5 +84,71 @@ fn quickstart_frame(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, voxelization, bvh, quickstart_frame);
+/// Refit against rebuild, judged by what the frame pays: the quickstart's frame-0
+/// flakes moved on by `frames` frames, their BVH refitted from frame 0 or rebuilt,
+/// then every primary ray of the frame traversed.
+fn bvh_refit_or_rebuild(c: &mut Criterion) {
+    let desc = config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
+    let scene = Scene::new(&desc).expect("scene");
+    let first = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+    let mut g = c.benchmark_group("bvh_after_motion");
+    g.sample_size(10);
+    for frames in [1u32, 24] {
+        let t = scene.time(frames);
+        let moved: Vec<Bounds> = first
+            .instances
+            .iter()
+            .map(|i| {
+                let flake = &scene.flakes[i.flake as usize];
+                let rel = scene.relative_position(&flake.path, t);
+                let rotation = scene.fall.rotation(&flake.path, t);
+                scene
+                    .instance(i.flake, i.prototype, rel, rotation, i.level, i.blow_up)
+                    .bounds
+            })
+            .collect();
+        let original: Vec<Bounds> = first.instances.iter().map(|i| i.bounds).collect();
+        let mut refitted = FlakeBvh::new();
+        refitted.build(&original);
+        refitted.refit(&moved);
+        let mut rebuilt = FlakeBvh::new();
+        rebuilt.build(&moved);
+        let traverse = |bvh: &FlakeBvh| {
+            let mut n = 0u64;
+            for y in 0..scene.camera.height {
+                for x in 0..scene.camera.width {
+                    let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    bvh.candidates(&ray, f32::INFINITY, |_| n += 1);
+                }
+            }
+            n
+        };
+        g.bench_function(format!("refit_then_traverse_{frames}_frames"), |b| {
+            b.iter(|| {
+                refitted.refit(&moved);
+                traverse(&refitted)
+            })
+        });
+        g.bench_function(format!("rebuild_then_traverse_{frames}_frames"), |b| {
+            b.iter(|| {
+                rebuilt.build(&moved);
+                traverse(&rebuilt)
+            })
+        });
+        eprintln!(
+            "after {frames} frame(s): candidates per frame refitted {} rebuilt {}",
+            traverse(&refitted),
+            traverse(&rebuilt)
+        );
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    voxelization,
+    bvh,
+    bvh_refit_or_rebuild,
+    quickstart_frame
+);
 criterion_main!(benches);

@@ -20,6 +20,7 @@ pub struct BuildRecord {
     pub prototype: u32,
     pub method: Method,
     pub level: u32,
+    /// Voxels per edge of the level (without its empty halo).
     pub resolution: u32,
     pub bytes: usize,
     /// Time to build this level from the voxelization.
@@ -96,7 +97,7 @@ impl TextureCache {
                     prototype: p,
                     method: self.method,
                     level,
-                    resolution: tex.resolution(),
+                    resolution: tex.resolution() - 2 * tex.halo(),
                     bytes: tex.bytes(),
                     time: start.elapsed(),
                 };

@@ -147,21 +147,20 @@ impl RunSummary {
             self.textures.len(),
             tex_bytes as f64 / (1024.0 * 1024.0)
         );
-        let mut by_level: std::collections::BTreeMap<u32, (u32, usize, usize, Duration)> =
-            Default::default();
+        let mut by_level: std::collections::BTreeMap<u32, Vec<&BuildRecord>> = Default::default();
         for t in &self.textures {
-            let e = by_level
-                .entry(t.level)
-                .or_insert((t.resolution, 0, 0, Duration::ZERO));
-            e.1 += 1;
-            e.2 += t.bytes;
-            e.3 += t.time;
+            by_level.entry(t.level).or_default().push(t);
         }
-        for (level, (res, count, bytes, time)) in by_level {
+        for (level, records) in by_level {
+            let bytes: usize = records.iter().map(|r| r.bytes).sum();
+            let time: Duration = records.iter().map(|r| r.time).sum();
+            let protos: Vec<String> = records.iter().map(|r| r.prototype.to_string()).collect();
             s += &format!(
-                "\n  level {level} ({res}^3): {count} prototype(s), {:.1} KiB, {:.1} ms",
-                bytes as f64 / 1024.0,
-                time.as_secs_f64() * 1e3
+                "\n  level {level} ({}^3): {:.1} KiB each, built in {:.1} ms in all, for prototype(s) {}",
+                records[0].resolution,
+                bytes as f64 / 1024.0 / records.len() as f64,
+                time.as_secs_f64() * 1e3,
+                protos.join(", ")
             );
         }
         s += "\n";
