@@ -114,21 +114,17 @@ impl TextureCache {
 
     /// The texture of (prototype, level), building it if needed.
     pub fn get(&self, p: u32, level: u32) -> Arc<Texture> {
-        if let Some(t) = self
-            .levels
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&(p, level))
-        {
-            return t.clone();
+        loop {
+            if let Some(t) = self
+                .levels
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .get(&(p, level))
+            {
+                return t.clone();
+            }
+            self.ensure(&[(p, level)]);
         }
-        self.ensure(&[(p, level)]);
-        self.levels
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&(p, level))
-            .cloned()
-            .unwrap_or_else(|| Arc::new(Texture::build(self.method, self.voxelization(p), level)))
     }
 
     /// What was built so far, sorted by (prototype, level).
@@ -162,5 +158,42 @@ impl TextureCache {
             .values()
             .map(|t| t.bytes())
             .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::flake::generate_prototypes;
+    use std::path::Path;
+
+    #[test]
+    fn builds_only_what_is_asked_once_and_shares_it() {
+        let desc =
+            crate::config::parse("[snow]\nprototypes = 3", Path::new("t.toml")).expect("valid");
+        let protos = Arc::new(generate_prototypes(&desc.snow, desc.seed));
+        let cache = TextureCache::new(protos, Method::Isotropic, 32);
+        assert!(cache.records().is_empty() && cache.voxelization_records().is_empty());
+        cache.ensure(&[(1, 2), (1, 2), (2, 5)]);
+        let built: Vec<(u32, u32)> = cache
+            .records()
+            .iter()
+            .map(|r| (r.prototype, r.level))
+            .collect();
+        assert_eq!(built, [(1, 2), (2, 5)], "only the levels asked for");
+        assert_eq!(
+            cache.voxelization_records().len(),
+            2,
+            "prototype 0 never voxelized"
+        );
+        let a = cache.get(1, 2);
+        let b = cache.get(1, 2);
+        assert!(Arc::ptr_eq(&a, &b), "shared, not rebuilt");
+        assert_eq!(cache.records().len(), 2);
+        assert_eq!(cache.records()[0].resolution, 8);
+        assert_eq!(
+            cache.bytes(),
+            cache.records().iter().map(|r| r.bytes).sum::<usize>()
+        );
     }
 }
