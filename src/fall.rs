@@ -127,7 +127,9 @@ pub fn terminal_velocity(kind: CrystalKind, size_mm: f32) -> f32 {
     }
     let d_mm = f64::from(size_mm);
     let v = match kind {
-        CrystalKind::Aggregate => 0.8 * d_mm.powf(0.16),
+        // A placed mesh does not fall by itself; give it the aggregate law should a
+        // caller ask.
+        CrystalKind::Aggregate | CrystalKind::Mesh => 0.8 * d_mm.powf(0.16),
         CrystalKind::Dendrite => {
             let mass_kg = 3.8e-3 * d_mm * d_mm * 1e-6;
             heymsfield_westbrook(mass_kg, d_mm * 1e-3, DENDRITE_AREA_RATIO)

@@ -23,7 +23,7 @@ use rand::Rng;
 use crate::accel::FlakeBvh;
 use crate::cache::TextureCache;
 use crate::camera::Camera;
-use crate::config::{SceneDesc, MAX_FLAKES};
+use crate::config::{CrystalKind, ObjectDesc, ObjectShape, SceneDesc, MAX_FLAKES};
 use crate::error::{Error, Result};
 use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
 use crate::flake::{generate_prototypes, Prototype};
@@ -41,14 +41,24 @@ pub struct Flake {
     pub path: FallPath,
 }
 
+/// An object placed by hand (`[[object]]`) and the prototype it instances.
+#[derive(Debug, Clone)]
+pub struct PlacedObject {
+    pub prototype: u32,
+    pub desc: ObjectDesc,
+}
+
 /// The whole scene, built once per run.
 pub struct Scene {
     pub desc: SceneDesc,
     pub camera: Camera,
+    /// The generated snow prototypes (`snow.prototypes` of them), then one per OBJ object.
     pub prototypes: Arc<Vec<Prototype>>,
     pub cache: TextureCache,
     pub fall: FallModel,
     pub flakes: Vec<Flake>,
+    /// Instance ids `flakes.len() + j` in a frame are `objects[j]`.
+    pub objects: Vec<PlacedObject>,
     /// Unit direction toward the light, world space.
     pub to_light: Vec3,
 }
@@ -105,14 +115,19 @@ impl Scene {
         let camera = Camera::new(&desc.camera, &desc.output);
         let n = desc.texture.resolution as f64;
         let finest = n.powi(3) * crate::texture::isotropic::BYTES_PER_VOXEL as f64;
-        let worst = finest * desc.snow.prototypes as f64;
+        let meshes = desc
+            .objects
+            .iter()
+            .filter(|o| matches!(o.shape, ObjectShape::Obj { .. }))
+            .count();
+        let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
         if worst > MAX_TEXTURE_BYTES as f64 {
             return Err(Error::key(
                 "texture.resolution",
                 format!(
                     "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most {:.0} GiB (lower texture.resolution or snow.prototypes)",
                     desc.texture.resolution,
-                    desc.snow.prototypes,
+                    desc.snow.prototypes as usize + meshes,
                     worst / GIB,
                     MAX_TEXTURE_BYTES as f64 / GIB
                 ),
@@ -139,8 +154,30 @@ impl Scene {
         }
         let count = count as u32;
 
-        // Step 2: prototypes, cache and fall paths.
-        let prototypes = Arc::new(generate_prototypes(&desc.snow, desc.seed));
+        // Step 2: prototypes (the snow's, then the placed meshes'), cache, fall paths.
+        let mut protos = generate_prototypes(&desc.snow, desc.seed);
+        let snow_prototypes = protos.len() as u32;
+        let mut objects = Vec::with_capacity(desc.objects.len());
+        for (j, o) in desc.objects.iter().enumerate() {
+            let prototype = match &o.shape {
+                ObjectShape::Flake { prototype } => *prototype,
+                ObjectShape::Obj { path, size_mm } => {
+                    protos.push(mesh_prototype(path, *size_mm).map_err(|e| {
+                        if e.file.is_none() {
+                            e.at(format!("object[{j}].path"))
+                        } else {
+                            e
+                        }
+                    })?);
+                    protos.len() as u32 - 1
+                }
+            };
+            objects.push(PlacedObject {
+                prototype,
+                desc: o.clone(),
+            });
+        }
+        let prototypes = Arc::new(protos);
         let cache = TextureCache::new(
             prototypes.clone(),
             desc.texture.method,
@@ -150,7 +187,7 @@ impl Scene {
         let flakes = (0..count)
             .map(|id| {
                 let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
-                let prototype = r.random_range(0..prototypes.len() as u32);
+                let prototype = r.random_range(0..snow_prototypes);
                 let proto = &prototypes[prototype as usize];
                 let speed = terminal_velocity(proto.kind, proto.size_mm);
                 Flake {
@@ -166,6 +203,7 @@ impl Scene {
             cache,
             fall,
             flakes,
+            objects,
             to_light: -desc.light.direction.normalize(),
         })
     }
@@ -219,6 +257,19 @@ impl Scene {
             }
             placed.push((id as u32, rel, level, k));
         }
+        let mut placed_objects = Vec::new();
+        for (j, o) in self.objects.iter().enumerate() {
+            let (rel, rotation) = self.object_pose(&o.desc, t);
+            let frame = self.cache.frame(o.prototype);
+            let distance = rel.length();
+            let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
+            let core = frame.level_resolution(level) as f32;
+            let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
+            let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt() * k * halo_scale;
+            if self.camera.sees_sphere(rel, radius_m) {
+                placed_objects.push((j, rel, rotation, level, k));
+            }
+        }
         times.fall += start.elapsed();
 
         // Step 2: make sure every (prototype, level) in use is built.
@@ -226,6 +277,11 @@ impl Scene {
         let mut needed: Vec<(u32, u32)> = placed
             .iter()
             .map(|&(id, _, level, _)| (self.flakes[id as usize].prototype, level))
+            .chain(
+                placed_objects
+                    .iter()
+                    .map(|&(j, _, _, level, _)| (self.objects[j].prototype, level)),
+            )
             .collect();
         needed.sort_unstable();
         needed.dedup();
@@ -234,7 +290,7 @@ impl Scene {
 
         // Step 3: instances and their bounds, then the BVH.
         let start = Instant::now();
-        let instances: Vec<Instance> = placed
+        let mut instances: Vec<Instance> = placed
             .iter()
             .map(|&(id, rel, level, k)| {
                 let flake = &self.flakes[id as usize];
@@ -244,6 +300,11 @@ impl Scene {
                 inst
             })
             .collect();
+        let first_object = self.flakes.len() as u32;
+        instances.extend(placed_objects.iter().map(|&(j, rel, rotation, level, k)| {
+            let id = first_object + j as u32;
+            self.instance(id, self.objects[j].prototype, rel, rotation, level, k)
+        }));
         let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
         let mut bvh = bvh;
         bvh.build(&bounds);
@@ -253,6 +314,18 @@ impl Scene {
             instances,
             bvh,
         }
+    }
+
+    /// Camera-relative position and orientation of a placed object at time `t`:
+    /// `position + velocity t`, and the spin (rotation vector `spin_deg_per_s t`, in
+    /// world axes) after the initial rotations about x, then y, then z.
+    pub fn object_pose(&self, o: &ObjectDesc, t: f64) -> (Vec3, Quat) {
+        let p = o.position.as_dvec3() + o.velocity.as_dvec3() * t;
+        let rel = (p - self.desc.camera.position.as_dvec3()).as_vec3();
+        let r = o.rotation_deg * (std::f32::consts::PI / 180.0);
+        let initial = Quat::from_euler(glam::EulerRot::ZYX, r.z, r.y, r.x);
+        let spin = (o.spin_deg_per_s.as_dvec3() * (t * std::f64::consts::PI / 180.0)).as_vec3();
+        (rel, (Quat::from_scaled_axis(spin) * initial).normalize())
     }
 
     /// Density factor that fades flakes in and out at the ends of the simulated
@@ -317,6 +390,33 @@ impl Scene {
             bounds: Bounds::new(rel - ext, rel + ext),
         }
     }
+}
+
+/// A prototype from an OBJ file: its triangles scaled so the largest dimension of
+/// their bounding box is `size_mm`, centred on it, and checked.
+pub fn mesh_prototype(path: &std::path::Path, size_mm: f32) -> Result<Prototype> {
+    let model = crate::flake::obj::load_obj(path)?;
+    let mut mesh = model.mesh;
+    let bounds = Bounds::from_points(mesh.polygons.iter().flat_map(|p| p.verts.iter().copied()));
+    let extent = bounds.size().max_element();
+    if !(extent > 0.0 && extent.is_finite()) {
+        return Err(
+            Error::input("the mesh has no extent (all its vertices coincide)").in_file(path),
+        );
+    }
+    let scale = size_mm / extent;
+    let center = bounds.center();
+    for p in &mut mesh.polygons {
+        for v in &mut p.verts {
+            *v = (*v - center) * scale;
+        }
+    }
+    crate::flake::validate_mesh(&mesh).map_err(|m| Error::input(m).in_file(path))?;
+    Ok(Prototype {
+        kind: CrystalKind::Mesh,
+        size_mm: 2.0 * mesh.radius(),
+        mesh,
+    })
 }
 
 /// The density factor `s` for a flake drawn `k` times wider (its one-voxel level

@@ -20,6 +20,36 @@ pub struct SceneDesc {
     pub snow: SnowDesc,
     pub fall: FallDesc,
     pub texture: TextureDesc,
+    /// Objects placed by hand (`[[object]]`), drawn beside the falling snow.
+    pub objects: Vec<ObjectDesc>,
+}
+
+/// What a placed object is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObjectShape {
+    /// One of the scene's generated prototype flakes (`[snow]`), by index.
+    Flake { prototype: u32 },
+    /// A triangle mesh from a Wavefront OBJ file, scaled so that its largest
+    /// dimension is `size_mm` and centred on its bounding box.
+    Obj {
+        path: std::path::PathBuf,
+        size_mm: f32,
+    },
+}
+
+/// An object placed by hand: a flake or a mesh at a position, moving and spinning at
+/// constant rates (`position + velocity t`, rotation `rotation * spin t`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectDesc {
+    pub shape: ObjectShape,
+    /// World position at time 0, metres.
+    pub position: Vec3,
+    /// Orientation at time 0: rotations about x, then y, then z, degrees.
+    pub rotation_deg: Vec3,
+    /// Metres per second.
+    pub velocity: Vec3,
+    /// Rotation vector rate (axis times degrees per second).
+    pub spin_deg_per_s: Vec3,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -98,6 +128,8 @@ pub enum CrystalKind {
     Dendrite,
     Plate,
     Aggregate,
+    /// A user mesh (`[[object]]` with `shape = "obj"`); it does not fall.
+    Mesh,
 }
 
 /// How many flakes fall, and what they look like.

@@ -52,7 +52,7 @@ use glam::{DVec3, Vec3};
 pub use desc::*;
 
 use crate::error::{Error, Result};
-use raw::{Bool, Choice, Float, Int, Name, Section};
+use raw::{Bool, Choice, Float, Int, Name, Section, Text};
 
 /// Every texture method by its name in the file: the one list that `texture.method`,
 /// messages and [`method_name`] read.
@@ -70,6 +70,19 @@ pub fn method_name(method: Method) -> &'static str {
 }
 
 /// Read and validate the scene file at `path`.
+/// Most objects a scene may place by hand.
+pub const MAX_OBJECTS: usize = 256;
+
+/// The `shape` values of `[[object]]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ObjectKind {
+    Flake,
+    Obj,
+}
+
+const OBJECT_KINDS: &[(&str, ObjectKind)] =
+    &[("flake", ObjectKind::Flake), ("obj", ObjectKind::Obj)];
+
 /// Most flakes a scene may simulate (by `snow.count`, or `snow.density` times the
 /// volume of the region the camera sees): about 100 bytes each.
 pub const MAX_FLAKES: u32 = 4_000_000;
@@ -85,7 +98,8 @@ pub fn load(path: &Path) -> Result<SceneDesc> {
 pub fn parse(text: &str, file: &Path) -> Result<SceneDesc> {
     let table: toml::Table =
         toml::from_str(text).map_err(|e| syntax_error(text, &e).in_file(file))?;
-    build(&table, &default_name(file)).map_err(|e| e.in_file(file))
+    let base = file.parent().unwrap_or(Path::new(""));
+    build(&table, &default_name(file), base).map_err(|e| e.in_file(file))
 }
 
 /// A TOML syntax error at `line L, column C` with toml's message on one line (its
@@ -131,7 +145,9 @@ fn fmt_vec(v: Vec3) -> String {
 }
 
 /// The schema: every section and key with its default and allowed values.
-fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
+/// `base` is the folder of the scene file: relative paths in it (OBJ meshes) are
+/// relative to that folder.
+fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDesc> {
     let mut root = Section::root(table);
     let finite = Float::finite();
     let finite_m = Float::finite().unit("metres");
@@ -320,6 +336,66 @@ fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
     };
     s.finish()?;
 
+    // [[object]]: objects placed by hand
+    let mut objects = Vec::new();
+    for mut o in root.tables("object")? {
+        let shape = match o.get("shape", ObjectKind::Flake, &Choice(OBJECT_KINDS))? {
+            ObjectKind::Flake => {
+                let n = snow.prototypes as i64;
+                let prototype = o.get("prototype", 0, &Int::range(0, n - 1))? as u32;
+                ObjectShape::Flake { prototype }
+            }
+            ObjectKind::Obj => {
+                if !o.has("path") {
+                    return Err(o.error(
+                        "path",
+                        "missing; allowed: the path of an OBJ file, relative to the scene file",
+                    ));
+                }
+                let rel = o.get("path", String::new(), &Text)?;
+                let path = base.join(&rel);
+                if !path.is_file() {
+                    return Err(o.error(
+                        "path",
+                        format!("{rel:?}: no such file (looked for {})", path.display()),
+                    ));
+                }
+                let size_mm = o.get(
+                    "size_mm",
+                    5.0,
+                    &Float::open_closed(0.0, 1e4).unit("millimetres"),
+                )?;
+                ObjectShape::Obj { path, size_mm }
+            }
+        };
+        objects.push(ObjectDesc {
+            shape,
+            position: o.vec3("position", [0.0, 1.5, 0.5], &finite_m)?,
+            rotation_deg: o.vec3(
+                "rotation_deg",
+                [0.0, 0.0, 0.0],
+                &Float::closed(-36000.0, 36000.0).unit("degrees"),
+            )?,
+            velocity: o.vec3(
+                "velocity",
+                [0.0, 0.0, 0.0],
+                &Float::closed(-1e3, 1e3).unit("metres per second"),
+            )?,
+            spin_deg_per_s: o.vec3(
+                "spin_deg_per_s",
+                [0.0, 0.0, 0.0],
+                &Float::closed(-36000.0, 36000.0).unit("degrees per second"),
+            )?,
+        });
+        o.finish()?;
+    }
+    if objects.len() > MAX_OBJECTS {
+        return Err(Error::key(
+            "object",
+            format!("{} objects; allowed: at most {MAX_OBJECTS}", objects.len()),
+        ));
+    }
+
     root.finish()?;
     Ok(SceneDesc {
         name,
@@ -332,6 +408,7 @@ fn build(table: &toml::Table, default_name: &str) -> Result<SceneDesc> {
         snow,
         fall,
         texture,
+        objects,
     })
 }
 

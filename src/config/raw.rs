@@ -294,6 +294,27 @@ impl Spec for Name {
     }
 }
 
+/// A non-empty string, such as a file path.
+pub struct Text;
+
+impl Spec for Text {
+    type Out = String;
+
+    fn describe(&self) -> String {
+        "a non-empty string".into()
+    }
+
+    fn check(&self, value: &Value) -> std::result::Result<String, Problem> {
+        let Value::String(s) = value else {
+            return Err(Problem::WrongType);
+        };
+        if s.is_empty() {
+            return Err(Problem::bad(shown(value), "is empty"));
+        }
+        Ok(s.clone())
+    }
+}
+
 /// One TOML table being read: the getters record which keys they asked for, and
 /// [`Section::finish`] reports any other key as unknown. An absent table reads as empty,
 /// so every getter returns its default.
@@ -356,6 +377,37 @@ impl<'a> Section<'a> {
             table,
             known: Vec::new(),
         })
+    }
+
+    /// The tables of the array of tables `key` (`[[object]]`), each read as a section
+    /// whose path is `key[i]`; none if the key is absent.
+    pub fn tables(&mut self, key: &'static str) -> Result<Vec<Section<'a>>> {
+        let path = self.key_path(key);
+        match self.value(key) {
+            None => Ok(Vec::new()),
+            Some(Value::Array(items)) => items
+                .iter()
+                .enumerate()
+                .map(|(i, v)| match v {
+                    Value::Table(t) => Ok(Section {
+                        path: format!("{path}[{i}]"),
+                        table: Some(t),
+                        known: Vec::new(),
+                    }),
+                    v => Err(Error::key(
+                        format!("{path}[{i}]"),
+                        format!("expected a table, found {}", found(v)),
+                    )),
+                })
+                .collect(),
+            Some(v) => Err(Error::key(
+                path,
+                format!(
+                    "expected an array of tables ([[{key}]]), found {}",
+                    found(v)
+                ),
+            )),
+        }
     }
 
     /// One value of `key`, or `default` if the key is absent.

@@ -229,6 +229,7 @@ fn full_file_sets_every_field() {
             lod_bias: -1.5,
             step: 0.25,
         },
+        objects: vec![],
     };
     assert_eq!(ok(FULL), expected);
 }

@@ -22,6 +22,7 @@
 
 mod aggregate;
 mod dendrite;
+pub mod obj;
 mod plate;
 
 use glam::Vec3;
@@ -141,7 +142,10 @@ pub fn generate_prototype(snow: &SnowDesc, seed: u64, index: u32) -> Prototype {
             dendrite(&snow.dendrite, radius, &mut rng(seed, Stream::Crystal, &id))
         }
         CrystalKind::Plate => plate(&snow.plate, radius, &mut rng(seed, Stream::Crystal, &id)),
-        CrystalKind::Aggregate => aggregate(snow, &mut rng(seed, Stream::Aggregate, &id)),
+        // `pick_kind` never picks `Mesh` (placed meshes come from files).
+        CrystalKind::Aggregate | CrystalKind::Mesh => {
+            aggregate(snow, &mut rng(seed, Stream::Aggregate, &id))
+        }
     };
     let size_mm = 2.0 * mesh.radius();
     Prototype {

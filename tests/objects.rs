@@ -1,0 +1,177 @@
+//! Objects placed by hand (`[[object]]`): a generated flake or an OBJ mesh at a given
+//! place, still or moving, drawn where the camera says, and broken object entries
+//! refused with the key that is wrong.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use snowfall::config;
+use snowfall::film::Film;
+use snowfall::render::render_one;
+use snowfall::scene::Scene;
+
+const BASE: &str = r#"
+[output]
+width = 64
+height = 48
+frames = 10
+fps = 10
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 10
+[snow]
+density = 0
+prototypes = 2
+size_mm = [5.0, 5.0]
+[texture]
+resolution = 32
+"#;
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("snowfall-obj-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn scene_in(dir: &Path, text: &str) -> Scene {
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    let desc = config::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    Scene::new(&desc).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Brightness-weighted centroid (x, y in pixels) of what is brighter than the sky,
+/// and the summed excess.
+fn centroid(film: &Film, sky: &Film) -> (f32, f32, f32) {
+    let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+    for (i, (p, s)) in film.pixels.iter().zip(&sky.pixels).enumerate() {
+        let w = (*p - *s).element_sum().max(0.0);
+        sx += w * (i % film.width as usize) as f32;
+        sy += w * (i / film.width as usize) as f32;
+        sw += w;
+    }
+    (sx / sw.max(1e-9), sy / sw.max(1e-9), sw)
+}
+
+#[test]
+fn a_placed_flake_appears_where_the_camera_puts_it_and_moves() {
+    let dir = temp("flake");
+    let sky = render_one(&scene_in(&dir, BASE), 0);
+    let text = format!(
+        "{BASE}\n[[object]]\nshape = \"flake\"\nprototype = 1\nposition = [-0.01, 0.0, 0.2]\nvelocity = [0.02, 0.0, 0.0]\nrotation_deg = [0, 0, 30]\n"
+    );
+    let scene = scene_in(&dir, &text);
+    assert_eq!(scene.objects.len(), 1);
+    let a = render_one(&scene, 0);
+    let b = render_one(&scene, 9);
+    let (ax, ay, aw) = centroid(&a, &sky);
+    let (bx, by, bw) = centroid(&b, &sky);
+    assert!(aw > 1.0 && bw > 1.0, "visible: {aw} {bw}");
+    // Looking along +z with y up, world +x is to the image's left (right-handed).
+    // At 0.2 m a 10 degree vertical field of view spans 2 * 0.2 * tan(5 deg) = 0.035 m
+    // over 48 pixels, so x = -0.01 m is 13.7 px right of the centre; 0.9 s later the
+    // flake has moved 0.018 m, 24.7 px, to the left.
+    let px_per_m = 48.0 / (2.0 * 0.2 * (5f32).to_radians().tan());
+    assert!((ax - (32.0 + 0.01 * px_per_m)).abs() < 2.0, "x {ax}");
+    assert!(
+        (bx - ax + 0.018 * px_per_m).abs() < 2.0,
+        "moved {ax} -> {bx}"
+    );
+    assert!(
+        (ay - 24.0).abs() < 2.0 && (by - 24.0).abs() < 2.0,
+        "y {ay} {by}"
+    );
+}
+
+#[test]
+fn an_obj_mesh_is_drawn_and_scaled_to_its_size() {
+    let dir = temp("mesh");
+    std::fs::write(
+        dir.join("plate.obj"),
+        "# a square plate\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n",
+    )
+    .unwrap();
+    let sky = render_one(&scene_in(&dir, BASE), 0);
+    let text = format!(
+        "{BASE}\n[[object]]\nshape = \"obj\"\npath = \"plate.obj\"\nsize_mm = 8\nposition = [0.0, 0.0, 0.2]\n"
+    );
+    let scene = scene_in(&dir, &text);
+    assert_eq!(
+        scene.prototypes.len(),
+        3,
+        "two snow prototypes and the mesh"
+    );
+    let mesh = &scene.prototypes[2].mesh;
+    assert!(
+        (mesh.area() - 64.0).abs() < 1e-3,
+        "8 mm square: {}",
+        mesh.area()
+    );
+    let film = render_one(&scene, 0);
+    let (x, y, w) = centroid(&film, &sky);
+    assert!(
+        w > 1.0 && (x - 31.5).abs() < 1.0 && (y - 23.5).abs() < 1.0,
+        "{x} {y} {w}"
+    );
+    // The square covers 8 mm of the 35 mm field: about 11 pixels across.
+    let lit = film
+        .pixels
+        .iter()
+        .zip(&sky.pixels)
+        .filter(|(p, s)| (**p - **s).max_element() > 0.02)
+        .count();
+    assert!((90..=170).contains(&lit), "{lit} pixels");
+    let _ = Vec3::ZERO;
+}
+
+#[test]
+fn broken_objects_are_refused_with_their_key() {
+    let dir = temp("bad");
+    for (extra, key, part) in [
+        (
+            "shape = \"flake\"\nprototype = 2",
+            "object[0].prototype",
+            "out of range",
+        ),
+        ("shape = \"obj\"", "object[0].path", "missing"),
+        (
+            "shape = \"obj\"\npath = \"nowhere.obj\"",
+            "object[0].path",
+            "no such file",
+        ),
+        (
+            "shape = \"flak\"",
+            "object[0].shape",
+            "did you mean \"flake\"",
+        ),
+        (
+            "shape = \"flake\"\npositon = [0, 0, 1]",
+            "object[0].positon",
+            "did you mean `position`",
+        ),
+    ] {
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, format!("{BASE}\n[[object]]\n{extra}\n")).unwrap();
+        let err = config::load(&path).map(|_| ()).unwrap_err();
+        let text = err.to_string();
+        assert_eq!(err.exit_code(), 2);
+        assert!(text.contains(key) && text.contains(part), "{text}");
+    }
+    std::fs::write(dir.join("broken.obj"), "v 0 0 0\nv 1 0 0\nf 1 2 7\n").unwrap();
+    let path = dir.join("mesh.toml");
+    std::fs::write(
+        &path,
+        format!("{BASE}\n[[object]]\nshape = \"obj\"\npath = \"broken.obj\"\n"),
+    )
+    .unwrap();
+    let desc = config::load(&path).unwrap();
+    let err = Scene::new(&desc).map(|_| ()).unwrap_err();
+    assert!(
+        err.to_string().contains("broken.obj") && err.to_string().contains("line 3"),
+        "{err}"
+    );
+}
