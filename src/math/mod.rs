@@ -2,6 +2,7 @@
 //! returns entry and exit, and random streams keyed by (seed, ids) so that no result
 //! depends on thread order (DESIGN.md convention 6).
 
+pub mod sphere;
 use glam::Vec3;
 use rand::SeedableRng;
 use rand_pcg::Pcg64Mcg;
