@@ -66,6 +66,7 @@ pub struct Scene {
 /// A flake in one frame.
 #[derive(Debug, Clone)]
 pub struct Instance {
+    /// Index into `Scene::flakes`, or `flakes.len() + j` for `Scene::objects[j]`.
     pub flake: u32,
     pub prototype: u32,
     pub level: u32,
