@@ -84,6 +84,10 @@ pub struct Instance {
     /// `k`: how many times larger than its one-voxel level the flake is drawn (1 for
     /// every flake whose texture is at least a pixel).
     pub blow_up: f32,
+    /// For a widened flake (`blow_up > 1`), less than a pixel across: the light's
+    /// transmittance through the other flakes, found once per frame at its centre by
+    /// the first ray that needs it (with `light.shadows`).
+    pub shadow: std::sync::OnceLock<f32>,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
     /// Distance from the camera to the flake centre, metres.
@@ -163,12 +167,9 @@ impl Scene {
             let prototype = match &o.shape {
                 ObjectShape::Flake { prototype } => *prototype,
                 ObjectShape::Obj { path, size_mm } => {
-                    protos.push(mesh_prototype(path, *size_mm).map_err(|e| {
-                        if e.file.is_none() {
-                            e.at(format!("object[{j}].path"))
-                        } else {
-                            e
-                        }
+                    protos.push(mesh_prototype(path, *size_mm).map_err(|mut e| {
+                        e.message = format!("{} (the mesh of object[{j}].path)", e.message);
+                        e
                     })?);
                     protos.len() as u32 - 1
                 }
@@ -227,10 +228,16 @@ impl Scene {
     /// `distance` metres, and the blow-up factor `k >= 1` for sub-pixel flakes.
     pub fn pick_level(&self, fine_voxel_m: f32, levels: u32, distance: f32) -> (u32, f32) {
         let footprint = self.camera.footprint(distance.max(1e-9));
+        let coarsest_level = levels - 1;
+        let coarsest = fine_voxel_m * (1u64 << coarsest_level) as f32;
+        let k = footprint / coarsest;
+        if k > 1.0 {
+            // Smaller than a pixel even at one voxel: that voxel, widened, whatever
+            // the bias (a finer level widened would not keep the flake's light).
+            return (coarsest_level, k);
+        }
         let ideal = (footprint / fine_voxel_m).log2() + self.desc.texture.lod_bias;
-        let level = ideal.round().clamp(0.0, (levels - 1) as f32) as u32;
-        let coarsest = fine_voxel_m * (1u64 << (levels - 1)) as f32;
-        (level, (footprint / coarsest).max(1.0))
+        (ideal.round().clamp(0.0, coarsest_level as f32) as u32, 1.0)
     }
 
     /// Everything frame `index` needs: flakes in view, their levels, the textures
@@ -263,6 +270,11 @@ impl Scene {
             let (rel, rotation) = self.object_pose(&o.desc, t);
             let frame = self.cache.frame(o.prototype);
             let distance = rel.length();
+            // Like the snow, objects are drawn between near and far (which also keeps
+            // every bound finite, however far an object has moved).
+            if !(distance >= cam.near && distance <= cam.far) {
+                continue;
+            }
             let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
             let core = frame.level_resolution(level) as f32;
             let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
@@ -325,8 +337,16 @@ impl Scene {
         let rel = (p - self.desc.camera.position.as_dvec3()).as_vec3();
         let r = o.rotation_deg * (std::f32::consts::PI / 180.0);
         let initial = Quat::from_euler(glam::EulerRot::ZYX, r.z, r.y, r.x);
-        let spin = (o.spin_deg_per_s.as_dvec3() * (t * std::f64::consts::PI / 180.0)).as_vec3();
-        (rel, (Quat::from_scaled_axis(spin) * initial).normalize())
+        // The spin angle is reduced in f64 before it meets f32.
+        let rate = o.spin_deg_per_s.as_dvec3();
+        let speed = rate.length();
+        let spin = if speed > 0.0 {
+            let angle = (speed * t).to_radians().rem_euclid(std::f64::consts::TAU);
+            Quat::from_axis_angle((rate / speed).as_vec3(), angle as f32)
+        } else {
+            Quat::IDENTITY
+        };
+        (rel, (spin * initial).normalize())
     }
 
     /// Density factor that fades flakes in and out at the ends of the simulated
@@ -386,6 +406,7 @@ impl Scene {
             fine_per_voxel: (1u64 << level) as f32,
             density_scale,
             blow_up: k,
+            shadow: std::sync::OnceLock::new(),
             to_light: rotation.inverse() * self.to_light,
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),
@@ -412,7 +433,8 @@ pub fn mesh_prototype(path: &std::path::Path, size_mm: f32) -> Result<Prototype>
             *v = (*v - center) * scale;
         }
     }
-    crate::flake::validate_mesh(&mesh).map_err(|m| Error::input(m).in_file(path))?;
+    crate::flake::validate_mesh(&mesh)
+        .map_err(|m| Error::input(format!("{m} after scaling to {size_mm} mm")).in_file(path))?;
     Ok(Prototype {
         kind: CrystalKind::Mesh,
         size_mm: 2.0 * mesh.radius(),

@@ -214,3 +214,30 @@ fn a_flake_a_hundred_kilometres_away_is_finite_and_faint() {
     assert_finite(&film);
     assert!(excess(&scene, &film).abs() < 1e-3);
 }
+
+#[test]
+fn a_sub_pixel_flake_ignores_the_level_bias() {
+    // Smaller than a pixel even at one voxel: drawn at that voxel, widened, whatever
+    // lod_bias asks, so its light does not change with the bias.
+    let lights: Vec<f32> = ["-16", "0", "16"]
+        .iter()
+        .map(|bias| {
+            let scene = Scene::new(&common::small_with(&[
+                ("snow", "density = 0\nprototypes = 1"),
+                ("texture", &format!("lod_bias = {bias}")),
+            ]))
+            .unwrap();
+            let frame = one_flake(&scene, Vec3::new(0.0, 0.0, 8.0), Quat::IDENTITY, None);
+            assert_eq!(frame.instances[0].level, scene.cache.frame(0).levels() - 1);
+            assert!(frame.instances[0].blow_up > 1.0);
+            excess(&scene, &render_frame(&scene, &frame, Integrator::Volume))
+        })
+        .collect();
+    assert!(lights[0] > 0.0);
+    assert!(
+        lights
+            .iter()
+            .all(|l| (l - lights[1]).abs() < 1e-6 * lights[1].abs().max(1.0)),
+        "{lights:?}"
+    );
+}

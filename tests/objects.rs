@@ -175,3 +175,16 @@ fn broken_objects_are_refused_with_their_key() {
         "{err}"
     );
 }
+
+#[test]
+fn objects_out_of_range_are_skipped_not_crashed_on() {
+    let dir = temp("far");
+    let text = format!(
+        "{BASE}\n[[object]]\nposition = [0.0, 0.0, 1e7]\n[[object]]\nposition = [0.0, 0.0, 0.3]\nvelocity = [0.0, 0.0, 1000.0]\n[[object]]\nposition = [0.0, 0.0, -0.3]\n"
+    );
+    let scene = scene_in(&dir, &text);
+    for k in [0, 9] {
+        let film = render_one(&scene, k);
+        assert!(film.pixels.iter().all(|p| p.is_finite()));
+    }
+}

@@ -150,7 +150,7 @@ fn fmt_vec(v: Vec3) -> String {
 fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDesc> {
     let mut root = Section::root(table);
     let finite = Float::finite();
-    let finite_m = Float::finite().unit("metres");
+    let world_m = Float::closed(-1e9, 1e9).unit("metres");
     let radiance = Float::at_least(0.0);
     let coefficient = Float::closed(0.0, 100.0);
     let probability = Float::closed(0.0, 1.0).noun("a probability");
@@ -182,8 +182,8 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
     // [camera]
     let mut s = root.section("camera")?;
     let camera = CameraDesc {
-        position: s.vec3("position", [0.0, 1.5, 0.0], &finite_m)?,
-        target: s.vec3("target", [0.0, 1.5, 1.0], &finite_m)?,
+        position: s.vec3("position", [0.0, 1.5, 0.0], &world_m)?,
+        target: s.vec3("target", [0.0, 1.5, 1.0], &world_m)?,
         up: s.vec3("up", [0.0, 1.0, 0.0], &finite)?,
         fov_deg: s.get(
             "fov_deg",
@@ -354,6 +354,11 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
                 }
                 let rel = o.get("path", String::new(), &Text)?;
                 let path = base.join(&rel);
+                if path.is_dir() {
+                    return Err(
+                        o.error("path", format!("{rel:?} is a folder; allowed: an OBJ file"))
+                    );
+                }
                 if !path.is_file() {
                     return Err(o.error(
                         "path",
@@ -363,14 +368,18 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
                 let size_mm = o.get(
                     "size_mm",
                     5.0,
-                    &Float::open_closed(0.0, 1e4).unit("millimetres"),
+                    &Float::closed(1e-3, 1e4).unit("millimetres"),
                 )?;
                 ObjectShape::Obj { path, size_mm }
             }
         };
         objects.push(ObjectDesc {
             shape,
-            position: o.vec3("position", [0.0, 1.5, 0.5], &finite_m)?,
+            position: o.vec3(
+                "position",
+                [0.0, 1.5, 0.5],
+                &Float::closed(-1e7, 1e7).unit("metres"),
+            )?,
             rotation_deg: o.vec3(
                 "rotation_deg",
                 [0.0, 0.0, 0.0],

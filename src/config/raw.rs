@@ -349,8 +349,10 @@ impl<'a> Section<'a> {
         Error::key(self.key_path(key), message)
     }
 
-    /// Whether the file sets `key` in this table.
-    pub fn has(&self, key: &str) -> bool {
+    /// Whether the file sets `key` in this table; the key counts as known (valid)
+    /// from then on, for the unknown-key suggestions.
+    pub fn has(&mut self, key: &'static str) -> bool {
+        self.known.push(key);
         self.table.is_some_and(|t| t.contains_key(key))
     }
 

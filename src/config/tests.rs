@@ -314,6 +314,7 @@ const BROKEN: &[(&str, &str, &str)] = &[
     // out of range
     ("[snow]\ncount = 10\ndensity = 5\n", "snow.count", "both density and count are given"),
     ("[snow]\ncount = -3\n", "snow.count", "-3 is out of range"),
+    ("[snow]\ncoutn = 5\n", "snow.coutn", "did you mean `count`?"),
     ("[snow]\ndensity = -1\n", "snow.density", "-1 is out of range; allowed: a number of flakes per cubic metre in [0, 1e6]"),
     ("[texture]\nresolution = 0\n", "texture.resolution", "0 is out of range; allowed: a power of two from 1 to 512"),
     ("[texture]\nresolution = 48\n", "texture.resolution", "48 is not a power of two"),
@@ -330,7 +331,7 @@ const BROKEN: &[(&str, &str, &str)] = &[
     ("[sky]\ntop = [0, inf, 0]\n", "sky.top", "g = inf is not a finite number"),
     ("[camera]\nposition = [-inf, 0, 0]\n", "camera.position", "x = -inf is not a finite number"),
     // array length
-    ("[camera]\nposition = [0, 1]\n", "camera.position", "expected an array [x, y, z], each a finite number of metres, found an array of 2 elements"),
+    ("[camera]\nposition = [0, 1]\n", "camera.position", "expected an array [x, y, z], each a number of metres in [-1e9, 1e9], found an array of 2 elements"),
     ("[snow]\nsize_mm = [2]\n", "snow.size_mm", "found an array of 1 element"),
     ("[snow]\nsize_mm = []\n", "snow.size_mm", "found an array of 0 elements"),
     // relations between keys

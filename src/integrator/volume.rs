@@ -161,7 +161,7 @@ pub fn radiance(
     let mut next_hit = 0;
     active.clear();
     let mut t = hits.first().map_or(0.0, |h| h.t_in);
-    while next_hit < hits.len() || !active.is_empty() {
+    'ray: while next_hit < hits.len() || !active.is_empty() {
         // Step 1: bring in every flake that starts here; composite blown-up ones.
         while next_hit < hits.len() && hits[next_hit].t_in <= t {
             let h = hits[next_hit];
@@ -170,6 +170,10 @@ pub fn radiance(
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
                 march(cx, &mut alone, (h.t_in, h.t_out), &mut acc, shadow_hits);
+                if acc.transmittance < 1e-4 {
+                    acc.transmittance = 0.0;
+                    break 'ray;
+                }
             } else {
                 active.push(a);
             }
@@ -259,8 +263,20 @@ fn march(
             let bracket = match emit {
                 Emit::Shaded => {
                     if a.shadow < 0.0 {
-                        a.shadow =
-                            shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits);
+                        a.shadow = if inst.blow_up > 1.0 {
+                            *inst.shadow.get_or_init(|| {
+                                let centre = inst.bounds.center();
+                                shadow_transmittance(
+                                    scene,
+                                    frame,
+                                    a.instance,
+                                    centre,
+                                    &mut Vec::new(),
+                                )
+                            })
+                        } else {
+                            shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits)
+                        };
                     }
                     let lit = light.intensity
                         * a.shadow

@@ -42,6 +42,7 @@ pub struct IsoLevel {
     /// 1 where a trilinear lookup in this voxel can see a non-zero voxel (the
     /// occupancy dilated by one voxel): lets the march skip empty space cheaply.
     occupied: Vec<u8>,
+    peak: f32,
 }
 
 /// Bytes one stored voxel takes: density, normal tensor, occupancy flag.
@@ -101,9 +102,11 @@ impl IsoLevel {
                 }
             }
         }
+        let peak = density.iter().copied().fold(0.0, f32::max);
         IsoLevel {
             n,
             halo,
+            peak,
             level,
             density,
             tensor,
@@ -190,9 +193,9 @@ impl IsoLevel {
         out
     }
 
-    /// The largest voxel density.
+    /// The largest voxel density (found once, when the level is built).
     pub fn peak_density(&self) -> f32 {
-        self.density.iter().copied().fold(0.0, f32::max)
+        self.peak
     }
 }
 
@@ -234,9 +237,8 @@ pub fn shade_tensor(
     } else {
         (0.0, 0.0)
     };
-    let spec = if s.phong_exponent == 0.0 {
-        1.0
-    } else if s.c_specular > 0.0 && cos_zeta > 0.0 {
+    // For n = 0 this is 1 where cos zeta > 0 and 0 elsewhere: the limit n -> 0+.
+    let spec = if s.c_specular > 0.0 && cos_zeta > 0.0 {
         cos_zeta.powf(s.phong_exponent)
     } else {
         0.0
