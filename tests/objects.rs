@@ -188,3 +188,18 @@ fn objects_out_of_range_are_skipped_not_crashed_on() {
         assert!(film.pixels.iter().all(|p| p.is_finite()));
     }
 }
+
+#[test]
+fn a_material_library_that_is_not_a_file_is_refused() {
+    let dir = temp("mtl");
+    std::fs::create_dir_all(dir.join("lib.mtl")).unwrap();
+    std::fs::write(
+        dir.join("m.obj"),
+        "mtllib lib.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    let err = snowfall::flake::obj::load_obj(&dir.join("m.obj"))
+        .map(|_| ())
+        .unwrap_err();
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+}

@@ -84,7 +84,8 @@ const OBJECT_KINDS: &[(&str, ObjectKind)] =
     &[("flake", ObjectKind::Flake), ("obj", ObjectKind::Obj)];
 
 /// Most flakes a scene may simulate (by `snow.count`, or `snow.density` times the
-/// volume of the region the camera sees): about 100 bytes each.
+/// volume of the region the camera sees); each takes up to about 500 bytes at peak
+/// (its fall path, and in a frame its instance, bounds and BVH nodes).
 pub const MAX_FLAKES: u32 = 4_000_000;
 
 pub fn load(path: &Path) -> Result<SceneDesc> {

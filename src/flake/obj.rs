@@ -104,7 +104,11 @@ pub struct ObjModel {
     pub dropped_degenerate: usize,
 }
 
+/// Largest OBJ or MTL file read (1 GiB): a bigger one is refused before it is read.
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+
 /// Reads `path` (and the MTL files it names with `mtllib`, relative to its folder).
+/// Each must be a regular file of at most [`MAX_FILE_BYTES`].
 pub fn load_obj(path: &Path) -> Result<ObjModel> {
     let text = read_text(path)
         .map_err(|e| Error::input(format!("cannot read the model: {e}")).in_file(path))?;
@@ -118,6 +122,16 @@ pub fn load_obj(path: &Path) -> Result<ObjModel> {
 
 /// A whole file as UTF-8 text, or a message saying why not.
 fn read_text(path: &Path) -> std::result::Result<String, String> {
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file".into());
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(format!(
+            "{} bytes; allowed: at most {MAX_FILE_BYTES} bytes",
+            meta.len()
+        ));
+    }
     let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
     String::from_utf8(bytes).map_err(|e| {
         format!(
