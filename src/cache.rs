@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::config::Method;
 use crate::flake::Prototype;
-use crate::texture::{voxelize, GridFrame, Texture, Voxelization};
+use crate::texture::{voxelize_with, GridFrame, Texture, Voxelization};
 
 /// One texture the cache built.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,8 +64,10 @@ impl TextureCache {
 
     fn voxelization(&self, p: u32) -> &Arc<Voxelization> {
         self.voxelizations[p as usize].get_or_init(|| {
-            Arc::new(voxelize(
-                &self.prototypes[p as usize].mesh,
+            let proto = &self.prototypes[p as usize];
+            Arc::new(voxelize_with(
+                &proto.mesh,
+                &proto.materials,
                 self.frames[p as usize],
             ))
         })

@@ -123,7 +123,7 @@ impl Scene {
         let meshes = desc
             .objects
             .iter()
-            .filter(|o| matches!(o.shape, ObjectShape::Obj { .. }))
+            .filter(|o| !matches!(o.shape, ObjectShape::Flake { .. }))
             .count();
         let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
         if worst > MAX_TEXTURE_BYTES as f64 {
@@ -166,6 +166,16 @@ impl Scene {
         for (j, o) in desc.objects.iter().enumerate() {
             let prototype = match &o.shape {
                 ObjectShape::Flake { prototype } => *prototype,
+                ObjectShape::Helix { size_mm } => {
+                    let (mesh, materials) = crate::flake::helix::helix(*size_mm);
+                    protos.push(Prototype {
+                        kind: CrystalKind::Mesh,
+                        size_mm: 2.0 * mesh.radius(),
+                        mesh,
+                        materials,
+                    });
+                    protos.len() as u32 - 1
+                }
                 ObjectShape::Obj { path, size_mm } => {
                     protos.push(mesh_prototype(path, *size_mm).map_err(|mut e| {
                         e.message = format!("{} (the mesh of object[{j}].path)", e.message);
@@ -418,6 +428,25 @@ impl Scene {
 /// their bounding box is `size_mm`, centred on it, and checked.
 pub fn mesh_prototype(path: &std::path::Path, size_mm: f32) -> Result<Prototype> {
     let model = crate::flake::obj::load_obj(path)?;
+    let materials = crate::flake::Materials {
+        list: model
+            .materials
+            .iter()
+            .map(|m| crate::flake::Material {
+                front: m.front,
+                back: m.back,
+                specular: m.specular,
+                phong_exponent: m.phong_exponent,
+            })
+            .chain(std::iter::once(crate::flake::Material::SNOW))
+            .collect(),
+        // Triangles without a material are snow (the last entry).
+        of_polygon: model
+            .material
+            .iter()
+            .map(|m| m.unwrap_or(model.materials.len() as u32))
+            .collect(),
+    };
     let mut mesh = model.mesh;
     let bounds = Bounds::from_points(mesh.polygons.iter().flat_map(|p| p.verts.iter().copied()));
     let extent = bounds.size().max_element();
@@ -439,6 +468,7 @@ pub fn mesh_prototype(path: &std::path::Path, size_mm: f32) -> Result<Prototype>
         kind: CrystalKind::Mesh,
         size_mm: 2.0 * mesh.radius(),
         mesh,
+        materials,
     })
 }
 

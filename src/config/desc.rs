@@ -29,6 +29,9 @@ pub struct SceneDesc {
 pub enum ObjectShape {
     /// One of the scene's generated prototype flakes (`[snow]`), by index.
     Flake { prototype: u32 },
+    /// The two-sided triangle helix of the source's figures 27 to 29 (green on top,
+    /// red below), fitting a cube of edge `size_mm`.
+    Helix { size_mm: f32 },
     /// A triangle mesh from a Wavefront OBJ file, scaled so that its largest
     /// dimension is `size_mm` and centred on its bounding box.
     Obj {

@@ -77,11 +77,15 @@ pub const MAX_OBJECTS: usize = 256;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ObjectKind {
     Flake,
+    Helix,
     Obj,
 }
 
-const OBJECT_KINDS: &[(&str, ObjectKind)] =
-    &[("flake", ObjectKind::Flake), ("obj", ObjectKind::Obj)];
+const OBJECT_KINDS: &[(&str, ObjectKind)] = &[
+    ("flake", ObjectKind::Flake),
+    ("helix", ObjectKind::Helix),
+    ("obj", ObjectKind::Obj),
+];
 
 /// Most flakes a scene may simulate (by `snow.count`, or `snow.density` times the
 /// volume of the region the camera sees); each takes up to about 500 bytes at peak
@@ -346,6 +350,13 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
                 let prototype = o.get("prototype", 0, &Int::range(0, n - 1))? as u32;
                 ObjectShape::Flake { prototype }
             }
+            ObjectKind::Helix => ObjectShape::Helix {
+                size_mm: o.get(
+                    "size_mm",
+                    8.0,
+                    &Float::closed(1e-3, 1e4).unit("millimetres"),
+                )?,
+            },
             ObjectKind::Obj => {
                 if !o.has("path") {
                     return Err(o.error(

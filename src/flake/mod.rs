@@ -22,6 +22,7 @@
 
 mod aggregate;
 mod dendrite;
+pub mod helix;
 pub mod obj;
 mod plate;
 
@@ -105,6 +106,58 @@ pub struct Prototype {
     /// Largest dimension of the flake (twice `mesh.radius()`), millimetres; drives
     /// the terminal fall velocity.
     pub size_mm: f32,
+    /// The polygons' two-sided materials (snow for generated crystals).
+    pub materials: Materials,
+}
+
+/// A two-sided material: each side's diffuse colour (linear RGB, `Kd`), and the
+/// specular coefficient and Phong exponent of both sides. The front is the side the
+/// polygon's normal points to.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    pub front: Vec3,
+    pub back: Vec3,
+    pub specular: f32,
+    pub phong_exponent: f32,
+}
+
+impl Material {
+    /// Snow: white on both sides; its shading takes `[shading]`'s coefficients.
+    pub const SNOW: Material = Material {
+        front: Vec3::ONE,
+        back: Vec3::ONE,
+        specular: 1.0,
+        phong_exponent: 1.0,
+    };
+}
+
+/// Materials of a mesh's polygons: a list and each polygon's index into it. Empty
+/// means every polygon is [`Material::SNOW`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Materials {
+    pub list: Vec<Material>,
+    /// One entry per polygon (empty when `list` is).
+    pub of_polygon: Vec<u32>,
+}
+
+impl Materials {
+    /// Every polygon snow.
+    pub fn snow() -> Materials {
+        Materials::default()
+    }
+
+    /// Whether every polygon is snow (no colour to store).
+    pub fn is_snow(&self) -> bool {
+        self.list.iter().all(|m| *m == Material::SNOW)
+    }
+
+    /// The material of polygon `i`.
+    pub fn of(&self, i: usize) -> &Material {
+        self.of_polygon
+            .get(i)
+            .and_then(|&m| self.list.get(m as usize))
+            .unwrap_or(&Material::SNOW)
+    }
 }
 
 /// Bounding-box centre of `mesh` moved to the origin (every generated mesh ends so).
@@ -152,6 +205,7 @@ pub fn generate_prototype(snow: &SnowDesc, seed: u64, index: u32) -> Prototype {
         kind,
         mesh,
         size_mm,
+        materials: Materials::snow(),
     }
 }
 

@@ -281,15 +281,14 @@ fn march(
                     let lit = light.intensity
                         * a.shadow
                         * (-gamma * self_depth(inst, g, inst.to_light)).exp();
-                    let b = inst.texture.shade(
+                    inst.texture.shade(
                         &sample,
                         inst.to_light,
                         a.to_eye,
                         lit,
                         light.ambient,
                         shading,
-                    );
-                    Vec3::splat(b) * shading.albedo
+                    ) * shading.albedo
                 }
                 Emit::Level => level_colour(inst.level),
             };

@@ -51,6 +51,8 @@ fn clip_axis(poly: &[Vec3], axis: usize, plane: f32, keep_below: bool, out: &mut
 pub struct Piece {
     /// Voxel coordinates.
     pub voxel: [u32; 3],
+    /// Index of the polygon it was cut from (set by the caller; 0 here).
+    pub polygon: u32,
     /// Vertices in grid space (voxel edge = 1).
     pub verts: Vec<Vec3>,
 }
@@ -102,7 +104,11 @@ pub fn split_into_voxels(poly: &[Vec3], n: u32, out: &mut Vec<Piece>) {
     }
     for (verts, voxel) in cur {
         if area_vector(&verts).length() > AREA_EPS {
-            out.push(Piece { voxel, verts });
+            out.push(Piece {
+                voxel,
+                polygon: 0,
+                verts,
+            });
         }
     }
 }

@@ -43,6 +43,8 @@ pub struct IsoLevel {
     /// occupancy dilated by one voxel): lets the march skip empty space cheaply.
     occupied: Vec<u8>,
     peak: f32,
+    /// Area-weighted colour sums per voxel, for meshes that are not all snow.
+    colour: Option<Vec<[f32; 3]>>,
 }
 
 /// Bytes one stored voxel takes: density, normal tensor, occupancy flag.
@@ -65,6 +67,7 @@ impl IsoLevel {
         let cells = (n as usize).pow(3);
         let mut density = vec![0.0f32; cells];
         let mut tensor = vec![[0.0f32; 6]; cells];
+        let mut colour = vox.coloured.then(|| vec![[0.0f32; 3]; cells]);
         let scale = 1.0 / (1u64 << (3 * level)) as f32;
         for v in &vox.voxels {
             let i = v.index % n0;
@@ -79,6 +82,11 @@ impl IsoLevel {
             density[c] += v.density * scale;
             for (t, s) in tensor[c].iter_mut().zip(v.tensor) {
                 *t += s * scale;
+            }
+            if let Some(colour) = colour.as_mut() {
+                for (t, s) in colour[c].iter_mut().zip(v.colour) {
+                    *t += s * scale;
+                }
             }
         }
         let mut occupied = vec![0u8; cells];
@@ -107,6 +115,7 @@ impl IsoLevel {
             n,
             halo,
             peak,
+            colour,
             level,
             density,
             tensor,
@@ -115,7 +124,7 @@ impl IsoLevel {
     }
 
     pub fn bytes(&self) -> usize {
-        self.density.len() * BYTES_PER_VOXEL
+        self.density.len() * BYTES_PER_VOXEL + self.colour.as_ref().map_or(0, |c| c.len() * 12)
     }
 
     /// Voxels per edge without the halo.
@@ -175,6 +184,7 @@ impl IsoLevel {
         let mut out = IsoSample {
             density: 0.0,
             tensor: [0.0; 6],
+            colour: Vec3::ONE,
         };
         if !self.maybe_occupied(g) {
             return out;
@@ -189,6 +199,15 @@ impl IsoLevel {
             for (a, b) in out.tensor.iter_mut().zip(self.tensor[c.index[i]]) {
                 *a += b * w;
             }
+        }
+        if let Some(colour) = &self.colour {
+            // Area-weighted sums over the interpolated area (the tensor's trace).
+            let mut sum = Vec3::ZERO;
+            for i in 0..8 {
+                sum += Vec3::from_array(colour[c.index[i]]) * c.weight[i];
+            }
+            let area = out.tensor[0] + out.tensor[1] + out.tensor[2];
+            out.colour = if area > 0.0 { sum / area } else { Vec3::ONE };
         }
         out
     }
@@ -205,6 +224,8 @@ pub struct IsoSample {
     pub density: f32,
     /// Area-weighted normal tensor, `[xx, yy, zz, xy, xz, yz]`.
     pub tensor: [f32; 6],
+    /// Mean colour of the polygons here, both sides mixed (white for snow).
+    pub colour: Vec3,
 }
 
 /// `v^T M v` for a symmetric tensor stored as `[xx, yy, zz, xy, xz, yz]`.

@@ -35,7 +35,7 @@ use std::time::{Duration, Instant};
 use glam::Vec3;
 
 use crate::config::{Method, ShadingDesc};
-use crate::flake::Mesh;
+use crate::flake::{Materials, Mesh};
 
 /// Where a prototype's texture sits in flake space, and its finest resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,12 +121,16 @@ pub struct FineVoxel {
     pub tensor: [f32; 6],
     /// Summed polygon area in the voxel, voxel-face units.
     pub area: f32,
+    /// Area-weighted sum of the mean of each polygon's two side colours (linear RGB).
+    pub colour: [f32; 3],
 }
 
 /// A prototype voxelized at the finest resolution: only the voxels that hold geometry.
 #[derive(Debug, Clone)]
 pub struct Voxelization {
     pub frame: GridFrame,
+    /// Whether any polygon is not snow, so that levels must store colour.
+    pub coloured: bool,
     /// Sorted by `index`.
     pub voxels: Vec<FineVoxel>,
     pub build_time: Duration,
@@ -143,15 +147,26 @@ impl Voxelization {
 /// voxel it touches, combine the normals per voxel, and take the mean of the three
 /// axis shadow ratios as the density.
 pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
+    voxelize_with(mesh, &Materials::snow(), frame)
+}
+
+/// [`voxelize`] for polygons with their own materials: each voxel also sums the
+/// area-weighted mean colour of its polygons' two sides (the isotropic method has
+/// no direction, so it sees both sides mixed).
+pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Voxelization {
     let start = Instant::now();
     let n = frame.resolution;
     // Step 1-1: clip every polygon into per-voxel pieces.
     let mut pieces = Vec::new();
     let mut grid_poly = Vec::new();
-    for poly in &mesh.polygons {
+    for (i, poly) in mesh.polygons.iter().enumerate() {
         grid_poly.clear();
         grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n)));
+        let before = pieces.len();
         clip::split_into_voxels(&grid_poly, n, &mut pieces);
+        for p in &mut pieces[before..] {
+            p.polygon = i as u32;
+        }
     }
     let index_of = |v: [u32; 3]| v[0] + n * (v[1] + n * v[2]);
     pieces.sort_by_key(|p| index_of(p.voxel));
@@ -169,6 +184,7 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
         let corner = Vec3::from_array(pieces[start_i].voxel.map(|c| c as f32));
         let mut tensor = [0.0f32; 6];
         let mut area = 0.0;
+        let mut colour = Vec3::ZERO;
         for s in shadow.iter_mut() {
             s.clear();
         }
@@ -180,6 +196,8 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
             }
             let nrm = av / a;
             area += a;
+            let m = materials.of(piece.polygon as usize);
+            colour += (m.front + m.back) * (0.5 * a);
             tensor[0] += a * nrm.x * nrm.x;
             tensor[1] += a * nrm.y * nrm.y;
             tensor[2] += a * nrm.z * nrm.z;
@@ -208,12 +226,14 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
                 density,
                 tensor,
                 area,
+                colour: colour.to_array(),
             });
         }
         start_i = end;
     }
     Voxelization {
         frame,
+        coloured: !materials.is_snow(),
         voxels,
         build_time: start.elapsed(),
     }
@@ -289,7 +309,8 @@ impl Texture {
         }
     }
 
-    /// The bracket of (17) for a lookup: `I (C_i + C_d cos phi + C_r cos^n zeta) + I_a C_d`,
+    /// The bracket of (17) for a lookup, per colour channel: `I (C_i + C_d cos phi +
+    /// C_r cos^n zeta) + I_a C_d` times the voxel's colour (white for snow),
     /// with `light` the light reaching the point (`I`) and `to_light`, `to_eye` unit
     /// vectors in flake (grid) space.
     #[inline]
@@ -301,10 +322,11 @@ impl Texture {
         light: f32,
         ambient: f32,
         shading: &ShadingDesc,
-    ) -> f32 {
+    ) -> Vec3 {
         match sample {
             Lookup::Isotropic(s) => {
-                isotropic::shade_tensor(&s.tensor, to_light, to_eye, light, ambient, shading)
+                s.colour
+                    * isotropic::shade_tensor(&s.tensor, to_light, to_eye, light, ambient, shading)
             }
         }
     }
