@@ -255,41 +255,18 @@ impl Scene {
     pub fn prepare(&self, index: u32, bvh: FlakeBvh, times: &mut PrepareTimes) -> Frame {
         let t = self.time(index);
         let start = Instant::now();
-        let cam = &self.desc.camera;
         // Step 1: positions and orientations; keep what the camera can see.
         let mut placed = Vec::new();
         for (id, flake) in self.flakes.iter().enumerate() {
             let rel = self.relative_position(&flake.path, t);
-            let frame = self.cache.frame(flake.prototype);
-            let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt();
-            let distance = rel.length();
-            if distance < cam.near || distance > cam.far {
-                continue;
+            if let Some((level, k)) = self.visible_level(flake.prototype, rel) {
+                placed.push((id as u32, rel, level, k));
             }
-            let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
-            // A level's grid spans its halo too.
-            let core = frame.level_resolution(level) as f32;
-            let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
-            if !self.camera.sees_sphere(rel, radius_m * k * halo_scale) {
-                continue;
-            }
-            placed.push((id as u32, rel, level, k));
         }
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
-            let frame = self.cache.frame(o.prototype);
-            let distance = rel.length();
-            // Like the snow, objects are drawn between near and far (which also keeps
-            // every bound finite, however far an object has moved).
-            if !(distance >= cam.near && distance <= cam.far) {
-                continue;
-            }
-            let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
-            let core = frame.level_resolution(level) as f32;
-            let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
-            let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt() * k * halo_scale;
-            if self.camera.sees_sphere(rel, radius_m) {
+            if let Some((level, k)) = self.visible_level(o.prototype, rel) {
                 placed_objects.push((j, rel, rotation, level, k));
             }
         }
@@ -337,6 +314,24 @@ impl Scene {
             instances,
             bvh,
         }
+    }
+
+    /// The level and blow-up of prototype `p` at camera-relative `rel`, or `None` if
+    /// it is outside `[near, far]` (which also keeps every bound finite, however far
+    /// an object has moved) or outside the view.
+    fn visible_level(&self, p: u32, rel: Vec3) -> Option<(u32, f32)> {
+        let cam = &self.desc.camera;
+        let distance = rel.length();
+        if !(distance >= cam.near && distance <= cam.far) {
+            return None;
+        }
+        let frame = self.cache.frame(p);
+        let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
+        // The bound of a level's grid, halo included, around the flake's centre.
+        let core = frame.level_resolution(level) as f32;
+        let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
+        let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt() * k * halo_scale;
+        self.camera.sees_sphere(rel, radius_m).then_some((level, k))
     }
 
     /// Camera-relative position and orientation of a placed object at time `t`:

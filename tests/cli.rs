@@ -10,12 +10,8 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_snowfall"))
 }
 
-/// A fresh temporary folder for one test.
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("snowfall-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("snowfall-cli", name)
 }
 
 fn write_config(dir: &Path, text: &str) -> PathBuf {

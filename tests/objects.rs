@@ -31,10 +31,7 @@ resolution = 32
 "#;
 
 fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("snowfall-obj-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("snowfall-obj", name)
 }
 
 fn scene_in(dir: &Path, text: &str) -> Scene {

@@ -75,3 +75,11 @@ pub fn edit(base: &str, edits: &[(&str, &str)]) -> String {
     }
     text
 }
+
+/// A fresh, empty temporary folder for one test (`prefix-<pid>-name`).
+pub fn temp_dir(prefix: &str, name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
