@@ -183,3 +183,15 @@ fn a_scene_a_million_metres_from_the_origin_renders_like_one_at_it() {
     eprintln!("1e6 m away vs at the origin: rms {err}");
     assert!(err < 1e-3, "rms {err}");
 }
+
+#[test]
+fn a_one_pixel_image_of_many_flakes_renders() {
+    // Every flake of the default scene crosses this one pixel's ray, widened to the
+    // pixel: they are composited one by one, so this finishes in well under a second
+    // (it once took minutes).
+    let desc = common::scene("[output]\nwidth = 1\nheight = 1\nframes = 1\n");
+    let scene = Scene::new(&desc).unwrap();
+    assert!(scene.flakes.len() > 100_000);
+    let film = render_one(&scene, 0);
+    assert_finite(&film);
+}
