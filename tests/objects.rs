@@ -201,6 +201,11 @@ fn a_material_library_that_is_not_a_file_is_refused() {
     assert!(err.to_string().contains("not a regular file"), "{err}");
 }
 
+/// `BASE` over a black sky, so the light a flake adds is its own colour.
+fn black_sky() -> String {
+    format!("{BASE}\n[sky]\ntop = [0, 0, 0]\nbottom = [0, 0, 0]\n")
+}
+
 /// Mean (R - G) / (R + G) of the light added over the sky in the upper and lower
 /// halves of the image, and the mean added colour.
 fn red_green_balance(film: &Film, sky: &Film) -> (f32, f32, Vec3) {
@@ -228,7 +233,7 @@ fn the_isotropic_helix_mixes_its_green_tops_and_red_undersides_everywhere() {
     // Figure 29 of the source: the conventional (isotropic) texture shows the helix
     // in one mixed colour, top and bottom alike.
     let dir = temp("helix");
-    let base = format!("{BASE}\n[sky]\ntop = [0, 0, 0]\nbottom = [0, 0, 0]\n");
+    let base = black_sky();
     let sky = render_one(&scene_in(&dir, &base), 0);
     let text = format!(
         "{base}\n[[object]]\nshape = \"helix\"\nsize_mm = 8\nposition = [0.0, 0.0, 0.07]\n"
@@ -254,7 +259,7 @@ fn an_obj_material_colours_the_mesh() {
         "mtllib m.mtl\nusemtl blue\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n",
     )
     .unwrap();
-    let base = format!("{BASE}\n[sky]\ntop = [0, 0, 0]\nbottom = [0, 0, 0]\n");
+    let base = black_sky();
     let sky = render_one(&scene_in(&dir, &base), 0);
     let text = format!(
         "{base}\n[[object]]\nshape = \"obj\"\npath = \"plate.obj\"\nposition = [0.0, 0.0, 0.2]\n"

@@ -357,31 +357,14 @@ fn validate_polygon(polygon: &Polygon) -> Result<(), String> {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::config::{AggregateDesc, DendriteDesc, PlateDesc};
 
-    /// The configuration defaults, with a wider crystal count.
+    /// The configuration defaults, with more prototypes and aggregates of up to 8
+    /// crystals.
     pub(crate) fn snow() -> SnowDesc {
-        SnowDesc {
-            density: 400.0,
-            count: None,
-            prototypes: 24,
-            mix_dendrite: 0.4,
-            mix_plate: 0.2,
-            mix_aggregate: 0.4,
-            size_mm: (2.0, 6.0),
-            dendrite: DendriteDesc {
-                arm_width: 0.08,
-                branches: (3, 6),
-                branch_start: 0.25,
-                branch_length: 0.35,
-                branch_angle_deg: 60.0,
-            },
-            plate: PlateDesc {
-                sectored: 0.4,
-                rim: 0.3,
-                rim_height_mm: 0.05,
-            },
-            aggregate: AggregateDesc { crystals: (2, 8) },
+        let text = "[snow]\nprototypes = 24\n[snow.aggregate]\ncrystals = [2, 8]";
+        match crate::config::parse(text, std::path::Path::new("test.toml")) {
+            Ok(desc) => desc.snow,
+            Err(e) => panic!("{e}"),
         }
     }
 

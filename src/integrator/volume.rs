@@ -45,6 +45,8 @@ struct Hit {
     instance: u32,
     t_in: f32,
     t_out: f32,
+    /// The ray in the instance's grid space (same parameter as the world ray).
+    grid: Ray,
 }
 
 /// A flake the ray is inside of, with its grid-space ray.
@@ -79,12 +81,13 @@ fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: Option<u32>, out:
         if Some(i) == exclude {
             return;
         }
-        if let Some((_, t_in, t_out)) = frame.instances[i as usize].enter(ray, t_max) {
+        if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter(ray, t_max) {
             if t_out > t_in {
                 out.push(Hit {
                     instance: i,
                     t_in,
                     t_out,
+                    grid,
                 });
             }
         }
@@ -111,16 +114,14 @@ fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
     }
 }
 
-/// The state of one flake on one ray.
-fn activate(frame: &Frame, ray: &Ray, h: Hit) -> Active {
-    let inst = &frame.instances[h.instance as usize];
-    let origin = inst.grid_from_world.transform_point3(ray.origin);
-    let dir = inst.grid_from_world.transform_vector3(ray.dir);
+/// The state of one flake on one ray, from its hit.
+fn activate(h: &Hit) -> Active {
+    let dir = h.grid.dir;
     let speed = dir.length();
     Active {
         instance: h.instance,
         t_out: h.t_out,
-        origin,
+        origin: h.grid.origin,
         dir,
         speed,
         to_eye: -dir / speed,
@@ -166,7 +167,7 @@ pub fn radiance(
         while next_hit < hits.len() && hits[next_hit].t_in <= t {
             let h = hits[next_hit];
             next_hit += 1;
-            let a = activate(frame, ray, h);
+            let a = activate(&h);
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
                 march(cx, &mut alone, (h.t_in, h.t_out), &mut acc, shadow_hits);
@@ -323,11 +324,10 @@ fn shadow_transmittance(
     let mut depth = 0.0;
     for h in shadow_hits.iter() {
         let other = &frame.instances[h.instance as usize];
-        let o = other.grid_from_world.transform_point3(world);
-        let d = other.grid_from_world.transform_vector3(scene.to_light);
+        let d = h.grid.dir;
         let speed = d.length();
         let len = (h.t_out - h.t_in) * speed;
-        depth += march_depth(other, o + d * h.t_in, d / speed, len);
+        depth += march_depth(other, h.grid.at(h.t_in), d / speed, len);
         if gamma * depth > 30.0 {
             return 0.0;
         }

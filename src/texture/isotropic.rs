@@ -178,6 +178,24 @@ impl IsoLevel {
         Corners { index, weight }
     }
 
+    /// Trilinear density alone at grid point `g` (0 outside the grid): what the march
+    /// toward the light needs, without the tensor and colour of [`IsoLevel::lookup`].
+    #[inline]
+    pub fn density(&self, g: Vec3) -> f32 {
+        if !self.maybe_occupied(g) {
+            return 0.0;
+        }
+        let c = self.corners(g);
+        let mut density = 0.0;
+        for i in 0..8 {
+            let w = c.weight[i];
+            if w != 0.0 {
+                density += self.density[c.index[i]] * w;
+            }
+        }
+        density
+    }
+
     /// Trilinear density and normal tensor at grid point `g` (0 outside the grid).
     #[inline]
     pub fn lookup(&self, g: Vec3) -> IsoSample {

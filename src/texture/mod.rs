@@ -294,7 +294,12 @@ impl Texture {
     /// isotropic method).
     #[inline]
     pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {
-        self.lookup(g, dir).density()
+        match self {
+            Texture::Isotropic(t) => {
+                let _ = dir;
+                t.density(g)
+            }
+        }
     }
 
     /// Everything the texture holds at grid point `g` seen along `dir`, interpolated
