@@ -1,8 +1,11 @@
-//! The multi-resolution texture cache: textures keyed by (prototype, level), built on
-//! first use, shared by every instance and frame. A level that no flake needs is never
-//! built; a prototype's finest-grid voxelization (sparse: only voxels holding geometry)
-//! is made once, the first time any of its levels is needed, and every level is the
-//! block mean of it. Every build is recorded (what, bytes, time) for the run summary.
+//! The multi-resolution texture cache: textures keyed by (prototype, level) for the
+//! scene's method, built on first use, shared by every instance and frame. A level that
+//! no flake needs is never built. For the isotropic method a prototype's finest-grid
+//! voxelization (sparse: only voxels holding geometry) is made once, the first time any
+//! of its levels is needed, and every level is the block mean of it; the anisotropic
+//! methods cut each level straight from the polygons (spec/method.md section 6), the
+//! basic type on a direction set per orientation count, made once and shared. Every
+//! build is recorded (what, bytes, time) for the run summary.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
@@ -10,8 +13,10 @@ use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 
-use crate::config::Method;
+use crate::config::{Method, ShadingDesc, TextureDesc};
 use crate::flake::Prototype;
+use crate::texture::basic::{BasicLevel, SphereDirs};
+use crate::texture::improved::ImprovedLevel;
 use crate::texture::{voxelize_with, GridFrame, Texture, Voxelization};
 
 /// One texture the cache built.
@@ -22,6 +27,8 @@ pub struct BuildRecord {
     pub level: u32,
     /// Voxels per edge of the level (without its empty halo).
     pub resolution: u32,
+    /// See [`Texture::orientations`].
+    pub orientations: u32,
     pub bytes: usize,
     /// Time to build this level from the voxelization.
     pub time: Duration,
@@ -29,27 +36,82 @@ pub struct BuildRecord {
 
 pub struct TextureCache {
     method: Method,
+    texture: TextureDesc,
+    shading: ShadingDesc,
     prototypes: Arc<Vec<Prototype>>,
     frames: Vec<GridFrame>,
     voxelizations: Vec<OnceLock<Arc<Voxelization>>>,
     levels: Mutex<HashMap<(u32, u32), Arc<Texture>>>,
+    /// The basic type's direction sets by orientation count.
+    directions: Mutex<HashMap<u32, Arc<SphereDirs>>>,
     records: Mutex<Vec<BuildRecord>>,
 }
 
 impl TextureCache {
-    pub fn new(prototypes: Arc<Vec<Prototype>>, method: Method, resolution: u32) -> Self {
+    /// A cache for `texture.method` at `texture.resolution`; `shading` resolves the
+    /// materials of the anisotropic methods.
+    pub fn new(
+        prototypes: Arc<Vec<Prototype>>,
+        texture: &TextureDesc,
+        shading: &ShadingDesc,
+    ) -> Self {
         let frames = prototypes
             .iter()
-            .map(|p| GridFrame::for_mesh(&p.mesh, resolution))
+            .map(|p| GridFrame::for_mesh(&p.mesh, texture.resolution))
             .collect();
         let voxelizations = prototypes.iter().map(|_| OnceLock::new()).collect();
         TextureCache {
-            method,
+            method: texture.method,
+            texture: texture.clone(),
+            shading: shading.clone(),
             prototypes,
             frames,
             voxelizations,
             levels: Mutex::new(HashMap::new()),
+            directions: Mutex::new(HashMap::new()),
             records: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The direction set of `n` orientations, made on first use.
+    fn directions(&self, n: u32) -> Arc<SphereDirs> {
+        let lock = || self.directions.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(d) = lock().get(&n) {
+            return d.clone();
+        }
+        // Built outside the lock so that different counts build in parallel; the set
+        // is deterministic, so a rare double build gives the same set.
+        let made = Arc::new(SphereDirs::new(n as usize));
+        lock().entry(n).or_insert(made).clone()
+    }
+
+    /// Builds one level (not cached).
+    fn build(&self, p: u32, level: u32) -> Texture {
+        let proto = &self.prototypes[p as usize];
+        let frame = self.frames[p as usize];
+        match self.method {
+            Method::Isotropic => Texture::Isotropic(crate::texture::isotropic::IsoLevel::build(
+                self.voxelization(p),
+                level,
+            )),
+            Method::Basic => {
+                let dirs = self.directions(self.texture.orientations_at(level));
+                Texture::Basic(BasicLevel::build(
+                    proto,
+                    frame,
+                    level,
+                    dirs,
+                    &self.texture,
+                    &self.shading,
+                ))
+            }
+            Method::Improved => Texture::Improved(ImprovedLevel::build(
+                proto,
+                frame,
+                level,
+                &self.texture,
+                &self.shading,
+            )),
         }
     }
 
@@ -89,16 +151,31 @@ impl TextureCache {
         if missing.is_empty() {
             return;
         }
+        if self.method == Method::Basic {
+            // Make the direction sets first, each once, in parallel.
+            let mut counts: Vec<u32> = missing
+                .iter()
+                .map(|&(_, l)| self.texture.orientations_at(l))
+                .collect();
+            counts.sort_unstable();
+            counts.dedup();
+            counts.par_iter().for_each(|&n| {
+                self.directions(n);
+            });
+        }
         let built: Vec<((u32, u32), Arc<Texture>, BuildRecord)> = missing
             .par_iter()
             .map(|&(p, level)| {
-                let vox = self.voxelization(p);
+                if self.method == Method::Isotropic {
+                    self.voxelization(p);
+                }
                 let start = Instant::now();
-                let tex = Texture::build(self.method, vox, level);
+                let tex = self.build(p, level);
                 let record = BuildRecord {
                     prototype: p,
                     method: self.method,
                     level,
+                    orientations: tex.orientations(),
                     resolution: tex.resolution() - 2 * tex.halo(),
                     bytes: tex.bytes(),
                     time: start.elapsed(),
@@ -174,7 +251,9 @@ mod tests {
         let desc =
             crate::config::parse("[snow]\nprototypes = 3", Path::new("t.toml")).expect("valid");
         let protos = Arc::new(generate_prototypes(&desc.snow, desc.seed));
-        let cache = TextureCache::new(protos, Method::Isotropic, 32);
+        let mut texture = desc.texture.clone();
+        texture.resolution = 32;
+        let cache = TextureCache::new(protos, &texture, &desc.shading);
         assert!(cache.records().is_empty() && cache.voxelization_records().is_empty());
         cache.ensure(&[(1, 2), (1, 2), (2, 5)]);
         let built: Vec<(u32, u32)> = cache

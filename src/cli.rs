@@ -121,39 +121,65 @@ fn render(args: RenderArgs) -> Result<()> {
         .build()
         .map_err(|e| Error::input(format!("cannot start threads: {e}")).at("--threads"))?;
 
-    // Step 2: build the scene and render.
+    // Step 2: build the scene and render, once per method the config names.
+    // Every method's scene is built (and checked) before the first frame is written.
     pool.install(|| {
-        let scene = Scene::new(&desc).map_err(|e| e.in_file(&args.config))?;
-        let setup = start.elapsed();
-        let bar = if args.quiet {
-            indicatif::ProgressBar::hidden()
-        } else {
-            let bar = indicatif::ProgressBar::new(frames.len() as u64);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{prefix} [{bar:30}] {pos}/{len} frames  {elapsed} elapsed, {eta} left",
+        let mut scenes = Vec::new();
+        for &method in &desc.texture.methods {
+            let scene_start = Instant::now();
+            let mut desc = desc.clone();
+            desc.texture.method = method;
+            let scene = Scene::new(&desc).map_err(|e| e.in_file(&args.config))?;
+            scenes.push((scene, scene_start.elapsed()));
+        }
+        for (scene, setup) in scenes {
+            let scene_start = Instant::now() - setup;
+            let label = if desc.texture.methods.len() > 1 {
+                format!(
+                    "{} ({})",
+                    desc.name,
+                    config::method_name(scene.desc.texture.method)
                 )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
+            } else {
+                desc.name.clone()
+            };
+            let bar = if args.quiet {
+                indicatif::ProgressBar::hidden()
+            } else {
+                let bar = indicatif::ProgressBar::new(frames.len() as u64);
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{prefix} [{bar:30}] {pos}/{len} frames  {elapsed} elapsed, {eta} left",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+                );
+                bar.set_prefix(format!("rendering {label}"));
+                bar
+            };
+            let progress = |done: u64, _total: u64| bar.set_position(done);
+            let result = render_sequence(
+                &scene,
+                &SequenceOptions {
+                    frames: frames.clone(),
+                    out_dir: &out_dir,
+                    progress: &progress,
+                },
             );
-            bar.set_prefix(format!("rendering {}", desc.name));
-            bar
-        };
-        let progress = |done: u64, _total: u64| bar.set_position(done);
-        let result = render_sequence(
-            &scene,
-            &SequenceOptions {
-                frames: frames.clone(),
-                out_dir: &out_dir,
-                progress: &progress,
-            },
-        );
-        bar.finish_and_clear();
-        let mut summary = result?;
-        summary.setup = setup;
-        summary.total = start.elapsed();
-        if !args.quiet {
-            eprintln!("{}", summary.report(&desc.name));
+            bar.finish_and_clear();
+            let mut summary = result?;
+            summary.setup = setup;
+            summary.total = scene_start.elapsed();
+            if !args.quiet {
+                eprintln!("{}", summary.report(&label));
+            }
+        }
+        if !args.quiet && desc.texture.methods.len() > 1 {
+            eprintln!(
+                "all {} methods in {:.2} s",
+                desc.texture.methods.len(),
+                start.elapsed().as_secs_f64()
+            );
         }
         Ok(())
     })

@@ -38,6 +38,19 @@ pub fn frame_file_name(k: u32, frames: u32) -> String {
     format!("frame_{:0w$}.png", k, w = width.max(4))
 }
 
+/// The file name of frame `k` of `scene`: [`frame_file_name`], with the method's name
+/// added (`frame_0000_basic.png`) when the config asks for several methods.
+pub fn scene_frame_file_name(scene: &Scene, k: u32) -> String {
+    let name = frame_file_name(k, scene.desc.output.frames);
+    let texture = &scene.desc.texture;
+    if texture.methods.len() > 1 {
+        let stem = name.trim_end_matches(".png");
+        format!("{stem}_{}.png", crate::config::method_name(texture.method))
+    } else {
+        name
+    }
+}
+
 /// Renders one prepared frame into a film.
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
     let (w, h) = (scene.camera.width, scene.camera.height);
@@ -87,9 +100,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         let film = render_frame(scene, &frame, integrator);
         summary.rendering += t.elapsed();
         let t = Instant::now();
-        let path = opts
-            .out_dir
-            .join(frame_file_name(k, scene.desc.output.frames));
+        let path = opts.out_dir.join(scene_frame_file_name(scene, k));
         film.write_png(&path, scene.desc.output.exposure)?;
         summary.writing += t.elapsed();
         summary.frames.push(k);

@@ -90,6 +90,9 @@ pub struct Instance {
     pub shadow: std::sync::OnceLock<f32>,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
+    /// What a density lookup toward the light needs ([`Texture::facing`]), made by
+    /// the first lookup that needs it.
+    pub light_weights: std::sync::OnceLock<Vec<(u32, f32)>>,
     /// Distance from the camera to the flake centre, metres.
     pub distance: f32,
     /// Camera-relative world bounds.
@@ -190,11 +193,7 @@ impl Scene {
             });
         }
         let prototypes = Arc::new(protos);
-        let cache = TextureCache::new(
-            prototypes.clone(),
-            desc.texture.method,
-            desc.texture.resolution,
-        );
+        let cache = TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
             .map(|id| {
@@ -413,6 +412,7 @@ impl Scene {
             blow_up: k,
             shadow: std::sync::OnceLock::new(),
             to_light: rotation.inverse() * self.to_light,
+            light_weights: std::sync::OnceLock::new(),
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),
         }
@@ -484,6 +484,15 @@ pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
 }
 
 impl Instance {
+    /// The texture's [`Texture::facing`] weights toward the light.
+    pub fn light_facing(&self) -> &[(u32, f32)] {
+        self.light_weights.get_or_init(|| {
+            let mut w = Vec::new();
+            self.texture.facing(self.to_light, &mut w);
+            w
+        })
+    }
+
     /// The ray in this instance's grid space and the parameter interval inside the
     /// grid cube, clipped to `[0, t_max]`. Parameters are the world ray's.
     pub fn enter(&self, ray: &Ray, t_max: f32) -> Option<(Ray, f32, f32)> {

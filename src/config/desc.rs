@@ -211,15 +211,65 @@ pub struct FallDesc {
 pub enum Method {
     /// Section 3 of spec/method.md: density and combined normal per voxel.
     Isotropic,
+    /// Section 5: a density sphere and a shading sphere per voxel at fixed directions.
+    Basic,
+    /// Section 6: per voxel the exact normals of its sub-polygons.
+    Improved,
+}
+
+/// How the basic type interpolates its density sphere (spec/method.md section 8,
+/// item 2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Interpolation {
+    /// `sum rho_i w_i / sum w_i`: a uniform sphere interpolates to itself.
+    Normalised,
+    /// Equation (21) as printed: `sum rho_i w_i`.
+    Source,
+}
+
+/// The improved type's data reduction (section 6, equations (24) and (25)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReductionDesc {
+    /// Most normals kept per voxel.
+    pub max_entries: u32,
+    /// Keep normals (largest area first) until their share of the voxel's area
+    /// reaches this fraction.
+    pub kept_fraction: f32,
+    /// `C_1`: weight of the lumped area's reflection in (24).
+    pub c1: f32,
+    /// `C_2`: share of direct light in the lumped reflection of (24).
+    pub c2: f32,
+    /// `C_3`: weight of the lumped area in the density (25).
+    pub c3: f32,
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextureDesc {
+    /// The method this scene renders with (the first of `methods`).
     pub method: Method,
+    /// Every method the config asks for; `render` writes one image per method.
+    pub methods: Vec<Method>,
+    /// Basic type: orientation count per level, finest first; the last value serves
+    /// every coarser level.
+    pub orientations: Vec<u32>,
+    /// Basic type: how the density sphere is interpolated.
+    pub interpolation: Interpolation,
+    /// Improved type: sub-polygon normals within this angle (degrees) share an entry.
+    pub merge_angle_deg: f32,
+    /// Improved type: the data reduction.
+    pub reduction: ReductionDesc,
     /// Finest grid resolution (voxels per edge), a power of two.
     pub resolution: u32,
     /// Added to the level picked by footprint: positive = coarser.
     pub lod_bias: f32,
     /// Marching step, in voxel edges of the level being marched.
     pub step: f32,
+}
+
+impl TextureDesc {
+    /// The basic type's orientation count at level `level`.
+    pub fn orientations_at(&self, level: u32) -> u32 {
+        let i = (level as usize).min(self.orientations.len().saturating_sub(1));
+        self.orientations.get(i).copied().unwrap_or(1)
+    }
 }

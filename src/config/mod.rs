@@ -56,7 +56,21 @@ use raw::{Bool, Choice, Float, Int, Name, Section, Text};
 
 /// Every texture method by its name in the file: the one list that `texture.method`,
 /// messages and [`method_name`] read.
-pub const METHODS: &[(&str, Method)] = &[("isotropic", Method::Isotropic)];
+pub const METHODS: &[(&str, Method)] = &[
+    ("isotropic", Method::Isotropic),
+    ("basic", Method::Basic),
+    ("improved", Method::Improved),
+];
+
+/// The basic type's density interpolations by name.
+pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
+    ("normalised", Interpolation::Normalised),
+    ("source", Interpolation::Source),
+];
+
+/// Most orientations the basic type accepts per level (direction sets cost `O(n^2)`
+/// to build: 0.3 s at 4096).
+pub const MAX_ORIENTATIONS: i64 = 8192;
 
 /// Every view mode by its name in the file.
 pub const VIEWS: &[(&str, ViewMode)] = &[("shaded", ViewMode::Shaded), ("level", ViewMode::Level)];
@@ -333,11 +347,69 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
 
     // [texture]
     let mut s = root.section("texture")?;
-    let texture = TextureDesc {
-        method: s.get("method", Method::Isotropic, &Choice(METHODS))?,
-        resolution: s.get("resolution", 64, &Int::pow2(1, 512))? as u32,
+    let methods = s.list(
+        "method",
+        vec![Method::Isotropic],
+        METHODS.len(),
+        &Choice(METHODS),
+    )?;
+    if let Some(i) = (1..methods.len()).find(|&i| methods[..i].contains(&methods[i])) {
+        return Err(s.error(
+            "method",
+            format!(
+                "lists \"{}\" twice; allowed: each method at most once",
+                method_name(methods[i])
+            ),
+        ));
+    }
+    let resolution = s.get("resolution", 64, &Int::pow2(1, 512))? as u32;
+    let levels = resolution.trailing_zeros() as usize + 1;
+    let orientations = s
+        .list(
+            "orientations",
+            vec![24],
+            levels,
+            &Int::range(1, MAX_ORIENTATIONS),
+        )?
+        .into_iter()
+        .map(|n| n as u32)
+        .collect();
+    let mut texture = TextureDesc {
+        method: methods[0],
+        methods,
+        orientations,
+        interpolation: s.get(
+            "interpolation",
+            Interpolation::Normalised,
+            &Choice(INTERPOLATIONS),
+        )?,
+        merge_angle_deg: s.get(
+            "merge_angle_deg",
+            0.25,
+            &Float::closed(0.0, 90.0).unit("degrees"),
+        )?,
+        reduction: ReductionDesc {
+            max_entries: 0,
+            kept_fraction: 1.0,
+            c1: 0.5,
+            c2: 0.5,
+            c3: 0.5,
+        },
+        resolution,
         lod_bias: s.get("lod_bias", 0.0, &Float::closed(-16.0, 16.0).unit("levels"))?,
         step: s.get("step", 0.5, &Float::closed(0.05, 4.0).unit("voxel edges"))?,
+    };
+    s.finish()?;
+
+    // [reduction]: the improved type's data reduction
+    let mut s = root.section("reduction")?;
+    let unit = Float::closed(0.0, 1.0);
+    texture.reduction = ReductionDesc {
+        max_entries: s.get("max_entries", 32, &Int::range(0, 1 << 20))? as u32,
+        kept_fraction: s.get("kept_fraction", 1.0, &unit)?,
+        c1: s.get("c1", 0.5, &unit)?,
+        c2: s.get("c2", 0.5, &unit)?,
+        c3: s.get("c3", 0.5, &unit)?,
     };
     s.finish()?;
 

@@ -427,6 +427,54 @@ impl<'a> Section<'a> {
         })
     }
 
+    /// One value allowed by `spec`, or a non-empty array of at most `max` of them;
+    /// `default` if the key is absent.
+    pub fn list<S: Spec>(
+        &mut self,
+        key: &'static str,
+        default: Vec<S::Out>,
+        max: usize,
+        spec: &S,
+    ) -> Result<Vec<S::Out>> {
+        let Some(value) = self.value(key) else {
+            return Ok(default);
+        };
+        let desc = format!("{0}, or an array of 1 to {max} of them", spec.describe());
+        let items: Vec<&Value> = match value {
+            Value::Array(items) if !items.is_empty() && items.len() <= max => {
+                items.iter().collect()
+            }
+            Value::Array(items) => {
+                return Err(self.error(
+                    key,
+                    format!("an array of {} values; allowed: {desc}", items.len()),
+                ))
+            }
+            v => vec![v],
+        };
+        let many = matches!(value, Value::Array(_));
+        let mut out = Vec::with_capacity(items.len());
+        for (i, item) in items.into_iter().enumerate() {
+            let at = if many {
+                format!("[{i}] = ")
+            } else {
+                String::new()
+            };
+            match spec.check(item) {
+                Ok(x) => out.push(x),
+                Err(Problem::WrongType) => {
+                    return Err(
+                        self.error(key, format!("expected {desc}, found {at}{}", found(item)))
+                    )
+                }
+                Err(Problem::Bad { shown, why }) => {
+                    return Err(self.error(key, format!("{at}{shown} {why}; allowed: {desc}")))
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// A fixed-length array whose elements are named `names` (`[x, y, z]`), each
     /// allowed by `spec`; `default` if the key is absent.
     pub fn array<S: Spec, const N: usize>(

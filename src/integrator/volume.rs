@@ -38,6 +38,10 @@ pub struct Scratch {
     hits: Vec<Hit>,
     active: Vec<Active>,
     shadow_hits: Vec<Hit>,
+    /// The view-direction weights of every flake on the current ray (basic type),
+    /// each flake's at `Active::weights`.
+    weights: Vec<(u32, f32)>,
+    facing: Vec<(u32, f32)>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -59,6 +63,8 @@ struct Active {
     /// Grid voxels per unit of world `t`.
     speed: f32,
     to_eye: Vec3,
+    /// Range of this flake's view-direction weights in `Scratch::weights`.
+    weights: (u32, u32),
     /// Transmittance toward the light through the other flakes, found at the first
     /// sample of this flake on this ray (negative: not yet).
     shadow: f32,
@@ -114,17 +120,30 @@ fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
     }
 }
 
-/// The state of one flake on one ray, from its hit.
-fn activate(h: &Hit) -> Active {
+/// The state of one flake on one ray, from its hit; its view-direction weights are
+/// appended to `weights`.
+fn activate(
+    frame: &Frame,
+    h: &Hit,
+    weights: &mut Vec<(u32, f32)>,
+    facing: &mut Vec<(u32, f32)>,
+) -> Active {
     let dir = h.grid.dir;
     let speed = dir.length();
+    let to_eye = -dir / speed;
+    frame.instances[h.instance as usize]
+        .texture
+        .facing(to_eye, facing);
+    let first = weights.len() as u32;
+    weights.extend_from_slice(facing);
     Active {
         instance: h.instance,
         t_out: h.t_out,
         origin: h.grid.origin,
         dir,
         speed,
-        to_eye: -dir / speed,
+        to_eye,
+        weights: (first, weights.len() as u32),
         shadow: -1.0,
     }
 }
@@ -147,7 +166,10 @@ pub fn radiance(
         hits,
         active,
         shadow_hits,
+        weights,
+        facing,
     } = scratch;
+    weights.clear();
     collect_hits(frame, ray, f32::INFINITY, None, hits);
     let cx = RayContext {
         scene,
@@ -167,10 +189,17 @@ pub fn radiance(
         while next_hit < hits.len() && hits[next_hit].t_in <= t {
             let h = hits[next_hit];
             next_hit += 1;
-            let a = activate(&h);
+            let a = activate(frame, &h, weights, facing);
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
-                march(cx, &mut alone, (h.t_in, h.t_out), &mut acc, shadow_hits);
+                march(
+                    cx,
+                    &mut alone,
+                    (h.t_in, h.t_out),
+                    &mut acc,
+                    weights,
+                    shadow_hits,
+                );
                 if acc.transmittance < 1e-4 {
                     acc.transmittance = 0.0;
                     break 'ray;
@@ -194,7 +223,7 @@ pub fn radiance(
             .map(|a| a.t_out)
             .fold(f32::INFINITY, f32::min)
             .min(hits.get(next_hit).map_or(f32::INFINITY, |h| h.t_in));
-        march(cx, active, (t, piece_end), &mut acc, shadow_hits);
+        march(cx, active, (t, piece_end), &mut acc, weights, shadow_hits);
         if acc.transmittance < 1e-4 {
             acc.transmittance = 0.0;
             break;
@@ -222,6 +251,7 @@ fn march(
     active: &mut [Active],
     (t0, t1): (f32, f32),
     acc: &mut Gathered,
+    weights: &[(u32, f32)],
     shadow_hits: &mut Vec<Hit>,
 ) {
     let RayContext {
@@ -254,14 +284,17 @@ fn march(
             if !inst.texture.maybe_occupied(g) {
                 continue;
             }
-            let sample = inst.texture.lookup(g, a.to_eye);
+            let eye_weights = &weights[a.weights.0 as usize..a.weights.1 as usize];
+            let sample = inst
+                .texture
+                .lookup(g, a.to_eye, eye_weights, inst.to_light, shading);
             let rho = sample.density() * inst.density_scale;
             if rho <= 0.0 {
                 continue;
             }
             // Length of this step in finest-voxel edges.
             let fine = dt * a.speed * inst.fine_per_voxel;
-            let bracket = match emit {
+            let emitted = match emit {
                 Emit::Shaded => {
                     if a.shadow < 0.0 {
                         a.shadow = if inst.blow_up > 1.0 {
@@ -290,11 +323,12 @@ fn march(
                         light.ambient,
                         shading,
                     ) * shading.albedo
+                        * inst.density_scale
                 }
-                Emit::Level => level_colour(inst.level),
+                Emit::Level => level_colour(inst.level) * rho,
             };
             depth += gamma * rho * fine;
-            emission += bracket * (rho * fine);
+            emission += emitted * fine;
         }
         if depth > 0.0 || emission != Vec3::ZERO {
             acc.radiance += emission * (acc.transmittance * one_minus_exp_over(depth));
@@ -356,7 +390,7 @@ fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
     for s in 0..steps {
         let p = start + dir * ((s as f32 + 0.5) * dt);
         if inst.texture.maybe_occupied(p) {
-            sum += inst.texture.density(p, dir);
+            sum += inst.texture.density(p, dir, inst.light_facing());
         }
     }
     sum * dt * inst.fine_per_voxel * inst.density_scale

@@ -37,14 +37,14 @@ pub struct IsoLevel {
     pub halo: u32,
     /// Level index (0 = finest).
     pub level: u32,
-    density: Vec<f32>,
-    tensor: Vec<[f32; 6]>,
+    pub(super) density: Vec<f32>,
+    pub(super) tensor: Vec<[f32; 6]>,
     /// 1 where a trilinear lookup in this voxel can see a non-zero voxel (the
     /// occupancy dilated by one voxel): lets the march skip empty space cheaply.
-    occupied: Vec<u8>,
-    peak: f32,
+    pub(super) occupied: Vec<u8>,
+    pub(super) peak: f32,
     /// Area-weighted colour sums per voxel, for meshes that are not all snow.
-    colour: Option<Vec<[f32; 3]>>,
+    pub(super) colour: Option<Vec<[f32; 3]>>,
 }
 
 /// Bytes one stored voxel takes: density, normal tensor, occupancy flag.

@@ -27,8 +27,12 @@
 //!
 //! TOML read (via `config`): `[texture] method, resolution`.
 
+pub mod aniso;
+pub mod basic;
 pub mod clip;
+pub mod improved;
 pub mod isotropic;
+pub mod sparse;
 
 use std::time::{Duration, Instant};
 
@@ -239,18 +243,21 @@ pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Vo
     }
 }
 
-/// What a texture holds at one point, by method.
+/// What a texture holds at one point for one view, by method.
 #[derive(Debug, Clone, Copy)]
 pub enum Lookup {
     Isotropic(isotropic::IsoSample),
+    /// Basic and improved types: density along the view, emission per unit light.
+    Anisotropic(aniso::AnisoSample),
 }
 
 impl Lookup {
-    /// The density (method units, `[0, 1]`-scaled projected area).
+    /// The density along the view (attenuation per finest-voxel edge at gamma 1).
     #[inline]
     pub fn density(&self) -> f32 {
         match self {
             Lookup::Isotropic(s) => s.density,
+            Lookup::Anisotropic(s) => s.density,
         }
     }
 }
@@ -259,13 +266,16 @@ impl Lookup {
 #[derive(Debug, Clone)]
 pub enum Texture {
     Isotropic(isotropic::IsoLevel),
+    Basic(basic::BasicLevel),
+    Improved(improved::ImprovedLevel),
 }
 
 impl Texture {
-    /// Builds level `level` of `method` from a prototype's voxelization.
-    pub fn build(method: Method, vox: &Voxelization, level: u32) -> Texture {
-        match method {
-            Method::Isotropic => Texture::Isotropic(isotropic::IsoLevel::build(vox, level)),
+    pub fn method(&self) -> Method {
+        match self {
+            Texture::Isotropic(_) => Method::Isotropic,
+            Texture::Basic(_) => Method::Basic,
+            Texture::Improved(_) => Method::Improved,
         }
     }
 
@@ -273,6 +283,8 @@ impl Texture {
     pub fn resolution(&self) -> u32 {
         match self {
             Texture::Isotropic(t) => t.n,
+            Texture::Basic(t) => t.n,
+            Texture::Improved(t) => t.n,
         }
     }
 
@@ -280,6 +292,8 @@ impl Texture {
     pub fn halo(&self) -> u32 {
         match self {
             Texture::Isotropic(t) => t.halo,
+            Texture::Basic(t) => t.halo,
+            Texture::Improved(t) => t.halo,
         }
     }
 
@@ -287,37 +301,68 @@ impl Texture {
     pub fn bytes(&self) -> usize {
         match self {
             Texture::Isotropic(t) => t.bytes(),
+            Texture::Basic(t) => t.bytes(),
+            Texture::Improved(t) => t.bytes(),
         }
     }
 
-    /// Density at grid point `g`, seen along `dir` (unit, flake space; ignored by the
-    /// isotropic method).
-    #[inline]
-    pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {
+    /// The orientation count: the basic type's sphere points, the most entries an
+    /// improved voxel keeps, 0 for the isotropic method.
+    pub fn orientations(&self) -> u32 {
         match self {
-            Texture::Isotropic(t) => {
-                let _ = dir;
-                t.density(g)
-            }
+            Texture::Isotropic(_) => 0,
+            Texture::Basic(t) => t.dirs.len() as u32,
+            Texture::Improved(t) => t.max_entries,
         }
     }
 
-    /// Everything the texture holds at grid point `g` seen along `dir`, interpolated
-    /// once for both the density and the shading.
-    #[inline]
-    pub fn lookup(&self, g: Vec3, dir: Vec3) -> Lookup {
+    /// What a lookup along unit `dir` needs that depends on the direction alone: the
+    /// basic type's interpolation weights (empty for the other methods). Computed once
+    /// per flake per ray.
+    pub fn facing(&self, dir: Vec3, out: &mut Vec<(u32, f32)>) {
         match self {
-            Texture::Isotropic(t) => {
-                let _ = dir;
-                Lookup::Isotropic(t.lookup(g))
-            }
+            Texture::Basic(t) => t.dirs.weights(dir, t.interpolation, out),
+            Texture::Isotropic(_) | Texture::Improved(_) => out.clear(),
         }
     }
 
-    /// The bracket of (17) for a lookup, per colour channel: `I (C_i + C_d cos phi +
-    /// C_r cos^n zeta) + I_a C_d` times the voxel's colour (white for snow),
-    /// with `light` the light reaching the point (`I`) and `to_light`, `to_eye` unit
-    /// vectors in flake (grid) space.
+    /// Density at grid point `g` seen along unit `dir` (flake space; ignored by the
+    /// isotropic method), with `weights` from [`Texture::facing`] for `dir`.
+    #[inline]
+    pub fn density(&self, g: Vec3, dir: Vec3, weights: &[(u32, f32)]) -> f32 {
+        match self {
+            Texture::Isotropic(t) => t.density(g),
+            Texture::Basic(t) => t.density(g, weights),
+            Texture::Improved(t) => t.density(g, dir),
+        }
+    }
+
+    /// Everything the texture holds at grid point `g` seen from `to_eye` (with its
+    /// [`Texture::facing`] weights) and lit from `to_light`, interpolated once for both
+    /// the density and the shading.
+    #[inline]
+    pub fn lookup(
+        &self,
+        g: Vec3,
+        to_eye: Vec3,
+        eye_weights: &[(u32, f32)],
+        to_light: Vec3,
+        shading: &ShadingDesc,
+    ) -> Lookup {
+        match self {
+            Texture::Isotropic(t) => Lookup::Isotropic(t.lookup(g)),
+            Texture::Basic(t) => {
+                Lookup::Anisotropic(t.lookup(g, to_eye, eye_weights, to_light, shading))
+            }
+            Texture::Improved(t) => Lookup::Anisotropic(t.lookup(g, to_eye, to_light, shading)),
+        }
+    }
+
+    /// The emission per finest-voxel edge of a lookup (per colour channel), with
+    /// `light` the light reaching the point (`I`) and `to_light`, `to_eye` unit vectors
+    /// in flake (grid) space: `rho` times the bracket of (17) times the voxel's colour
+    /// for the isotropic method, `psi` of (20) (with the lumped term of (24)) for the
+    /// anisotropic ones.
     #[inline]
     pub fn shade(
         &self,
@@ -331,15 +376,21 @@ impl Texture {
         match sample {
             Lookup::Isotropic(s) => {
                 s.colour
-                    * isotropic::shade_tensor(&s.tensor, to_light, to_eye, light, ambient, shading)
+                    * (s.density
+                        * isotropic::shade_tensor(
+                            &s.tensor, to_light, to_eye, light, ambient, shading,
+                        ))
             }
+            Lookup::Anisotropic(s) => s.emission(light, ambient),
         }
     }
 
-    /// The largest voxel density of this level.
+    /// The largest voxel density of this level (along any direction).
     pub fn peak_density(&self) -> f32 {
         match self {
             Texture::Isotropic(t) => t.peak_density(),
+            Texture::Basic(t) => t.peak_density(),
+            Texture::Improved(t) => t.peak_density(),
         }
     }
 
@@ -348,6 +399,8 @@ impl Texture {
     pub fn maybe_occupied(&self, g: Vec3) -> bool {
         match self {
             Texture::Isotropic(t) => t.maybe_occupied(g),
+            Texture::Basic(t) => t.maybe_occupied(g),
+            Texture::Improved(t) => t.maybe_occupied(g),
         }
     }
 }

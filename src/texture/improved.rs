@@ -1,0 +1,453 @@
+//! The improved anisotropic 3D texture (spec/method.md section 6): per voxel, the exact
+//! normals of its own sub-polygons, density by (23), shading by (20), and the data
+//! reduction of (24) and (25).
+//!
+//! - Entries: one per distinct normal of the voxel's sub-polygons. A sub-polygon
+//!   joins an entry when their normals lie within `[texture] merge_angle_deg` of each
+//!   other (either orientation; a flipped one swaps its sides) and its two sides have
+//!   the same materials; the entry's normal is then the area-weighted mean. Each entry
+//!   holds both sides of its polygons (section 8, item 4): the front shades from
+//!   `N`'s half-space, the back from `-N`'s, and the area enters the density once.
+//! - Reduction (`[reduction]`): entries are kept largest area first, while fewer than
+//!   `max_entries` are kept and their share of the voxel's area is below
+//!   `kept_fraction`; the rest become `S_a` (summed area) and `Kd_a` (area-weighted
+//!   mean of both sides' colours), drawn by `C_1 S_a Kd_a (C_2 I + I_a)` in (24) and
+//!   `C_3 S_a` in (25). Kept area plus `S_a` is always the voxel's whole area.
+//! - Storage is sparse (see [`super::sparse`]): per occupied voxel a range of entries
+//!   (normal, area: 16 bytes; plus two side ids when the mesh is not all snow), `S_a`,
+//!   and `Kd_a` when coloured.
+
+use glam::Vec3;
+
+use super::aniso::{add_side, by_voxel, cut_level, AnisoSample, SideTable};
+use super::sparse::SparseIndex;
+use super::GridFrame;
+use crate::config::{ReductionDesc, ShadingDesc, TextureDesc};
+use crate::flake::Prototype;
+
+/// One distinct normal of a voxel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Entry {
+    /// Unit normal of the front side.
+    pub normal: Vec3,
+    /// Relative area `S_i` (finest-edge units, see [`super::aniso`]).
+    pub area: f32,
+}
+
+/// One level of an improved texture.
+#[derive(Debug, Clone)]
+pub struct ImprovedLevel {
+    /// Stored resolution (voxels per edge), halo included.
+    pub n: u32,
+    pub halo: u32,
+    pub level: u32,
+    pub(super) index: SparseIndex,
+    /// Slot `s` owns `entries[start[s]..start[s + 1]]`.
+    pub(super) start: Vec<u32>,
+    pub(super) entries: Vec<Entry>,
+    /// (front, back) side of each entry, when the mesh is not all snow.
+    pub(super) entry_sides: Option<Vec<[u16; 2]>>,
+    /// `S_a` per slot.
+    pub(super) lump_area: Vec<f32>,
+    /// `Kd_a` colour per slot, when the mesh is not all snow.
+    pub(super) lump_colour: Option<Vec<[f32; 3]>>,
+    pub(super) sides: SideTable,
+    pub(super) reduction: ReductionDesc,
+    pub(super) peak: f32,
+    /// The most entries any voxel keeps.
+    pub max_entries: u32,
+}
+
+/// An entry while the voxel is gathered, with its sides and colour sum.
+#[derive(Debug, Clone, Copy)]
+struct Gather {
+    normal_sum: Vec3,
+    first: Vec3,
+    area: f32,
+    sides: (u32, u32),
+}
+
+impl ImprovedLevel {
+    /// Level `level`, cut straight from the prototype's polygons.
+    pub fn build(
+        proto: &Prototype,
+        frame: GridFrame,
+        level: u32,
+        texture: &TextureDesc,
+        shading: &ShadingDesc,
+    ) -> ImprovedLevel {
+        let sides = SideTable::new(&proto.materials, shading);
+        let cut = cut_level(&proto.mesh, frame, level);
+        let cos_merge = texture.merge_angle_deg.to_radians().cos();
+        let reduction = texture.reduction;
+        let mut cells = Vec::new();
+        let mut start = vec![0u32];
+        let mut entries = Vec::new();
+        let mut entry_sides = sides.coloured.then(Vec::new);
+        let mut lump_area = Vec::new();
+        let mut lump_colour = sides.coloured.then(Vec::new);
+        let mut peak = 0.0f32;
+        let mut max_entries = 0;
+        let mut gather: Vec<Gather> = Vec::new();
+        for voxel in by_voxel(&cut.pieces) {
+            // Step 1: merge equal normals with equal sides.
+            gather.clear();
+            for p in voxel {
+                let (f, b) = sides.of(p.polygon);
+                let found = gather.iter_mut().find_map(|g| {
+                    let d = g.first.dot(p.normal);
+                    if d >= cos_merge && g.sides == (f, b) {
+                        Some((g, 1.0))
+                    } else if d <= -cos_merge && g.sides == (b, f) {
+                        Some((g, -1.0))
+                    } else {
+                        None
+                    }
+                });
+                match found {
+                    Some((g, sign)) => {
+                        g.normal_sum += p.normal * (sign * p.area);
+                        g.area += p.area;
+                    }
+                    None => gather.push(Gather {
+                        normal_sum: p.normal * p.area,
+                        first: p.normal,
+                        area: p.area,
+                        sides: (f, b),
+                    }),
+                }
+            }
+            let total: f32 = gather.iter().map(|g| g.area).sum();
+            if total.is_nan() || total <= 0.0 {
+                continue;
+            }
+            // Step 2: keep the largest, lump the rest (stable order: ties keep
+            // first appearance, which follows polygon order).
+            gather.sort_by(|a, b| b.area.total_cmp(&a.area));
+            let mut kept_area = 0.0f32;
+            let mut kept = 0usize;
+            while kept < gather.len()
+                && (kept as u32) < reduction.max_entries
+                && kept_area < reduction.kept_fraction * total
+            {
+                kept_area += gather[kept].area;
+                kept += 1;
+            }
+            let mut s_a = 0.0f32;
+            let mut kd_a = Vec3::ZERO;
+            for g in &gather[kept..] {
+                s_a += g.area;
+                let (f, b) = g.sides;
+                let c = sides.sides[f as usize].colour + sides.sides[b as usize].colour;
+                kd_a += c * (0.5 * g.area);
+            }
+            // Step 3: store.
+            cells.push(voxel[0].voxel);
+            for g in &gather[..kept] {
+                let normal = g.normal_sum.normalize_or(g.first);
+                entries.push(Entry {
+                    normal,
+                    area: g.area,
+                });
+                if let Some(es) = entry_sides.as_mut() {
+                    es.push([g.sides.0 as u16, g.sides.1 as u16]);
+                }
+            }
+            start.push(entries.len() as u32);
+            lump_area.push(s_a);
+            if let Some(lc) = lump_colour.as_mut() {
+                let c = if s_a > 0.0 { kd_a / s_a } else { Vec3::ONE };
+                lc.push(c.to_array());
+            }
+            peak = peak.max(kept_area + reduction.c3 * s_a);
+            max_entries = max_entries.max(kept as u32);
+        }
+        ImprovedLevel {
+            n: cut.n,
+            halo: cut.halo,
+            level,
+            index: SparseIndex::new(cut.n, &cells),
+            start,
+            entries,
+            entry_sides,
+            lump_area,
+            lump_colour,
+            sides,
+            reduction,
+            peak,
+            max_entries,
+        }
+    }
+
+    /// Bytes held in memory.
+    pub fn bytes(&self) -> usize {
+        self.index.bytes()
+            + self.start.len() * 4
+            + self.entries.len() * std::mem::size_of::<Entry>()
+            + self.entry_sides.as_ref().map_or(0, |s| s.len() * 4)
+            + self.lump_area.len() * 4
+            + self.lump_colour.as_ref().map_or(0, |c| c.len() * 12)
+            + self.sides.bytes()
+    }
+
+    /// Occupied voxels.
+    pub fn voxels(&self) -> usize {
+        self.index.slots()
+    }
+
+    /// Stored entries (distinct normals kept) over all voxels.
+    pub fn entry_count(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// The entries and `S_a` of slot `s` (for tests and reports).
+    pub fn voxel(&self, s: usize) -> (&[Entry], f32) {
+        let r = self.start[s] as usize..self.start[s + 1] as usize;
+        (&self.entries[r], self.lump_area[s])
+    }
+
+    #[inline]
+    pub fn maybe_occupied(&self, g: Vec3) -> bool {
+        self.index.maybe_occupied(g)
+    }
+
+    /// The largest density any voxel reaches along any direction (an upper bound:
+    /// the kept area plus `C_3 S_a`).
+    pub fn peak_density(&self) -> f32 {
+        self.peak
+    }
+
+    /// Density (25) of slot `s` along unit `dir`.
+    #[inline]
+    fn slot_density(&self, s: usize, dir: Vec3) -> f32 {
+        let r = self.start[s] as usize..self.start[s + 1] as usize;
+        let mut d = self.reduction.c3 * self.lump_area[s];
+        for e in &self.entries[r] {
+            d += e.area * e.normal.dot(dir).abs();
+        }
+        d
+    }
+
+    /// Trilinear density (25) at grid point `g` along unit `dir`.
+    #[inline]
+    pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {
+        if !self.index.maybe_occupied(g) {
+            return 0.0;
+        }
+        let c = self.index.corners(g);
+        c.occupied()
+            .map(|(s, w)| w * self.slot_density(s, dir))
+            .sum()
+    }
+
+    /// Trilinear density (25) and shading (24) at `g`, seen from `to_eye`, lit from
+    /// `to_light` (unit vectors in grid space).
+    #[inline]
+    pub fn lookup(
+        &self,
+        g: Vec3,
+        to_eye: Vec3,
+        to_light: Vec3,
+        shading: &ShadingDesc,
+    ) -> AnisoSample {
+        let mut out = AnisoSample::default();
+        if !self.index.maybe_occupied(g) {
+            return out;
+        }
+        let e_dot_l = to_eye.dot(to_light);
+        let snow = self.sides.sides[0];
+        let c = self.index.corners(g);
+        let red = self.reduction;
+        for (s, w) in c.occupied() {
+            let r = self.start[s] as usize..self.start[s + 1] as usize;
+            for (k, e) in self.entries[r.clone()].iter().enumerate() {
+                let de = e.normal.dot(to_eye);
+                let dl = e.normal.dot(to_light);
+                out.density += w * e.area * de.abs();
+                if de == 0.0 {
+                    continue;
+                }
+                // The side facing the eye: front when N . to_eye > 0.
+                let side = match &self.entry_sides {
+                    Some(es) => {
+                        let [f, b] = es[r.start + k];
+                        &self.sides.sides[if de > 0.0 { f } else { b } as usize]
+                    }
+                    None => &snow,
+                };
+                let sign = de.signum();
+                add_side(
+                    &mut out,
+                    w * e.area * de.abs(),
+                    de.abs(),
+                    dl * sign,
+                    e_dot_l,
+                    side,
+                    shading,
+                );
+            }
+            let s_a = self.lump_area[s];
+            if s_a > 0.0 {
+                let kd = self
+                    .lump_colour
+                    .as_ref()
+                    .map_or(Vec3::ONE, |c| Vec3::from_array(c[s]))
+                    * shading.c_diffuse;
+                out.density += w * red.c3 * s_a;
+                out.lit += kd * (w * red.c1 * red.c2 * s_a);
+                out.ambient += kd * (w * red.c1 * s_a);
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::config::CrystalKind;
+    use crate::config::{Interpolation, Method};
+    use crate::flake::{Material, Materials, Mesh, Polygon};
+
+    pub(crate) fn texture_desc() -> TextureDesc {
+        TextureDesc {
+            method: Method::Improved,
+            methods: vec![Method::Improved],
+            orientations: vec![24],
+            interpolation: Interpolation::Normalised,
+            merge_angle_deg: 0.25,
+            reduction: ReductionDesc {
+                max_entries: 64,
+                kept_fraction: 1.0,
+                c1: 0.5,
+                c2: 0.5,
+                c3: 0.5,
+            },
+            resolution: 8,
+            lod_bias: 0.0,
+            step: 0.5,
+        }
+    }
+
+    pub(crate) fn shading() -> ShadingDesc {
+        ShadingDesc {
+            c_iso: 0.0,
+            c_diffuse: 1.0,
+            c_specular: 0.0,
+            phong_exponent: 10.0,
+            gamma: 1.0,
+            albedo: Vec3::ONE,
+        }
+    }
+
+    fn square(z: f32, flip: bool) -> Polygon {
+        let mut v = vec![
+            Vec3::new(-0.3, -0.3, z),
+            Vec3::new(0.3, -0.3, z),
+            Vec3::new(0.3, 0.3, z),
+            Vec3::new(-0.3, 0.3, z),
+        ];
+        if flip {
+            v.reverse();
+        }
+        Polygon::new(v)
+    }
+
+    fn proto(polygons: Vec<Polygon>, materials: Materials) -> Prototype {
+        Prototype {
+            kind: CrystalKind::Mesh,
+            mesh: Mesh { polygons },
+            size_mm: 1.0,
+            materials,
+        }
+    }
+
+    const ONE_VOXEL: GridFrame = GridFrame {
+        half_extent: 0.5,
+        resolution: 1,
+    };
+
+    #[test]
+    fn a_plate_is_dense_face_on_and_vanishes_edge_on() {
+        let p = proto(vec![square(0.0, false)], Materials::snow());
+        let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &texture_desc(), &shading());
+        // Stored grid 3^3 (halo 1); the voxel centre is (1.5, 1.5, 1.5).
+        let g = Vec3::splat(1.5);
+        assert!((t.density(g, Vec3::Z) - 0.36).abs() < 1e-5);
+        assert!(t.density(g, Vec3::X).abs() < 1e-6);
+        let d = Vec3::new(1.0, 0.0, 1.0).normalize();
+        assert!((t.density(g, d) - 0.36 * d.z).abs() < 1e-5);
+    }
+
+    #[test]
+    fn each_side_shows_its_own_colour_and_the_area_counts_once() {
+        let red_green = Material {
+            front: Vec3::new(0.0, 1.0, 0.0),
+            back: Vec3::new(1.0, 0.0, 0.0),
+            specular: 0.0,
+            phong_exponent: 1.0,
+        };
+        let materials = Materials {
+            list: vec![red_green],
+            of_polygon: vec![0],
+        };
+        let p = proto(vec![square(0.0, false)], materials);
+        let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &texture_desc(), &shading());
+        let g = Vec3::splat(1.5);
+        let s = shading();
+        let top = t.lookup(g, Vec3::Z, Vec3::Z, &s);
+        let below = t.lookup(g, -Vec3::Z, -Vec3::Z, &s);
+        assert!((top.density - 0.36).abs() < 1e-5 && (below.density - 0.36).abs() < 1e-5);
+        assert!(top.lit.y > 0.3 && top.lit.x == 0.0, "{:?}", top.lit);
+        assert!(below.lit.x > 0.3 && below.lit.y == 0.0, "{:?}", below.lit);
+        // Lit from below, seen from above: the visible side gets no direct light.
+        let dark = t.lookup(g, Vec3::Z, -Vec3::Z, &s);
+        assert_eq!(dark.lit, Vec3::ZERO);
+    }
+
+    #[test]
+    fn equal_normals_merge_and_flipped_ones_too() {
+        let p = proto(
+            vec![square(-0.2, false), square(0.1, true), square(0.2, false)],
+            Materials::snow(),
+        );
+        let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &texture_desc(), &shading());
+        assert_eq!(t.entry_count(), 1);
+        let (e, s_a) = t.voxel(0);
+        assert!((e[0].area - 3.0 * 0.36).abs() < 1e-5 && s_a == 0.0);
+    }
+
+    #[test]
+    fn reduction_keeps_the_total_area() {
+        let tilted = |a: f32| {
+            let (s, c) = a.sin_cos();
+            Polygon::new(vec![
+                Vec3::new(-0.3 * c, -0.3, -0.3 * s),
+                Vec3::new(0.3 * c, -0.3, 0.3 * s),
+                Vec3::new(0.3 * c, 0.3, 0.3 * s),
+            ])
+        };
+        let polys: Vec<Polygon> = (0..10).map(|i| tilted(0.1 * i as f32)).collect();
+        let p = proto(polys, Materials::snow());
+        let full = ImprovedLevel::build(&p, ONE_VOXEL, 0, &texture_desc(), &shading());
+        let (e, _) = full.voxel(0);
+        let total: f32 = e.iter().map(|e| e.area).sum();
+        assert_eq!(e.len(), 10);
+        for (max, frac) in [(3, 1.0), (64, 0.7), (64, 0.0), (0, 1.0)] {
+            let mut d = texture_desc();
+            d.reduction.max_entries = max;
+            d.reduction.kept_fraction = frac;
+            let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &d, &shading());
+            let (e, s_a) = t.voxel(0);
+            let kept: f32 = e.iter().map(|e| e.area).sum();
+            assert!((kept + s_a - total).abs() < 1e-5 * total);
+            assert!(e.len() <= max as usize);
+            if frac < 1.0 && max > 10 {
+                let need = frac * total;
+                let before: f32 = e[..e.len().saturating_sub(1)].iter().map(|e| e.area).sum();
+                assert!(before < need || need == 0.0, "kept one too many");
+                assert!(kept >= need, "kept too few");
+            }
+        }
+    }
+}
