@@ -124,11 +124,14 @@ impl ImprovedLevel {
             // Step 2: keep the largest, lump the rest (stable order: ties keep
             // first appearance, which follows polygon order).
             gather.sort_by(|a, b| b.area.total_cmp(&a.area));
+            // A fraction of 1 keeps everything: a sliver below one ulp of the running
+            // sum would otherwise be lumped.
             let mut kept_area = 0.0f32;
             let mut kept = 0usize;
+            let all = reduction.kept_fraction >= 1.0;
             while kept < gather.len()
                 && (kept as u32) < reduction.max_entries
-                && kept_area < reduction.kept_fraction * total
+                && (all || kept_area < reduction.kept_fraction * total)
             {
                 kept_area += gather[kept].area;
                 kept += 1;
@@ -167,6 +170,54 @@ impl ImprovedLevel {
             halo: cut.halo,
             level,
             index: SparseIndex::new(cut.n, &cells),
+            start,
+            entries,
+            entry_sides,
+            lump_area,
+            lump_colour,
+            sides,
+            reduction,
+            peak,
+            max_entries,
+        }
+    }
+
+    /// A level from its stored parts: `cells` the occupied voxels' linear indices
+    /// (ascending), `start` their ranges of `entries` (`cells.len() + 1` values, each
+    /// range in the kept order, largest area first), `entry_sides` and `lump_colour`
+    /// when coloured, `lump_area` one `S_a` per cell. The sparse index, the peak
+    /// density and the most entries per voxel are derived, as
+    /// [`ImprovedLevel::build`] derives them.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn from_parts(
+        n: u32,
+        halo: u32,
+        level: u32,
+        cells: &[u32],
+        start: Vec<u32>,
+        entries: Vec<Entry>,
+        entry_sides: Option<Vec<[u16; 2]>>,
+        lump_area: Vec<f32>,
+        lump_colour: Option<Vec<[f32; 3]>>,
+        sides: SideTable,
+        reduction: ReductionDesc,
+    ) -> ImprovedLevel {
+        let mut peak = 0.0f32;
+        let mut max_entries = 0;
+        for (s, range) in start.windows(2).enumerate() {
+            let kept = &entries[range[0] as usize..range[1] as usize];
+            let mut kept_area = 0.0f32;
+            for e in kept {
+                kept_area += e.area;
+            }
+            peak = peak.max(kept_area + reduction.c3 * lump_area[s]);
+            max_entries = max_entries.max(kept.len() as u32);
+        }
+        ImprovedLevel {
+            n,
+            halo,
+            level,
+            index: SparseIndex::new(n, cells),
             start,
             entries,
             entry_sides,
