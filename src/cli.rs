@@ -1,8 +1,10 @@
-//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]`.
+//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]`
+//! and `snowfall inspect CONFIG [--orientations N,N,...] [--levels A..B] [--write DIR]`.
 //!
 //! Everything a user passes is checked before anything is written: a bad config or
 //! flag is an input error (exit code 2) and leaves no file behind.
 
+use std::io::Write;
 use std::ops::Range;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -11,6 +13,7 @@ use clap::{Parser, Subcommand};
 
 use crate::config;
 use crate::error::{Error, Result};
+use crate::inspect::{check_options, parse_levels, parse_orientations, InspectOptions};
 use crate::render::{render_sequence, SequenceOptions};
 use crate::scene::Scene;
 
@@ -26,6 +29,28 @@ pub struct Cli {
 pub enum Command {
     /// Render a scene's frames as PNG files (out/<scene>/frame_0000.png, ...).
     Render(RenderArgs),
+    /// Print what every prototype's textures (per method and level) and polygon
+    /// model take in memory and on disk, and how long each took to build.
+    Inspect(InspectArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct InspectArgs {
+    /// The scene config (TOML); its `[texture] method` list names the methods shown.
+    pub config: PathBuf,
+    /// Build the basic type with each of these orientation counts at every level
+    /// (comma-separated, each 1 to 8192), one table section per count, e.g.
+    /// `4,6,8,12,16`. Default: the config's `texture.orientations`.
+    #[arg(long, value_name = "N,N,...")]
+    pub orientations: Option<String>,
+    /// Levels to build, as a Rust range (0 = the finest): `A..B` builds A up to but
+    /// not including B; `A..`, `..B`, or `K` for level K alone. Default: all.
+    #[arg(long, value_name = "A..B")]
+    pub levels: Option<String>,
+    /// Write every texture as DIR/p<proto>_<method>_l<level>[_o<orientations>].snowtex
+    /// and every polygon model as DIR/p<proto>.obj (and .mtl when coloured).
+    #[arg(long, value_name = "DIR")]
+    pub write: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -88,7 +113,36 @@ pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
+        Command::Inspect(args) => inspect(args),
     }
+}
+
+fn inspect(args: InspectArgs) -> Result<()> {
+    // Step 1: check everything the user gave before anything is built or written.
+    let desc = config::load(&args.config)?;
+    let levels = desc.texture.resolution.trailing_zeros() + 1;
+    let options = InspectOptions {
+        orientations: args
+            .orientations
+            .as_deref()
+            .map(parse_orientations)
+            .transpose()?,
+        levels: args
+            .levels
+            .as_deref()
+            .map(|l| parse_levels(l, levels))
+            .transpose()?,
+        write: args.write.clone(),
+        progress: true,
+    };
+    check_options(&desc, &options)?;
+    // Step 2: build, measure, write; then print.
+    let report = crate::inspect::inspect(&desc, &options).map_err(|e| e.in_file(&args.config))?;
+    let mut out = std::io::stdout().lock();
+    // A closed stdout (`| head`) ends the output, not the program.
+    let _ = writeln!(out, "{}", report.tables());
+    let _ = writeln!(out, "{}", report.summary());
+    Ok(())
 }
 
 fn render(args: RenderArgs) -> Result<()> {

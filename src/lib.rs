@@ -11,6 +11,7 @@ pub mod error;
 pub mod fall;
 pub mod film;
 pub mod flake;
+pub mod inspect;
 pub mod integrator;
 pub mod math;
 pub mod render;

@@ -24,6 +24,7 @@ mod aggregate;
 mod dendrite;
 pub mod helix;
 pub mod obj;
+pub mod obj_write;
 mod plate;
 
 use glam::Vec3;

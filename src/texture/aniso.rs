@@ -52,8 +52,8 @@ impl Side {
 pub struct SideTable {
     /// Distinct sides; side 0 is the first material's front.
     pub sides: Vec<Side>,
-    of_material: Vec<(u32, u32)>,
-    of_polygon: Vec<u32>,
+    pub(super) of_material: Vec<(u32, u32)>,
+    pub(super) of_polygon: Vec<u32>,
     /// Whether any side differs from snow's (so per-entry sides must be stored).
     pub coloured: bool,
 }

@@ -167,6 +167,20 @@ impl SphereDirs {
     }
 }
 
+/// The largest sum of the source's weights (21) over the points of `dirs` (at least
+/// 1): how far `"source"` interpolation can exceed a voxel's largest density.
+fn source_weight_bound(dirs: &SphereDirs) -> f32 {
+    let mut w = Vec::new();
+    dirs.set
+        .dirs()
+        .iter()
+        .map(|&d| {
+            dirs.weights(d, Interpolation::Source, &mut w);
+            w.iter().map(|x| x.1).sum::<f32>()
+        })
+        .fold(1.0f32, f32::max)
+}
+
 /// One shading-sphere point that received area.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct ShadePoint {
@@ -264,15 +278,7 @@ impl BasicLevel {
         }
         if texture.interpolation == Interpolation::Source {
             // The source's weights sum to more than 1 (see the module docs).
-            let mut w = Vec::new();
-            let worst = points
-                .iter()
-                .map(|&d| {
-                    dirs.weights(d, Interpolation::Source, &mut w);
-                    w.iter().map(|x| x.1).sum::<f32>()
-                })
-                .fold(1.0f32, f32::max);
-            peak *= worst;
+            peak *= source_weight_bound(&dirs);
         }
         BasicLevel {
             n: cut.n,
@@ -286,6 +292,45 @@ impl BasicLevel {
             shade,
             shade_sides,
             snow: sides.sides[0],
+            peak,
+        }
+    }
+
+    /// A level from its stored parts: `cells` the occupied voxels' linear indices
+    /// (ascending), `density` `dirs.len()` values per cell, `start` the cells' ranges
+    /// of `shade` (`cells.len() + 1` values), `shade_sides` one side per shading point
+    /// when coloured, `snow` the side of uncoloured points. The sparse index and the
+    /// peak density are derived, as [`BasicLevel::build`] derives them.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn from_parts(
+        n: u32,
+        halo: u32,
+        level: u32,
+        dirs: Arc<SphereDirs>,
+        interpolation: Interpolation,
+        cells: &[u32],
+        density: Vec<f32>,
+        start: Vec<u32>,
+        shade: Vec<ShadePoint>,
+        shade_sides: Option<Vec<Side>>,
+        snow: Side,
+    ) -> BasicLevel {
+        let mut peak = density.iter().copied().fold(0.0, f32::max);
+        if interpolation == Interpolation::Source {
+            peak *= source_weight_bound(&dirs);
+        }
+        BasicLevel {
+            n,
+            halo,
+            level,
+            dirs,
+            interpolation,
+            index: SparseIndex::new(n, cells),
+            density,
+            start,
+            shade,
+            shade_sides,
+            snow,
             peak,
         }
     }

@@ -89,27 +89,20 @@ impl IsoLevel {
                 }
             }
         }
-        let mut occupied = vec![0u8; cells];
-        let ni = n as i64;
-        for k in 0..ni {
-            for j in 0..ni {
-                for i in 0..ni {
-                    if density[(i + ni * (j + ni * k)) as usize] <= 0.0 {
-                        continue;
-                    }
-                    for dk in -1..=1 {
-                        for dj in -1..=1 {
-                            for di in -1..=1 {
-                                let (x, y, z) = (i + di, j + dj, k + dk);
-                                if x >= 0 && y >= 0 && z >= 0 && x < ni && y < ni && z < ni {
-                                    occupied[(x + ni * (y + ni * z)) as usize] = 1;
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        IsoLevel::from_parts(n, halo, level, density, tensor, colour)
+    }
+
+    /// A level from its stored grids (`n^3` voxels each, index order of [`super`]);
+    /// the occupancy and the peak density are derived from them.
+    pub(super) fn from_parts(
+        n: u32,
+        halo: u32,
+        level: u32,
+        density: Vec<f32>,
+        tensor: Vec<[f32; 6]>,
+        colour: Option<Vec<[f32; 3]>>,
+    ) -> IsoLevel {
+        let occupied = dilated_occupancy(&density, n);
         let peak = density.iter().copied().fold(0.0, f32::max);
         IsoLevel {
             n,
@@ -234,6 +227,33 @@ impl IsoLevel {
     pub fn peak_density(&self) -> f32 {
         self.peak
     }
+}
+
+/// 1 where a voxel of the `n^3` grid `density` or one of its 26 neighbours has a
+/// positive density.
+fn dilated_occupancy(density: &[f32], n: u32) -> Vec<u8> {
+    let mut occupied = vec![0u8; density.len()];
+    let ni = n as i64;
+    for k in 0..ni {
+        for j in 0..ni {
+            for i in 0..ni {
+                if density[(i + ni * (j + ni * k)) as usize] <= 0.0 {
+                    continue;
+                }
+                for dk in -1..=1 {
+                    for dj in -1..=1 {
+                        for di in -1..=1 {
+                            let (x, y, z) = (i + di, j + dj, k + dk);
+                            if x >= 0 && y >= 0 && z >= 0 && x < ni && y < ni && z < ni {
+                                occupied[(x + ni * (y + ni * z)) as usize] = 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    occupied
 }
 
 /// An isotropic texture's values at one point.

@@ -30,6 +30,7 @@
 pub mod aniso;
 pub mod basic;
 pub mod clip;
+pub mod encode;
 pub mod improved;
 pub mod isotropic;
 pub mod sparse;
@@ -294,6 +295,25 @@ impl Texture {
             Texture::Isotropic(t) => t.halo,
             Texture::Basic(t) => t.halo,
             Texture::Improved(t) => t.halo,
+        }
+    }
+
+    /// Level index (0 = finest).
+    pub fn level(&self) -> u32 {
+        match self {
+            Texture::Isotropic(t) => t.level,
+            Texture::Basic(t) => t.level,
+            Texture::Improved(t) => t.level,
+        }
+    }
+
+    /// Voxels that hold geometry: those with a positive density (isotropic), the
+    /// sparse slots (anisotropic methods).
+    pub fn occupied_voxels(&self) -> usize {
+        match self {
+            Texture::Isotropic(t) => t.density.iter().filter(|&&d| d > 0.0).count(),
+            Texture::Basic(t) => t.voxels(),
+            Texture::Improved(t) => t.voxels(),
         }
     }
 

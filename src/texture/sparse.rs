@@ -99,6 +99,31 @@ impl SparseIndex {
         self.slots
     }
 
+    /// The occupied voxels' linear indices, ascending (slot `s` is entry `s`): the
+    /// `cells` this index was made from.
+    pub(super) fn cells(&self) -> Vec<u32> {
+        let mut cells = vec![0u32; self.slots];
+        let (n, bpe) = (self.n, self.bricks_per_edge);
+        for (b, &id) in self.top.iter().enumerate() {
+            if id == EMPTY {
+                continue;
+            }
+            let b = b as u32;
+            let (bi, bj, bk) = (b % bpe, (b / bpe) % bpe, b / (bpe * bpe));
+            for (local, &slot) in self.bricks[id as usize].iter().enumerate() {
+                if slot == EMPTY {
+                    continue;
+                }
+                let local = local as u32;
+                let i = bi * BRICK + local % BRICK;
+                let j = bj * BRICK + (local / BRICK) % BRICK;
+                let k = bk * BRICK + local / (BRICK * BRICK);
+                cells[slot as usize] = i + n * (j + n * k);
+            }
+        }
+        cells
+    }
+
     /// Bytes held by the index itself.
     pub fn bytes(&self) -> usize {
         self.top.len() * 4 + self.bricks.len() * BRICK_CELLS * 4 + self.near.len() * 8
@@ -174,5 +199,6 @@ mod tests {
         // Voxel 40 = (4, 4, 0) and 41 = (5, 4, 0) hold weights 0.75 and 0.25.
         let got: Vec<(usize, f32)> = c.occupied().collect();
         assert_eq!(got, vec![(1, 0.75), (2, 0.25)]);
+        assert_eq!(idx.cells(), cells);
     }
 }
