@@ -1,8 +1,10 @@
-//! `cargo bench`: voxelizing one flake at 32^3, the per-frame BVH over 100,000 flake
-//! bounds (rebuild, and obvhs' refit for comparison), and one quickstart frame at 1
-//! and 2 threads.
+//! `cargo bench`: voxelizing one flake at 32^3, building one level by each texture
+//! method and orientation count (bytes printed beside), the per-frame BVH over 100,000
+//! flake bounds (rebuild, and obvhs' refit for comparison), one quickstart frame at 1
+//! and 2 threads, and one quickstart frame by each method.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::Vec3;
@@ -10,12 +12,16 @@ use rand::{Rng, SeedableRng};
 
 use snowfall::accel::FlakeBvh;
 use snowfall::config;
+use snowfall::config::Method;
 use snowfall::flake::generate_prototype;
 use snowfall::integrator::Integrator;
 use snowfall::math::Bounds;
 use snowfall::render::render_frame;
 use snowfall::scene::{PrepareTimes, Scene};
-use snowfall::texture::{voxelize, GridFrame};
+use snowfall::texture::basic::{BasicLevel, SphereDirs};
+use snowfall::texture::improved::ImprovedLevel;
+use snowfall::texture::isotropic::IsoLevel;
+use snowfall::texture::{voxelize, voxelize_with, GridFrame, Texture};
 
 fn voxelization(c: &mut Criterion) {
     let desc = config::parse("", Path::new("bench.toml")).expect("default scene");
@@ -26,6 +32,87 @@ fn voxelization(c: &mut Criterion) {
         let frame = GridFrame::for_mesh(&proto.mesh, 32);
         let name = format!("{:?}_{}polys_32", proto.kind, proto.mesh.polygons.len());
         g.bench_function(name, |b| b.iter(|| voxelize(&proto.mesh, frame)));
+    }
+    g.finish();
+}
+
+/// One level of each method for one aggregate flake, straight from its polygons (the
+/// isotropic method's voxelization included), at 32^3 (level 0) and 8^3 (level 2);
+/// the basic type's direction sets, made once per count and shared, timed apart.
+fn texture_build(c: &mut Criterion) {
+    let desc = config::parse("", Path::new("bench.toml")).expect("default scene");
+    let proto = generate_prototype(&desc.snow, desc.seed, 2);
+    let frame = GridFrame::for_mesh(&proto.mesh, 32);
+    let mut g = c.benchmark_group("texture_build");
+    g.sample_size(20);
+    let counts = [6usize, 24, 96, 384, 1536];
+    let dirs: Vec<Arc<SphereDirs>> = counts
+        .iter()
+        .map(|&n| Arc::new(SphereDirs::new(n)))
+        .collect();
+    for level in [0u32, 2] {
+        let res = 32 >> level;
+        let mut texture = desc.texture.clone();
+        texture.resolution = 32;
+        let iso = || {
+            let vox = voxelize_with(&proto.mesh, &proto.materials, frame);
+            Texture::Isotropic(IsoLevel::build(&vox, level))
+        };
+        let improved = || {
+            Texture::Improved(ImprovedLevel::build(
+                &proto,
+                frame,
+                level,
+                &texture,
+                &desc.shading,
+            ))
+        };
+        eprintln!("isotropic {res}^3: {} bytes", iso().bytes());
+        eprintln!("improved {res}^3: {} bytes", improved().bytes());
+        g.bench_function(format!("isotropic_{res}cubed"), |b| b.iter(iso));
+        g.bench_function(format!("improved_{res}cubed"), |b| b.iter(improved));
+        for (n, d) in counts.iter().zip(&dirs) {
+            let basic = || {
+                Texture::Basic(BasicLevel::build(
+                    &proto,
+                    frame,
+                    level,
+                    d.clone(),
+                    &texture,
+                    &desc.shading,
+                ))
+            };
+            eprintln!("basic {n} {res}^3: {} bytes", basic().bytes());
+            g.bench_function(format!("basic_{n}_{res}cubed"), |b| b.iter(basic));
+        }
+    }
+    for n in counts {
+        g.bench_function(format!("direction_set_{n}"), |b| {
+            b.iter(|| SphereDirs::new(n))
+        });
+    }
+    g.finish();
+}
+
+/// Quickstart frame 0 at 2 threads by each method (textures built beforehand).
+fn method_frame(c: &mut Criterion) {
+    let mut g = c.benchmark_group("quickstart_frame0_by_method");
+    g.sample_size(10);
+    for method in [Method::Isotropic, Method::Basic, Method::Improved] {
+        let mut desc =
+            config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
+        desc.texture.method = method;
+        let scene = Scene::new(&desc).expect("scene");
+        let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+        let integrator = Integrator::for_scene(&desc);
+        eprintln!(
+            "{}: textures for frame 0 hold {} bytes",
+            config::method_name(method),
+            scene.cache.bytes()
+        );
+        g.bench_function(config::method_name(method), |b| {
+            b.iter(|| render_frame(&scene, &frame, integrator))
+        });
     }
     g.finish();
 }
@@ -147,6 +234,8 @@ fn bvh_refit_or_rebuild(c: &mut Criterion) {
 criterion_group!(
     benches,
     voxelization,
+    texture_build,
+    method_frame,
     bvh,
     bvh_refit_or_rebuild,
     quickstart_frame

@@ -19,16 +19,19 @@ use std::time::{Duration, Instant};
 
 use glam::{Affine3A, Mat3, Quat, Vec3};
 use rand::Rng;
+use rayon::prelude::*;
 
 use crate::accel::FlakeBvh;
 use crate::cache::TextureCache;
 use crate::camera::Camera;
-use crate::config::{CrystalKind, ObjectDesc, ObjectShape, SceneDesc, MAX_FLAKES};
+use crate::config::{
+    CrystalKind, Method, ObjectDesc, ObjectShape, SceneDesc, TextureDesc, MAX_FLAKES,
+};
 use crate::error::{Error, Result};
 use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
 use crate::flake::{generate_prototypes, Prototype};
 use crate::math::{rng, Bounds, Ray, Stream};
-use crate::texture::Texture;
+use crate::texture::{GridFrame, Texture};
 
 /// Most bytes the finest textures of all prototypes may take together.
 pub const MAX_TEXTURE_BYTES: u64 = 8 << 30;
@@ -129,7 +132,7 @@ impl Scene {
             .filter(|o| !matches!(o.shape, ObjectShape::Flake { .. }))
             .count();
         let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
-        if worst > MAX_TEXTURE_BYTES as f64 {
+        if desc.texture.method == Method::Isotropic && worst > MAX_TEXTURE_BYTES as f64 {
             return Err(Error::key(
                 "texture.resolution",
                 format!(
@@ -193,6 +196,29 @@ impl Scene {
             });
         }
         let prototypes = Arc::new(protos);
+        if desc.texture.method != Method::Isotropic {
+            let worst: u64 = prototypes
+                .par_iter()
+                .map(|p| sparse_bytes_bound(p, &desc.texture))
+                .sum();
+            if worst > MAX_TEXTURE_BYTES {
+                let key = if desc.texture.method == Method::Basic {
+                    "texture.orientations"
+                } else {
+                    "texture.resolution"
+                };
+                return Err(Error::key(
+                    key,
+                    format!(
+                        "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most {:.0} GiB (lower texture.resolution, texture.orientations or snow.prototypes)",
+                        prototypes.len(),
+                        crate::config::method_name(desc.texture.method),
+                        worst as f64 / GIB,
+                        MAX_TEXTURE_BYTES as f64 / GIB
+                    ),
+                ));
+            }
+        }
         let cache = TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
@@ -258,14 +284,14 @@ impl Scene {
         let mut placed = Vec::new();
         for (id, flake) in self.flakes.iter().enumerate() {
             let rel = self.relative_position(&flake.path, t);
-            if let Some((level, k)) = self.visible_level(flake.prototype, rel) {
+            if let Some((level, k)) = self.visible_level(flake.prototype, rel, None) {
                 placed.push((id as u32, rel, level, k));
             }
         }
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
-            if let Some((level, k)) = self.visible_level(o.prototype, rel) {
+            if let Some((level, k)) = self.visible_level(o.prototype, rel, o.desc.level) {
                 placed_objects.push((j, rel, rotation, level, k));
             }
         }
@@ -317,15 +343,19 @@ impl Scene {
 
     /// The level and blow-up of prototype `p` at camera-relative `rel`, or `None` if
     /// it is outside `[near, far]` (which also keeps every bound finite, however far
-    /// an object has moved) or outside the view.
-    fn visible_level(&self, p: u32, rel: Vec3) -> Option<(u32, f32)> {
+    /// an object has moved) or outside the view. `forced` (an object's `level`)
+    /// replaces the level picked by footprint, drawn without widening.
+    fn visible_level(&self, p: u32, rel: Vec3, forced: Option<u32>) -> Option<(u32, f32)> {
         let cam = &self.desc.camera;
         let distance = rel.length();
         if !(distance >= cam.near && distance <= cam.far) {
             return None;
         }
         let frame = self.cache.frame(p);
-        let (level, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance);
+        let (level, k) = match forced {
+            Some(l) => (l.min(frame.levels() - 1), 1.0),
+            None => self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance),
+        };
         // The bound of a level's grid, halo included, around the flake's centre.
         let core = frame.level_resolution(level) as f32;
         let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
@@ -481,6 +511,32 @@ pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
     }
     let absorbed = -(-tau).exp_m1();
     (-(-absorbed / k2).ln_1p() / tau) as f32
+}
+
+/// An upper bound on the bytes of every level of prototype `p`'s anisotropic texture,
+/// from its finest level's cut alone: a coarser level has no more occupied voxels and
+/// no more sub-polygons than the finest (each holds at least one of the finest's), and
+/// no more voxels than its grid.
+fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
+    let frame = GridFrame::for_mesh(&p.mesh, texture.resolution);
+    let cut = crate::texture::aniso::cut_level(&p.mesh, frame, 0);
+    let pieces = cut.pieces.len() as u64;
+    let occupied = cut.pieces.chunk_by(|a, b| a.voxel == b.voxel).count() as u64;
+    (0..frame.levels())
+        .map(|level| {
+            let n = (frame.level_resolution(level) + 2 * frame.halo(level)) as u64;
+            let voxels = occupied.min(n * n * n);
+            // Index: top grid, a 256-byte brick per voxel at worst, occupancy bits.
+            let index = n * n * n / 8 + voxels * 256 + (n / 4 + 1).pow(3) * 4;
+            let data = match texture.method {
+                Method::Basic => {
+                    voxels * (4 * texture.orientations_at(level) as u64 + 4) + pieces * 2 * 28
+                }
+                _ => voxels * 20 + pieces * 20,
+            };
+            index + data
+        })
+        .sum()
 }
 
 impl Instance {

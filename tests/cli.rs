@@ -111,6 +111,62 @@ fn same_bytes_whatever_the_thread_count_and_frame_subset() {
 }
 
 #[test]
+fn several_methods_give_one_image_each_the_same_bytes_on_any_thread_count() {
+    let dir = temp("methods");
+    let text = SMALL_METHODS;
+    let config = write_config(&dir, text);
+    let (one, two) = (dir.join("one"), dir.join("two"));
+    render(&config, &one, &["--frames", "1..3", "--threads", "1"]);
+    render(&config, &two, &["--frames", "2..3", "--threads", "2"]);
+    let mut expect = Vec::new();
+    for k in 1..3 {
+        for m in ["basic", "improved", "isotropic"] {
+            expect.push(format!("frame_{k:04}_{m}.png"));
+        }
+    }
+    assert_eq!(files(&one), expect);
+    for m in ["isotropic", "basic", "improved"] {
+        let name = format!("frame_0002_{m}.png");
+        let a = std::fs::read(one.join(&name)).unwrap();
+        let b = std::fs::read(two.join(&name)).unwrap();
+        assert!(
+            a == b,
+            "{name} differs between 1 thread with frames 1..3 and 2 threads alone"
+        );
+    }
+    let a = std::fs::read(one.join("frame_0002_isotropic.png")).unwrap();
+    let b = std::fs::read(one.join("frame_0002_improved.png")).unwrap();
+    assert_ne!(a, b, "the methods draw differently");
+}
+
+const SMALL_METHODS: &str = r#"
+[scene]
+name = "methods"
+seed = 11
+[output]
+width = 64
+height = 48
+frames = 6
+fps = 12
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 12
+near = 0.05
+far = 2.0
+[light]
+shadows = true
+[snow]
+density = 3000
+prototypes = 3
+size_mm = [3.0, 6.0]
+[texture]
+resolution = 32
+method = ["isotropic", "basic", "improved"]
+orientations = [24, 96]
+"#;
+
+#[test]
 fn a_different_seed_changes_the_image() {
     let dir = temp("seed");
     let a = write_config(&dir, common::SMALL);
@@ -232,5 +288,17 @@ fn textures_too_large_for_memory_are_refused_before_anything_is_written() {
         Some("[texture]\nresolution = 512\n[snow]\nprototypes = 8"),
         &[],
         &["scene.toml", "texture.resolution", "GiB"],
+    );
+    // The basic type's spheres: 8192 floats per occupied voxel of every level.
+    assert_rejected(
+        Some("[texture]\nmethod = \"basic\"\nresolution = 512\norientations = 8192\n[snow]\ncount = 10"),
+        &[],
+        &["scene.toml", "texture.orientations", "GiB"],
+    );
+    // A later method's refusal stops the run before the first method writes.
+    assert_rejected(
+        Some("[texture]\nmethod = [\"isotropic\", \"basic\"]\nresolution = 512\norientations = 8192\n[snow]\ncount = 10\nprototypes = 2"),
+        &[],
+        &["scene.toml", "texture.orientations", "GiB"],
     );
 }

@@ -272,3 +272,26 @@ fn an_obj_material_colours_the_mesh() {
         "{ratio:?}"
     );
 }
+
+#[test]
+fn an_object_with_a_level_is_drawn_at_that_level_whatever_its_distance() {
+    let dir = temp("level");
+    let frame_of = |level: &str| {
+        let text = BASE.replace("fps = 10\n", "fps = 10\nview = \"level\"\n")
+            + &format!("\n[[object]]\nposition = [0.0, 0.0, 0.1]\n{level}\n");
+        let scene = scene_in(&dir, &text);
+        let frame = scene.prepare(0, snowfall::accel::FlakeBvh::new(), &mut Default::default());
+        assert_eq!(frame.instances.len(), 1);
+        (frame.instances[0].level, render_one(&scene, 0))
+    };
+    let (picked, _) = frame_of("");
+    for forced in [0u32, 3, 5] {
+        let (level, film) = frame_of(&format!("level = {forced}"));
+        assert_eq!(level, forced, "picked by footprint: {picked}");
+        // The level view paints the object in its level's colour.
+        let sum: Vec3 = film.pixels.iter().copied().sum();
+        let colour = snowfall::integrator::level_colour(forced);
+        let cos = sum.normalize().dot(colour.normalize());
+        assert!(cos > 0.999, "level {forced}: {sum:?} vs {colour:?}");
+    }
+}

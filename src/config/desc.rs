@@ -53,6 +53,9 @@ pub struct ObjectDesc {
     pub velocity: Vec3,
     /// Rotation vector rate (axis times degrees per second).
     pub spin_deg_per_s: Vec3,
+    /// A level of detail to draw the object at whatever its distance (0 = finest),
+    /// instead of the one picked by its footprint.
+    pub level: Option<u32>,
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -479,6 +479,12 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
                 [0.0, 0.0, 0.0],
                 &Float::closed(-36000.0, 36000.0).unit("degrees per second"),
             )?,
+            level: if o.has("level") {
+                let coarsest = texture.resolution.trailing_zeros() as i64;
+                Some(o.get("level", 0, &Int::range(0, coarsest))? as u32)
+            } else {
+                None
+            },
         });
         o.finish()?;
     }

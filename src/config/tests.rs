@@ -322,6 +322,7 @@ const BROKEN: &[(&str, &str, &str)] = &[
     ("[texture]\ninterpolation = \"normalized\"\n", "texture.interpolation", "did you mean \"normalised\"?"),
     ("[reduction]\nkept_fraction = 1.5\n", "reduction.kept_fraction", "out of range"),
     ("[reduction]\nc4 = 1\n", "reduction.c4", "did you mean"),
+    ("[[object]]\nlevel = 7\n", "object[0].level", "7 is out of range; allowed: an integer from 0 to 6"),
     ("[light]\nshadows = 1\n", "light.shadows", "expected true or false, found an integer (1)"),
     ("camera = 3\n", "camera", "expected a table, found an integer (3)"),
     ("[camera]\nup = \"y\"\n", "camera.up", "found a string (\"y\")"),
