@@ -1052,3 +1052,60 @@ fn every_orientation_count_and_entry_limit_renders_finite_pixels() {
         assert!(drawn(&film) > 400, "{what}: {} pixels", drawn(&film));
     }
 }
+
+// ---------------------------------------------------------------------------
+// Section 8, item 2: the source's (21) against the normalised interpolation.
+
+#[test]
+fn the_normalised_interpolation_is_nearer_the_exact_density_than_the_source_one() {
+    let proto = aggregate_flake();
+    let frame = GridFrame::for_mesh(&proto.mesh, 16);
+    let shading = diffuse();
+    let improved =
+        ImprovedLevel::build(&proto, frame, 0, &texture_desc(Method::Improved), &shading);
+    let centres = occupied_centres(&improved);
+    let mut r = rng(11);
+    let views: Vec<Vec3> = (0..48).map(|_| random_unit(&mut r)).collect();
+    let mut w = Vec::new();
+    let mut report = Vec::new();
+    for n in [6usize, 24, 96, 384, 1536] {
+        let dirs = Arc::new(SphereDirs::new(n));
+        let mut err = [0.0f64; 2];
+        let mut sum = 0.0f64;
+        for (k, interpolation) in [Interpolation::Source, Interpolation::Normalised]
+            .into_iter()
+            .enumerate()
+        {
+            let mut desc = texture_desc(Method::Basic);
+            desc.interpolation = interpolation;
+            let basic = BasicLevel::build(&proto, frame, 0, dirs.clone(), &desc, &shading);
+            for &v in &views {
+                dirs.weights(v, interpolation, &mut w);
+                for &g in &centres {
+                    let exact = improved.density(g, v) as f64;
+                    err[k] += (basic.density(g, &w) as f64 - exact).abs();
+                    if k == 0 {
+                        sum += exact;
+                    }
+                }
+            }
+        }
+        report.push((n, err[0] / sum, err[1] / sum));
+    }
+    // Measured (summed |basic - exact| over summed exact density, source /
+    // normalised), n = 6, 24, 96, 384, 1536:
+    //   source     0.458 3.136 4.244 4.637 4.732 (its weights sum to ~n / (2 (m + 1)))
+    //   normalised 0.368 0.309 0.146 0.050 0.015
+    // The normalised form must be below the source one at every n, the source one
+    // off by more than 100 % from 24 up, and the normalised one below 3 % at 1536.
+    for &(n, source, normalised) in &report {
+        assert!(
+            normalised < source,
+            "n = {n}: normalised {normalised} not below source {source}: {report:?}"
+        );
+        if n >= 24 {
+            assert!(source > 1.0, "n = {n}: {report:?}");
+        }
+    }
+    assert!(report[4].2 < 0.03, "{report:?}");
+}
