@@ -37,6 +37,7 @@ use crate::error::{Error, Result};
 use crate::flake::obj_write::{write_mtl, write_obj};
 use crate::flake::{Material, Polygon, Prototype};
 use crate::scene::Scene;
+use crate::texture::basic::SphereDirs;
 use crate::texture::encode::encode;
 
 /// What `inspect` builds and where it writes.
@@ -127,7 +128,23 @@ pub struct Report {
     pub voxelize_time: Duration,
     /// The `--write` folder and how many files went into it.
     pub written: Option<(PathBuf, usize)>,
+    /// The basic type's direction sets (figure 19), one per orientation count used.
+    pub direction_sets: Vec<DirectionRow>,
     pub total: Duration,
+}
+
+/// One direction set of the basic type: its spread over the sphere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DirectionRow {
+    pub n: u32,
+    /// Smallest and mean angle from a point to its nearest neighbour, degrees.
+    pub min_deg: f32,
+    pub mean_deg: f32,
+    /// `sqrt(4 pi / n)` in degrees: the spacing of an even spread.
+    pub ideal_deg: f32,
+    /// Exponent `m` of (22) as settled for this count.
+    pub m: f32,
+    pub build_time: Duration,
 }
 
 /// Parses `--orientations`: comma-separated counts, each 1 to [`MAX_ORIENTATIONS`],
@@ -372,6 +389,38 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         })
         .collect::<Result<Vec<MeshRow>>>()?;
 
+    // Step 5: the basic type's direction sets and their spread.
+    let mut used: Vec<u32> = if desc.texture.methods.contains(&Method::Basic) {
+        match &options.orientations {
+            Some(c) => c.clone(),
+            None => levels
+                .clone()
+                .map(|l| desc.texture.orientations_at(l))
+                .collect(),
+        }
+    } else {
+        Vec::new()
+    };
+    used.sort_unstable();
+    used.dedup();
+    let direction_sets = used
+        .par_iter()
+        .map(|&n| {
+            let t = Instant::now();
+            let dirs = SphereDirs::new(n as usize);
+            let build_time = t.elapsed();
+            let (min, mean) = dirs.set.spacing();
+            DirectionRow {
+                n,
+                min_deg: min.to_degrees(),
+                mean_deg: mean.to_degrees(),
+                ideal_deg: (4.0 * std::f32::consts::PI / n as f32).sqrt().to_degrees(),
+                m: dirs.m,
+                build_time,
+            }
+        })
+        .collect();
+
     let written = options.write.clone().map(|dir| {
         let n = *written.lock().unwrap_or_else(|e| e.into_inner());
         (dir, n)
@@ -393,6 +442,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         textures_built,
         voxelize_time,
         written,
+        direction_sets,
         total: start.elapsed(),
     })
 }
@@ -595,6 +645,43 @@ impl Report {
                 "(isotropic build times exclude the finest voxelization each prototype's levels share: {} ms in all)",
                 ms(self.voxelize_time)
             );
+        }
+
+        if !self.direction_sets.is_empty() {
+            out.push_str("\n== direction sets of the basic type (figure 19, seed 1) ==\n");
+            let rows: Vec<Vec<String>> = self
+                .direction_sets
+                .iter()
+                .map(|d| {
+                    let angle = |a: f32| {
+                        if d.n < 2 {
+                            "-".to_string()
+                        } else {
+                            format!("{a:.2}")
+                        }
+                    };
+                    vec![
+                        d.n.to_string(),
+                        angle(d.min_deg),
+                        angle(d.mean_deg),
+                        format!("{:.2}", d.ideal_deg),
+                        format!("{:.2}", d.m),
+                        ms(d.build_time),
+                    ]
+                })
+                .collect();
+            out.push_str(&table(
+                &[
+                    "n",
+                    "min spacing deg",
+                    "mean spacing deg",
+                    "even spread deg",
+                    "m of (22)",
+                    "build ms",
+                ],
+                &[true; 6],
+                &rows,
+            ));
         }
 
         out.push_str("\n== polygon models ==\n");
@@ -803,6 +890,16 @@ mod tests {
             .rows
             .iter()
             .any(|r| r.file_name == "p1_basic_l1_o16.snowtex"));
+        // Each count's direction set and its spread: near the even spacing.
+        let n: Vec<u32> = r.direction_sets.iter().map(|d| d.n).collect();
+        assert_eq!(n, [4, 16]);
+        for d in &r.direction_sets {
+            assert!(
+                d.min_deg <= d.mean_deg && d.mean_deg > 0.8 * d.ideal_deg,
+                "{d:?}"
+            );
+        }
+        assert!(r.tables().contains("direction sets of the basic type"));
     }
 
     #[test]
