@@ -1109,3 +1109,66 @@ fn the_normalised_interpolation_is_nearer_the_exact_density_than_the_source_one(
     }
     assert!(report[4].2 < 0.03, "{report:?}");
 }
+
+// ---------------------------------------------------------------------------
+// Section 8, item 3 for the anisotropic methods: switching levels keeps the light.
+
+#[test]
+fn a_flake_keeps_its_light_at_every_level_with_every_method() {
+    let text = |method: &str, level: u32| {
+        format!(
+            r#"
+[output]
+width = 96
+height = 96
+frames = 1
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 24
+near = 0.01
+far = 1.0
+[sky]
+top = [0.0, 0.0, 0.0]
+bottom = [0.0, 0.0, 0.0]
+[shading]
+gamma = 0.02
+[snow]
+count = 0
+prototypes = 3
+size_mm = [5.0, 5.0]
+[texture]
+method = "{method}"
+resolution = 64
+[[object]]
+prototype = 2
+position = [0.0, 0.0, 0.07]
+rotation_deg = [35, 20, 0]
+level = {level}
+"#
+        )
+    };
+    // Measured (light at levels 1..6 over level 0, optically thin, gamma 0.02):
+    //   isotropic 1.016 1.021 1.036 1.040 1.044 1.014
+    //   basic     1.010 1.014 1.024 1.028 1.023 1.052
+    //   improved  1.000 0.996 1.004 1.006 1.004 0.999
+    // (the improved type is cut exactly at every level; the isotropic one averages
+    // blocks of the finest grid; the basic one also re-registers its normals).
+    for (method, tolerance) in [("isotropic", 0.07), ("basic", 0.08), ("improved", 0.015)] {
+        let light: Vec<f32> = (0..7)
+            .map(|l| {
+                let film = render_one(&scene(&parse(&text(method, l))), 0);
+                assert_finite(&film, method);
+                total_light(&film)
+            })
+            .collect();
+        assert!(light[0] > 1.0, "{method}: the flake is drawn: {light:?}");
+        for (l, v) in light.iter().enumerate() {
+            let r = v / light[0];
+            assert!(
+                (r - 1.0).abs() < tolerance,
+                "{method} level {l}: {r} of level 0 ({light:?})"
+            );
+        }
+    }
+}
