@@ -36,7 +36,7 @@ use crate::config::{self, CrystalKind, Method, SceneDesc, MAX_ORIENTATIONS};
 use crate::error::{Error, Result};
 use crate::flake::obj_write::{write_mtl, write_obj};
 use crate::flake::{Material, Polygon, Prototype};
-use crate::scene::Scene;
+use crate::scene::{check_dense_memory, check_sparse_memory, Scene};
 use crate::texture::basic::SphereDirs;
 use crate::texture::encode::encode;
 
@@ -240,6 +240,25 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
     let keys: Vec<(u32, u32)> = (0..protos.len() as u32)
         .flat_map(|p| levels.clone().map(move |l| (p, l)))
         .collect();
+    // Every method and orientation count is checked against the memory limit before
+    // anything is built or written (the scene checked only the first method).
+    for &method in &desc.texture.methods {
+        let mut d = desc.clone();
+        d.texture.method = method;
+        check_dense_memory(&d)?;
+        match (&options.orientations, method) {
+            (Some(counts), Method::Basic) => {
+                for &c in counts {
+                    d.texture.orientations = vec![c];
+                    check_sparse_memory(&d.texture, &protos).map_err(|mut e| {
+                        e.message = format!("{} (with --orientations {c})", e.message);
+                        e
+                    })?;
+                }
+            }
+            _ => check_sparse_memory(&d.texture, &protos)?,
+        }
+    }
     if let Some(dir) = &options.write {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, &e))?;
     }

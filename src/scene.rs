@@ -124,26 +124,7 @@ impl Scene {
         // Step 1: what the scene would hold must fit in memory, checked before any
         // large allocation.
         let camera = Camera::new(&desc.camera, &desc.output);
-        let n = desc.texture.resolution as f64;
-        let finest = n.powi(3) * crate::texture::isotropic::BYTES_PER_VOXEL as f64;
-        let meshes = desc
-            .objects
-            .iter()
-            .filter(|o| !matches!(o.shape, ObjectShape::Flake { .. }))
-            .count();
-        let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
-        if desc.texture.method == Method::Isotropic && worst > MAX_TEXTURE_BYTES as f64 {
-            return Err(Error::key(
-                "texture.resolution",
-                format!(
-                    "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most {:.0} GiB (lower texture.resolution or snow.prototypes)",
-                    desc.texture.resolution,
-                    desc.snow.prototypes as usize + meshes,
-                    worst / GIB,
-                    MAX_TEXTURE_BYTES as f64 / GIB
-                ),
-            ));
-        }
+        check_dense_memory(desc)?;
         // The region uses the largest flake a prototype can be; an aggregate's
         // crystals may reach out to twice the largest crystal diameter.
         let margin = 2.0 * desc.snow.size_mm.1 * 1e-3;
@@ -196,29 +177,7 @@ impl Scene {
             });
         }
         let prototypes = Arc::new(protos);
-        if desc.texture.method != Method::Isotropic {
-            let worst: u64 = prototypes
-                .par_iter()
-                .map(|p| sparse_bytes_bound(p, &desc.texture))
-                .sum();
-            if worst > MAX_TEXTURE_BYTES {
-                let key = if desc.texture.method == Method::Basic {
-                    "texture.orientations"
-                } else {
-                    "texture.resolution"
-                };
-                return Err(Error::key(
-                    key,
-                    format!(
-                        "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most {:.0} GiB (lower texture.resolution, texture.orientations or snow.prototypes)",
-                        prototypes.len(),
-                        crate::config::method_name(desc.texture.method),
-                        worst as f64 / GIB,
-                        MAX_TEXTURE_BYTES as f64 / GIB
-                    ),
-                ));
-            }
-        }
+        check_sparse_memory(&desc.texture, &prototypes)?;
         let cache = TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
@@ -513,6 +472,65 @@ pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
     (-(-absorbed / k2).ln_1p() / tau) as f32
 }
 
+/// For the isotropic method, refuses a resolution whose dense finest levels of every
+/// prototype (snow and placed meshes), should all be needed, would exceed
+/// [`MAX_TEXTURE_BYTES`].
+pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
+    let n = desc.texture.resolution as f64;
+    let finest = n.powi(3) * crate::texture::isotropic::BYTES_PER_VOXEL as f64;
+    let meshes = desc
+        .objects
+        .iter()
+        .filter(|o| !matches!(o.shape, ObjectShape::Flake { .. }))
+        .count();
+    let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
+    if desc.texture.method == Method::Isotropic && worst > MAX_TEXTURE_BYTES as f64 {
+        return Err(Error::key(
+        "texture.resolution",
+        format!(
+            "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most {:.0} GiB (lower texture.resolution or snow.prototypes)",
+            desc.texture.resolution,
+            desc.snow.prototypes as usize + meshes,
+            worst / GIB,
+            MAX_TEXTURE_BYTES as f64 / GIB
+        ),
+        ));
+    }
+    Ok(())
+}
+
+/// For the anisotropic methods (`texture.method`), refuses textures whose levels
+/// could together exceed [`MAX_TEXTURE_BYTES`] (see [`sparse_bytes_bound`]), before
+/// any is built. The isotropic method is checked from the resolution alone, by
+/// [`Scene::new`].
+pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> Result<()> {
+    if texture.method == Method::Isotropic {
+        return Ok(());
+    }
+    let worst: u64 = prototypes
+        .par_iter()
+        .map(|p| sparse_bytes_bound(p, texture))
+        .sum();
+    if worst <= MAX_TEXTURE_BYTES {
+        return Ok(());
+    }
+    let key = if texture.method == Method::Basic {
+        "texture.orientations"
+    } else {
+        "texture.resolution"
+    };
+    Err(Error::key(
+        key,
+        format!(
+            "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most {:.0} GiB (lower texture.resolution, texture.orientations or snow.prototypes)",
+            prototypes.len(),
+            crate::config::method_name(texture.method),
+            worst as f64 / GIB,
+            MAX_TEXTURE_BYTES as f64 / GIB
+        ),
+    ))
+}
+
 /// An upper bound on the bytes of every level of prototype `p`'s anisotropic texture,
 /// from its finest level's cut alone: a coarser level has no more occupied voxels and
 /// no more sub-polygons than the finest (each holds at least one of the finest's), and
@@ -532,7 +550,7 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
                 Method::Basic => {
                     voxels * (4 * texture.orientations_at(level) as u64 + 4) + pieces * 2 * 28
                 }
-                _ => voxels * 20 + pieces * 20,
+                _ => voxels * 20 + pieces * 24,
             };
             index + data
         })

@@ -65,7 +65,7 @@ fn texture_desc(method: Method) -> TextureDesc {
         interpolation: Interpolation::Normalised,
         merge_angle_deg: 0.0,
         reduction: ReductionDesc {
-            max_entries: 1 << 20,
+            max_entries: vec![1 << 20],
             kept_fraction: 1.0,
             c1: 0.5,
             c2: 0.5,
@@ -852,7 +852,7 @@ fn reduction_keeps_every_voxels_area() {
                 (3, 0.5),
             ] {
                 let mut desc = texture_desc(Method::Improved);
-                desc.reduction.max_entries = max_entries;
+                desc.reduction.max_entries = vec![max_entries];
                 desc.reduction.kept_fraction = kept_fraction;
                 let t = ImprovedLevel::build(proto, frame, level, &desc, &shading);
                 assert_eq!(t.voxels(), full.voxels(), "the same voxels hold geometry");
@@ -1170,5 +1170,52 @@ level = {level}
                 "{method} level {l}: {r} of level 0 ({light:?})"
             );
         }
+    }
+}
+
+/// `1 - transmittance` summed over the 9 rows around h/4, h/2 and 3h/4: the helix
+/// rendered unlit in front of a white sky, so that each pixel is its transmittance.
+fn absorption_bands(method: &str) -> [f32; 3] {
+    let texture = format!("method = \"{method}\"");
+    let desc = parse(&common::edit(
+        include_str!("../configs/helix.toml"),
+        &[
+            ("output", "width = 96\nheight = 96"),
+            ("texture", &texture),
+            ("sky", "top = [1, 1, 1]\nbottom = [1, 1, 1]"),
+            ("light", "intensity = 0\nambient = 0"),
+        ],
+    ));
+    let film = render_one(&scene(&desc), 0);
+    assert_finite(&film, method);
+    let (w, h) = (film.width as usize, film.height as usize);
+    [h / 4, h / 2, 3 * h / 4].map(|c| {
+        film.pixels[(c - 4) * w..(c + 5) * w]
+            .iter()
+            .map(|p| 1.0 - p.x)
+            .sum()
+    })
+}
+
+#[test]
+fn the_helix_is_thinner_in_the_middle_only_with_the_anisotropic_methods() {
+    // The density itself, not the light: the middle turns are seen edge-on, so an
+    // anisotropic texture absorbs less there than the isotropic one, which does not
+    // depend on the direction. Measured absorption (quarter, middle, three-quarter
+    // band): isotropic 65.3 102.0 126.0, basic 41.6 51.3 83.6, improved 36.6 6.8
+    // 72.4. Relative to the isotropic texture the middle keeps 0.067 (improved)
+    // against 0.56 and 0.57 in the quarter bands, and 0.50 (basic) against 0.64 and
+    // 0.66: the basic type's interpolation (half weight at 11.7 degrees for its 384
+    // points) spreads the edge-on dip, a few degrees wide here, over its
+    // neighbours. Bounds: improved below 0.2 and half its quarter bands, basic
+    // below 0.6 and 0.9 times its quarter bands.
+    let iso = absorption_bands("isotropic");
+    for (method, bound, of_quarters) in [("improved", 0.2, 0.5), ("basic", 0.6, 0.9)] {
+        let a = absorption_bands(method);
+        let rel: Vec<f32> = a.iter().zip(&iso).map(|(a, i)| a / i).collect();
+        assert!(
+            rel[1] < bound && rel[1] < of_quarters * rel[0].min(rel[2]),
+            "{method}: absorption relative to isotropic, by band: {rel:?} ({a:?} vs {iso:?})"
+        );
     }
 }

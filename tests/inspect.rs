@@ -312,6 +312,19 @@ fn bad_input_exits_2_with_one_line_and_writes_nothing() {
         &[],
         &["scene.toml", "texture.resolution"],
     );
+    // Too much memory for a method listed second, or for an --orientations count.
+    assert_rejected(
+        "memory-second",
+        Some("[texture]\nmethod = [\"improved\", \"basic\"]\nresolution = 256\norientations = 8192\n[snow]\nprototypes = 64\ncount = 0"),
+        &[],
+        &["scene.toml", "texture.orientations", "GiB"],
+    );
+    assert_rejected(
+        "memory-override",
+        Some("[texture]\nmethod = [\"improved\", \"basic\"]\nresolution = 256\n[snow]\nprototypes = 64\ncount = 0"),
+        &["--orientations", "8,8192"],
+        &["texture.orientations", "GiB", "--orientations 8192"],
+    );
     // `--write` naming a file.
     let dir = temp("write-file");
     let file = dir.join("taken");

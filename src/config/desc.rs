@@ -231,10 +231,11 @@ pub enum Interpolation {
 }
 
 /// The improved type's data reduction (section 6, equations (24) and (25)).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ReductionDesc {
-    /// Most normals kept per voxel.
-    pub max_entries: u32,
+    /// Most normals kept per voxel, per level (finest first; the last value serves
+    /// every coarser level).
+    pub max_entries: Vec<u32>,
     /// Keep normals (largest area first) until their share of the voxel's area
     /// reaches this fraction.
     pub kept_fraction: f32,
@@ -267,6 +268,22 @@ pub struct TextureDesc {
     pub lod_bias: f32,
     /// Marching step, in voxel edges of the level being marched.
     pub step: f32,
+}
+
+impl ReductionDesc {
+    /// The most normals a voxel of level `level` keeps.
+    pub fn max_entries_at(&self, level: u32) -> u32 {
+        let i = (level as usize).min(self.max_entries.len().saturating_sub(1));
+        self.max_entries.get(i).copied().unwrap_or(u32::MAX)
+    }
+
+    /// The reduction of level `level` alone (its `max_entries` the only value).
+    pub fn for_level(&self, level: u32) -> ReductionDesc {
+        ReductionDesc {
+            max_entries: vec![self.max_entries_at(level)],
+            ..self.clone()
+        }
+    }
 }
 
 impl TextureDesc {

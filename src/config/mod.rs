@@ -389,7 +389,7 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
             &Float::closed(0.0, 90.0).unit("degrees"),
         )?,
         reduction: ReductionDesc {
-            max_entries: 0,
+            max_entries: Vec::new(),
             kept_fraction: 1.0,
             c1: 0.5,
             c2: 0.5,
@@ -405,7 +405,11 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
     let mut s = root.section("reduction")?;
     let unit = Float::closed(0.0, 1.0);
     texture.reduction = ReductionDesc {
-        max_entries: s.get("max_entries", 32, &Int::range(0, 1 << 20))? as u32,
+        max_entries: s
+            .list("max_entries", vec![32], levels, &Int::range(0, 1 << 20))?
+            .into_iter()
+            .map(|n| n as u32)
+            .collect(),
         kept_fraction: s.get("kept_fraction", 1.0, &unit)?,
         c1: s.get("c1", 0.5, &unit)?,
         c2: s.get("c2", 0.5, &unit)?,

@@ -230,7 +230,7 @@ fn full_file_sets_every_field() {
             interpolation: Interpolation::Normalised,
             merge_angle_deg: 0.25,
             reduction: ReductionDesc {
-                max_entries: 32,
+                max_entries: vec![32],
                 kept_fraction: 1.0,
                 c1: 0.5,
                 c2: 0.5,
@@ -322,6 +322,7 @@ const BROKEN: &[(&str, &str, &str)] = &[
     ("[texture]\ninterpolation = \"normalized\"\n", "texture.interpolation", "did you mean \"normalised\"?"),
     ("[reduction]\nkept_fraction = 1.5\n", "reduction.kept_fraction", "out of range"),
     ("[reduction]\nc4 = 1\n", "reduction.c4", "did you mean"),
+    ("[texture]\nresolution = 4\n[reduction]\nmax_entries = [1, 2, 3, 4]\n", "reduction.max_entries", "an array of 4 values; allowed: an integer from 0 to 1048576, or an array of 1 to 3 of them"),
     ("[[object]]\nlevel = 7\n", "object[0].level", "7 is out of range; allowed: an integer from 0 to 6"),
     ("[light]\nshadows = 1\n", "light.shadows", "expected true or false, found an integer (1)"),
     ("camera = 3\n", "camera", "expected a table, found an integer (3)"),
@@ -414,4 +415,24 @@ fn every_shipped_config_loads() {
             }
         }
     }
+}
+
+#[test]
+fn per_level_counts_take_one_value_or_one_per_level() {
+    let s = ok("[texture]\nresolution = 16\norientations = [6, 24, 96]\n[reduction]\nmax_entries = [2, 8]\n");
+    let t = &s.texture;
+    assert_eq!(
+        (0..5).map(|l| t.orientations_at(l)).collect::<Vec<_>>(),
+        [6, 24, 96, 96, 96]
+    );
+    assert_eq!(
+        (0..5)
+            .map(|l| t.reduction.max_entries_at(l))
+            .collect::<Vec<_>>(),
+        [2, 8, 8, 8, 8]
+    );
+    assert_eq!(t.reduction.for_level(3).max_entries, [8]);
+    let s = ok("[texture]\nmethod = [\"improved\", \"basic\"]\n");
+    assert_eq!(s.texture.method, Method::Improved);
+    assert_eq!(s.texture.methods, [Method::Improved, Method::Basic]);
 }

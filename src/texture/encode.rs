@@ -33,7 +33,7 @@
 //!   `c1`, `c2`, `c3` f32), the side table (count u32, sides) and each material's
 //!   (front, back) side ids (count u32, 2 u32 each). Per voxel: the entry count
 //!   (varint), per entry its normal 3 f32, area f32 and, when coloured, its two side
-//!   ids (2 u16); then `S_a` f32 and, when coloured, `Kd_a` 3 f32.
+//!   ids (2 u32); then `S_a` f32 and, when coloured, `Kd_a` 3 f32.
 //!
 //! [`decode`] refuses anything else with a message: a wrong magic, a truncated or
 //! over-long file, counts or indices out of range, non-finite numbers. It never
@@ -364,7 +364,7 @@ fn encode_improved(w: &mut Writer, t: &ImprovedLevel) {
     let cells = t.index.cells();
     cells_out(w, &cells);
     let red = &t.reduction;
-    w.u32(red.max_entries);
+    w.u32(red.max_entries_at(0));
     for x in [red.kept_fraction, red.c1, red.c2, red.c3] {
         w.f32(x);
     }
@@ -387,8 +387,8 @@ fn encode_improved(w: &mut Writer, t: &ImprovedLevel) {
             }
             w.f32(e.area);
             if let Some(es) = &t.entry_sides {
-                w.u16(es[k][0]);
-                w.u16(es[k][1]);
+                w.u32(es[k][0]);
+                w.u32(es[k][1]);
             }
         }
         w.f32(t.lump_area[s]);
@@ -415,15 +415,15 @@ fn decode_improved(
         *x = r.f32("the reduction")?;
     }
     let reduction = ReductionDesc {
-        max_entries,
+        max_entries: vec![max_entries],
         kept_fraction: c[0],
         c1: c[1],
         c2: c[2],
         c3: c[3],
     };
     let side_count = r.count("the side count", SIDE_BYTES)?;
-    if !(1..=1 << 16).contains(&side_count) {
-        return Err(format!("{side_count} sides; allowed: 1 to 65536"));
+    if !(1..=1 << 24).contains(&side_count) {
+        return Err(format!("{side_count} sides; allowed: 1 to 16777216"));
     }
     let mut sides = Vec::with_capacity(side_count);
     for _ in 0..side_count {
@@ -461,7 +461,7 @@ fn decode_improved(
             let area = r.f32("an entry area")?;
             entries.push(Entry { normal, area });
             if let Some(es) = entry_sides.as_mut() {
-                let pair = [r.u16("a side id")?, r.u16("a side id")?];
+                let pair = [r.u32("a side id")?, r.u32("a side id")?];
                 if pair.iter().any(|&id| id as usize >= side_count) {
                     return Err(format!(
                         "entry sides {pair:?} of {side_count} (before byte {})",

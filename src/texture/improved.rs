@@ -14,7 +14,7 @@
 //!   mean of both sides' colours), drawn by `C_1 S_a Kd_a (C_2 I + I_a)` in (24) and
 //!   `C_3 S_a` in (25). Kept area plus `S_a` is always the voxel's whole area.
 //! - Storage is sparse (see [`super::sparse`]): per occupied voxel a range of entries
-//!   (normal, area: 16 bytes; plus two side ids when the mesh is not all snow), `S_a`,
+//!   (normal, area: 16 bytes; plus two 4-byte side ids when the mesh is not all snow), `S_a`,
 //!   and `Kd_a` when coloured.
 
 use glam::Vec3;
@@ -46,7 +46,7 @@ pub struct ImprovedLevel {
     pub(super) start: Vec<u32>,
     pub(super) entries: Vec<Entry>,
     /// (front, back) side of each entry, when the mesh is not all snow.
-    pub(super) entry_sides: Option<Vec<[u16; 2]>>,
+    pub(super) entry_sides: Option<Vec<[u32; 2]>>,
     /// `S_a` per slot.
     pub(super) lump_area: Vec<f32>,
     /// `Kd_a` colour per slot, when the mesh is not all snow.
@@ -79,7 +79,8 @@ impl ImprovedLevel {
         let sides = SideTable::new(&proto.materials, shading);
         let cut = cut_level(&proto.mesh, frame, level);
         let cos_merge = texture.merge_angle_deg.to_radians().cos();
-        let reduction = texture.reduction;
+        let reduction = texture.reduction.for_level(level);
+        let max_kept = reduction.max_entries_at(0);
         let mut cells = Vec::new();
         let mut start = vec![0u32];
         let mut entries = Vec::new();
@@ -130,7 +131,7 @@ impl ImprovedLevel {
             let mut kept = 0usize;
             let all = reduction.kept_fraction >= 1.0;
             while kept < gather.len()
-                && (kept as u32) < reduction.max_entries
+                && (kept as u32) < max_kept
                 && (all || kept_area < reduction.kept_fraction * total)
             {
                 kept_area += gather[kept].area;
@@ -153,7 +154,7 @@ impl ImprovedLevel {
                     area: g.area,
                 });
                 if let Some(es) = entry_sides.as_mut() {
-                    es.push([g.sides.0 as u16, g.sides.1 as u16]);
+                    es.push([g.sides.0, g.sides.1]);
                 }
             }
             start.push(entries.len() as u32);
@@ -196,7 +197,7 @@ impl ImprovedLevel {
         cells: &[u32],
         start: Vec<u32>,
         entries: Vec<Entry>,
-        entry_sides: Option<Vec<[u16; 2]>>,
+        entry_sides: Option<Vec<[u32; 2]>>,
         lump_area: Vec<f32>,
         lump_colour: Option<Vec<[f32; 3]>>,
         sides: SideTable,
@@ -235,7 +236,7 @@ impl ImprovedLevel {
         self.index.bytes()
             + self.start.len() * 4
             + self.entries.len() * std::mem::size_of::<Entry>()
-            + self.entry_sides.as_ref().map_or(0, |s| s.len() * 4)
+            + self.entry_sides.as_ref().map_or(0, |s| s.len() * 8)
             + self.lump_area.len() * 4
             + self.lump_colour.as_ref().map_or(0, |c| c.len() * 12)
             + self.sides.bytes()
@@ -308,7 +309,7 @@ impl ImprovedLevel {
         let e_dot_l = to_eye.dot(to_light);
         let snow = self.sides.sides[0];
         let c = self.index.corners(g);
-        let red = self.reduction;
+        let red = &self.reduction;
         for (s, w) in c.occupied() {
             let r = self.start[s] as usize..self.start[s + 1] as usize;
             for (k, e) in self.entries[r.clone()].iter().enumerate() {
@@ -368,7 +369,7 @@ pub(crate) mod tests {
             interpolation: Interpolation::Normalised,
             merge_angle_deg: 0.25,
             reduction: ReductionDesc {
-                max_entries: 64,
+                max_entries: vec![64],
                 kept_fraction: 1.0,
                 c1: 0.5,
                 c2: 0.5,
@@ -486,7 +487,7 @@ pub(crate) mod tests {
         assert_eq!(e.len(), 10);
         for (max, frac) in [(3, 1.0), (64, 0.7), (64, 0.0), (0, 1.0)] {
             let mut d = texture_desc();
-            d.reduction.max_entries = max;
+            d.reduction.max_entries = vec![max];
             d.reduction.kept_fraction = frac;
             let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &d, &shading());
             let (e, s_a) = t.voxel(0);
