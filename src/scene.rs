@@ -534,12 +534,34 @@ pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> R
 /// An upper bound on the bytes of every level of prototype `p`'s anisotropic texture,
 /// from its finest level's cut alone: a coarser level has no more occupied voxels and
 /// no more sub-polygons than the finest (each holds at least one of the finest's), and
-/// no more voxels than its grid.
+/// no more voxels than its grid. The cut is counted, not stored: one bit per finest
+/// voxel and the pieces of one polygon at a time.
 fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
     let frame = GridFrame::for_mesh(&p.mesh, texture.resolution);
-    let cut = crate::texture::aniso::cut_level(&p.mesh, frame, 0);
-    let pieces = cut.pieces.len() as u64;
-    let occupied = cut.pieces.chunk_by(|a, b| a.voxel == b.voxel).count() as u64;
+    let n0 = frame.resolution;
+    let mut seen = vec![0u64; (n0 as usize).pow(3).div_ceil(64)];
+    let (mut pieces, mut occupied) = (0u64, 0u64);
+    let mut cut = Vec::new();
+    let mut grid_poly = Vec::new();
+    for poly in &p.mesh.polygons {
+        grid_poly.clear();
+        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n0)));
+        cut.clear();
+        crate::texture::clip::split_into_voxels(&grid_poly, n0, &mut cut);
+        pieces += cut.len() as u64;
+        for piece in &cut {
+            let [x, y, z] = piece.voxel;
+            let v = (x + n0 * (y + n0 * z)) as usize;
+            if seen[v / 64] & (1 << (v % 64)) == 0 {
+                seen[v / 64] |= 1 << (v % 64);
+                occupied += 1;
+            }
+        }
+    }
+    // Every level stores the prototype's side table: 20 bytes a side (two per
+    // material) and 8 per material.
+    let materials = p.materials.list.len().max(1) as u64;
+    let sides = materials * (2 * 20 + 8);
     (0..frame.levels())
         .map(|level| {
             let n = (frame.level_resolution(level) + 2 * frame.halo(level)) as u64;
@@ -550,7 +572,7 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
                 Method::Basic => {
                     voxels * (4 * texture.orientations_at(level) as u64 + 4) + pieces * 2 * 28
                 }
-                _ => voxels * 20 + pieces * 24,
+                _ => voxels * 20 + pieces * 24 + sides,
             };
             index + data
         })
@@ -558,13 +580,27 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
 }
 
 impl Instance {
-    /// The texture's [`Texture::facing`] weights toward the light.
-    pub fn light_facing(&self) -> &[(u32, f32)] {
-        self.light_weights.get_or_init(|| {
+    /// Calls `f` with the texture's [`Texture::facing`] weights toward the light: kept
+    /// with the instance for the frame, except for widened sub-pixel flakes (there can
+    /// be millions of them, each met by a ray or two), whose weights are made in a
+    /// per-thread buffer each time.
+    pub fn with_light_facing<R>(&self, f: impl FnOnce(&[(u32, f32)]) -> R) -> R {
+        if self.blow_up > 1.0 {
+            thread_local! {
+                static WEIGHTS: std::cell::RefCell<Vec<(u32, f32)>> =
+                    const { std::cell::RefCell::new(Vec::new()) };
+            }
+            return WEIGHTS.with(|w| {
+                let mut w = w.borrow_mut();
+                self.texture.facing(self.to_light, &mut w);
+                f(&w)
+            });
+        }
+        f(self.light_weights.get_or_init(|| {
             let mut w = Vec::new();
             self.texture.facing(self.to_light, &mut w);
             w
-        })
+        }))
     }
 
     /// The ray in this instance's grid space and the parameter interval inside the

@@ -386,7 +386,7 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
         merge_angle_deg: s.get(
             "merge_angle_deg",
             0.25,
-            &Float::closed(0.0, 90.0).unit("degrees"),
+            &Float::closed(0.0, 45.0).unit("degrees"),
         )?,
         reduction: ReductionDesc {
             max_entries: Vec::new(),

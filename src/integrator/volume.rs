@@ -200,6 +200,8 @@ pub fn radiance(
                     weights,
                     shadow_hits,
                 );
+                // Composited: its view weights are not needed again on this ray.
+                weights.truncate(a.weights.0 as usize);
                 if acc.transmittance < 1e-4 {
                     acc.transmittance = 0.0;
                     break 'ray;
@@ -387,12 +389,14 @@ fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
     let steps = (len.ceil() as u32).clamp(1, 4096);
     let dt = len / steps as f32;
     let mut sum = 0.0;
-    for s in 0..steps {
-        let p = start + dir * ((s as f32 + 0.5) * dt);
-        if inst.texture.maybe_occupied(p) {
-            sum += inst.texture.density(p, dir, inst.light_facing());
+    inst.with_light_facing(|weights| {
+        for s in 0..steps {
+            let p = start + dir * ((s as f32 + 0.5) * dt);
+            if inst.texture.maybe_occupied(p) {
+                sum += inst.texture.density(p, dir, weights);
+            }
         }
-    }
+    });
     sum * dt * inst.fine_per_voxel * inst.density_scale
 }
 

@@ -71,14 +71,13 @@ impl SideTable {
             materials.list.clone()
         };
         let mut sides: Vec<Side> = Vec::new();
+        let mut ids: std::collections::HashMap<[u32; 5], u32> = Default::default();
         let mut id = |s: Side| -> u32 {
-            match sides.iter().position(|x| *x == s) {
-                Some(i) => i as u32,
-                None => {
-                    sides.push(s);
-                    sides.len() as u32 - 1
-                }
-            }
+            let key = [s.colour.x, s.colour.y, s.colour.z, s.specular, s.phong].map(f32::to_bits);
+            *ids.entry(key).or_insert_with(|| {
+                sides.push(s);
+                sides.len() as u32 - 1
+            })
         };
         let of_material = list
             .iter()

@@ -17,6 +17,8 @@
 //!   (normal, area: 16 bytes; plus two 4-byte side ids when the mesh is not all snow), `S_a`,
 //!   and `Kd_a` when coloured.
 
+use std::collections::HashMap;
+
 use glam::Vec3;
 
 use super::aniso::{add_side, by_voxel, cut_level, AnisoSample, SideTable};
@@ -32,6 +34,11 @@ pub struct Entry {
     pub normal: Vec3,
     /// Relative area `S_i` (finest-edge units, see [`super::aniso`]).
     pub area: f32,
+}
+
+/// The cell of unit vector `v` in a grid of cell size `cell` over normal space.
+fn cell_of(v: Vec3, cell: f32) -> [i32; 3] {
+    (v / cell).floor().as_ivec3().to_array()
 }
 
 /// One level of an improved texture.
@@ -78,7 +85,15 @@ impl ImprovedLevel {
     ) -> ImprovedLevel {
         let sides = SideTable::new(&proto.materials, shading);
         let cut = cut_level(&proto.mesh, frame, level);
-        let cos_merge = texture.merge_angle_deg.to_radians().cos();
+        // Normals within the merge angle: |a x b| <= sin(angle) with a . b > 0 (the
+        // cross product keeps small angles that an f32 cosine would round away).
+        let angle = texture
+            .merge_angle_deg
+            .to_radians()
+            .min(std::f32::consts::FRAC_PI_4);
+        let sin_merge = angle.sin();
+        let cell = (2.0 * (0.5 * angle).sin()).max(1e-3);
+        let mut grid: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
         let reduction = texture.reduction.for_level(level);
         let max_kept = reduction.max_entries_at(0);
         let mut cells = Vec::new();
@@ -93,29 +108,53 @@ impl ImprovedLevel {
         for voxel in by_voxel(&cut.pieces) {
             // Step 1: merge equal normals with equal sides.
             gather.clear();
+            grid.clear();
             for p in voxel {
                 let (f, b) = sides.of(p.polygon);
-                let found = gather.iter_mut().find_map(|g| {
-                    let d = g.first.dot(p.normal);
-                    if d >= cos_merge && g.sides == (f, b) {
-                        Some((g, 1.0))
-                    } else if d <= -cos_merge && g.sides == (b, f) {
-                        Some((g, -1.0))
-                    } else {
-                        None
+                // The first entry (in gather order) within the merge angle, found
+                // through a grid over normal space whose cells are at least the
+                // angle's chord wide: the 27 cells around `n` and around `-n`.
+                let mut found: Option<(usize, f32)> = None;
+                for (sign, dir, want) in [(1.0f32, p.normal, (f, b)), (-1.0, -p.normal, (b, f))] {
+                    let c = cell_of(dir, cell);
+                    for dz in -1..=1 {
+                        for dy in -1..=1 {
+                            for dx in -1..=1 {
+                                let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz])
+                                else {
+                                    continue;
+                                };
+                                for &i in list {
+                                    let g = &gather[i as usize];
+                                    if g.sides == want
+                                        && g.first.dot(dir) > 0.0
+                                        && g.first.cross(dir).length() <= sin_merge
+                                        && found.is_none_or(|(j, _)| (i as usize) < j)
+                                    {
+                                        found = Some((i as usize, sign));
+                                    }
+                                }
+                            }
+                        }
                     }
-                });
+                }
                 match found {
-                    Some((g, sign)) => {
+                    Some((i, sign)) => {
+                        let g = &mut gather[i];
                         g.normal_sum += p.normal * (sign * p.area);
                         g.area += p.area;
                     }
-                    None => gather.push(Gather {
-                        normal_sum: p.normal * p.area,
-                        first: p.normal,
-                        area: p.area,
-                        sides: (f, b),
-                    }),
+                    None => {
+                        grid.entry(cell_of(p.normal, cell))
+                            .or_default()
+                            .push(gather.len() as u32);
+                        gather.push(Gather {
+                            normal_sum: p.normal * p.area,
+                            first: p.normal,
+                            area: p.area,
+                            sides: (f, b),
+                        });
+                    }
                 }
             }
             let total: f32 = gather.iter().map(|g| g.area).sum();
@@ -501,5 +540,91 @@ pub(crate) mod tests {
                 assert!(kept >= need, "kept too few");
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod review_tests {
+    use super::tests::{shading, texture_desc};
+    use super::*;
+    use crate::config::CrystalKind;
+    use crate::flake::{Material, Materials, Mesh, Polygon};
+
+    fn proto(polygons: Vec<Polygon>, materials: Materials) -> Prototype {
+        Prototype {
+            kind: CrystalKind::Mesh,
+            mesh: Mesh { polygons },
+            size_mm: 1.0,
+            materials,
+        }
+    }
+
+    const ONE_VOXEL: GridFrame = GridFrame {
+        half_extent: 0.5,
+        resolution: 1,
+    };
+
+    fn tilted(angle_deg: f32, z: f32) -> Polygon {
+        let (s, c) = angle_deg.to_radians().sin_cos();
+        // A square in the plane whose normal is (0, -s, c).
+        Polygon::new(vec![
+            Vec3::new(-0.3, -0.3 * c, z - 0.3 * s),
+            Vec3::new(0.3, -0.3 * c, z - 0.3 * s),
+            Vec3::new(0.3, 0.3 * c, z + 0.3 * s),
+            Vec3::new(-0.3, 0.3 * c, z + 0.3 * s),
+        ])
+    }
+
+    #[test]
+    fn normals_merge_within_the_angle_only_and_small_angles_are_not_rounded_away() {
+        let p = proto(
+            vec![tilted(0.0, -0.1), tilted(0.2, 0.1), tilted(0.01, 0.2)],
+            Materials::snow(),
+        );
+        let entries = |angle: f32| {
+            let mut d = texture_desc();
+            d.merge_angle_deg = angle;
+            ImprovedLevel::build(&p, ONE_VOXEL, 0, &d, &shading()).entry_count()
+        };
+        assert_eq!(entries(0.25), 1, "0.2 and 0.01 degrees apart: one entry");
+        assert_eq!(entries(0.1), 2, "0.2 degrees apart stays apart at 0.1");
+        assert_eq!(entries(0.005), 3, "0.01 degrees apart stays apart at 0.005");
+    }
+
+    #[test]
+    fn many_materials_keep_their_own_colours() {
+        // 40,000 two-coloured materials (80,000 distinct sides): the last polygon's
+        // sides must be its own, not a wrapped-around id's.
+        let list: Vec<Material> = (0..40_000)
+            .map(|i| Material {
+                front: Vec3::new(0.0, 1.0, i as f32 * 1e-5),
+                back: Vec3::new(1.0, 0.0, i as f32 * 1e-5),
+                specular: 0.0,
+                phong_exponent: 1.0,
+            })
+            .chain([Material {
+                front: Vec3::new(0.0, 0.0, 1.0),
+                back: Vec3::new(1.0, 1.0, 0.0),
+                specular: 0.0,
+                phong_exponent: 1.0,
+            }])
+            .collect();
+        let materials = Materials {
+            of_polygon: vec![40_000],
+            list,
+        };
+        let p = proto(vec![tilted(0.0, 0.0)], materials);
+        let t = ImprovedLevel::build(&p, ONE_VOXEL, 0, &texture_desc(), &shading());
+        let g = Vec3::splat(1.5);
+        let top = t.lookup(g, Vec3::Z, Vec3::Z, &shading()).lit;
+        let below = t.lookup(g, -Vec3::Z, -Vec3::Z, &shading()).lit;
+        assert!(
+            (top / top.max_element() - Vec3::Z).length() < 1e-4,
+            "{top:?}"
+        );
+        assert!(
+            (below / below.max_element() - Vec3::new(1.0, 1.0, 0.0)).length() < 1e-4,
+            "{below:?}"
+        );
     }
 }

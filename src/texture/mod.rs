@@ -63,10 +63,11 @@ impl GridFrame {
             .fold(0.0f32, f32::max)
             .max(1e-3);
         let n = resolution.max(1) as f32;
-        // Solve h = max_abs + 2h / n (one voxel of margin), for n >= 4; small grids
-        // keep a 10 % margin.
+        // Solve h = max_abs + 2.02 h / n (one voxel of margin and a hundredth more,
+        // so that a face on the mesh's own bound lies inside voxel 1, not on the
+        // boundary of the empty voxel 0), for n >= 4; small grids keep a 10 % margin.
         let half_extent = if n >= 4.0 {
-            max_abs / (1.0 - 2.0 / n)
+            max_abs / (1.0 - 2.02 / n)
         } else {
             max_abs * 1.1
         };
@@ -534,6 +535,79 @@ mod tests {
         for p in mesh.polygons.iter().flat_map(|p| p.verts.iter()) {
             let g = frame.core_from_flake(*p, n);
             assert!(g.min_element() >= 1.0 - 1e-3 && g.max_element() <= n as f32 - 1.0 + 1e-3);
+        }
+    }
+}
+
+#[cfg(test)]
+mod margin_tests {
+    use super::*;
+    use crate::flake::Polygon;
+
+    #[test]
+    fn a_mesh_with_faces_on_its_own_bound_leaves_the_outer_voxels_empty() {
+        // The six faces of a cube: every face lies on the mesh's bounding box.
+        let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+        let faces = [
+            [
+                c(-1., -1., -1.),
+                c(1., -1., -1.),
+                c(1., 1., -1.),
+                c(-1., 1., -1.),
+            ],
+            [
+                c(-1., -1., 1.),
+                c(1., -1., 1.),
+                c(1., 1., 1.),
+                c(-1., 1., 1.),
+            ],
+            [
+                c(-1., -1., -1.),
+                c(1., -1., -1.),
+                c(1., -1., 1.),
+                c(-1., -1., 1.),
+            ],
+            [
+                c(-1., 1., -1.),
+                c(1., 1., -1.),
+                c(1., 1., 1.),
+                c(-1., 1., 1.),
+            ],
+            [
+                c(-1., -1., -1.),
+                c(-1., 1., -1.),
+                c(-1., 1., 1.),
+                c(-1., -1., 1.),
+            ],
+            [
+                c(1., -1., -1.),
+                c(1., 1., -1.),
+                c(1., 1., 1.),
+                c(1., -1., 1.),
+            ],
+        ];
+        let mesh = Mesh {
+            polygons: faces.iter().map(|f| Polygon::new(f.to_vec())).collect(),
+        };
+        for n in [4u32, 8, 16, 32, 64, 128] {
+            let frame = GridFrame::for_mesh(&mesh, n);
+            let vox = voxelize(&mesh, frame);
+            assert!(!vox.voxels.is_empty());
+            for v in &vox.voxels {
+                let ijk = [v.index % n, (v.index / n) % n, v.index / (n * n)];
+                assert!(
+                    ijk.iter().all(|&c| c >= 1 && c <= n - 2),
+                    "n = {n}: voxel {ijk:?} on the outer layer"
+                );
+            }
+            let cut = aniso::cut_level(&mesh, frame, 0);
+            for p in &cut.pieces {
+                let ijk = [p.voxel % n, (p.voxel / n) % n, p.voxel / (n * n)];
+                assert!(
+                    ijk.iter().all(|&c| c >= 1 && c <= n - 2),
+                    "n = {n}: {ijk:?}"
+                );
+            }
         }
     }
 }
