@@ -36,6 +36,9 @@ pub struct Entry {
     pub area: f32,
 }
 
+/// Entries in a voxel from which merging searches a grid instead of scanning.
+const GRID_FROM: usize = 32;
+
 /// The cell of unit vector `v` in a grid of cell size `cell` over normal space.
 fn cell_of(v: Vec3, cell: f32) -> [i32; 3] {
     (v / cell).floor().as_ivec3().to_array()
@@ -111,27 +114,48 @@ impl ImprovedLevel {
             grid.clear();
             for p in voxel {
                 let (f, b) = sides.of(p.polygon);
-                // The first entry (in gather order) within the merge angle, found
-                // through a grid over normal space whose cells are at least the
-                // angle's chord wide: the 27 cells around `n` and around `-n`.
+                // The first entry (in gather order) within the merge angle: a scan
+                // while the voxel has few entries, then a grid over normal space
+                // whose cells are at least the angle's chord wide (the 27 cells
+                // around `n` and around `-n`), so that thousands of distinct normals
+                // in one voxel stay linear.
+                let matches = |g: &Gather, dir: Vec3, want: (u32, u32)| {
+                    g.sides == want
+                        && g.first.dot(dir) > 0.0
+                        && g.first.cross(dir).length() <= sin_merge
+                };
+                let candidates = [(1.0f32, p.normal, (f, b)), (-1.0, -p.normal, (b, f))];
                 let mut found: Option<(usize, f32)> = None;
-                for (sign, dir, want) in [(1.0f32, p.normal, (f, b)), (-1.0, -p.normal, (b, f))] {
-                    let c = cell_of(dir, cell);
-                    for dz in -1..=1 {
-                        for dy in -1..=1 {
-                            for dx in -1..=1 {
-                                let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz])
-                                else {
-                                    continue;
-                                };
-                                for &i in list {
-                                    let g = &gather[i as usize];
-                                    if g.sides == want
-                                        && g.first.dot(dir) > 0.0
-                                        && g.first.cross(dir).length() <= sin_merge
-                                        && found.is_none_or(|(j, _)| (i as usize) < j)
-                                    {
-                                        found = Some((i as usize, sign));
+                if gather.len() < GRID_FROM {
+                    found = gather.iter().enumerate().find_map(|(i, g)| {
+                        candidates
+                            .iter()
+                            .find(|c| matches(g, c.1, c.2))
+                            .map(|c| (i, c.0))
+                    });
+                } else {
+                    if grid.is_empty() {
+                        for (i, g) in gather.iter().enumerate() {
+                            grid.entry(cell_of(g.first, cell))
+                                .or_default()
+                                .push(i as u32);
+                        }
+                    }
+                    for (sign, dir, want) in candidates {
+                        let c = cell_of(dir, cell);
+                        for dz in -1..=1 {
+                            for dy in -1..=1 {
+                                for dx in -1..=1 {
+                                    let key = [c[0] + dx, c[1] + dy, c[2] + dz];
+                                    let Some(list) = grid.get(&key) else {
+                                        continue;
+                                    };
+                                    for &i in list {
+                                        if matches(&gather[i as usize], dir, want)
+                                            && found.is_none_or(|(j, _)| (i as usize) < j)
+                                        {
+                                            found = Some((i as usize, sign));
+                                        }
                                     }
                                 }
                             }
@@ -145,9 +169,11 @@ impl ImprovedLevel {
                         g.area += p.area;
                     }
                     None => {
-                        grid.entry(cell_of(p.normal, cell))
-                            .or_default()
-                            .push(gather.len() as u32);
+                        if !grid.is_empty() {
+                            grid.entry(cell_of(p.normal, cell))
+                                .or_default()
+                                .push(gather.len() as u32);
+                        }
                         gather.push(Gather {
                             normal_sum: p.normal * p.area,
                             first: p.normal,
@@ -589,6 +615,35 @@ mod review_tests {
         assert_eq!(entries(0.25), 1, "0.2 and 0.01 degrees apart: one entry");
         assert_eq!(entries(0.1), 2, "0.2 degrees apart stays apart at 0.1");
         assert_eq!(entries(0.005), 3, "0.01 degrees apart stays apart at 0.005");
+    }
+
+    #[test]
+    fn many_distinct_normals_merge_alike_through_the_grid() {
+        // 100 tilts one degree apart, each three times (once flipped): beyond the
+        // scan's 32 entries the grid must find the same matches.
+        let mut polys = Vec::new();
+        for copy in 0..3 {
+            for i in 0..100 {
+                let mut p = tilted(i as f32 * 0.9 - 45.0, -0.2 + 0.15 * copy as f32);
+                if copy == 1 {
+                    p.verts.reverse();
+                }
+                polys.push(p);
+            }
+        }
+        let mut d = texture_desc();
+        d.reduction.max_entries = vec![1000];
+        let t = ImprovedLevel::build(
+            &proto(polys, Materials::snow()),
+            ONE_VOXEL,
+            0,
+            &d,
+            &shading(),
+        );
+        assert_eq!(t.entry_count(), 100);
+        let (e, _) = t.voxel(0);
+        let one = 0.36f32;
+        assert!(e.iter().all(|e| (e.area - 3.0 * one).abs() < 1e-4), "{e:?}");
     }
 
     #[test]
