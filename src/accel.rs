@@ -7,12 +7,19 @@
 //!
 //! obvhs' all-hit traversal hands over every leaf the ray's box test passes; the caller
 //! tests each candidate exactly (in flake space) and sorts what it keeps.
+//!
+//! It also holds [`TriangleBvh`], the per-prototype triangle BVH (flake space, mm) that
+//! the geometry reference renderer traces (`integrator::geometry`).
 
-use glam::Vec3A;
+use glam::{Vec3, Vec3A};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
+use obvhs::cwbvh::builder::build_cwbvh_from_tris;
 use obvhs::cwbvh::{bvh2_to_cwbvh::bvh2_to_cwbvh, CwBvh};
 use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
+use obvhs::ray::RayHit;
+use obvhs::triangle::Triangle;
+use obvhs::BvhBuildParams;
 
 use crate::math::{Bounds, Ray};
 
@@ -110,17 +117,149 @@ impl FlakeBvh {
         if self.aabbs.is_empty() {
             return;
         }
-        let r = obvhs::ray::Ray::new(Vec3A::from(ray.origin), Vec3A::from(ray.dir), 0.0, t_max);
+        let r = obvhs_ray(ray.origin, ray.dir, 0.0, t_max);
         self.cwbvh.ray_traverse_anyhit(r, |_, slot| {
             f(self.slot_instance[slot]);
         });
     }
 }
 
+/// An obvhs ray. A direction component of -0.0 is made +0.0: obvhs takes the
+/// traversal octant from the sign bits but inverts -0.0 to a positive value, and such a
+/// ray (e.g. exactly along -z) misses every node.
+fn obvhs_ray(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> obvhs::ray::Ray {
+    let dir = dir + Vec3::ZERO;
+    obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max)
+}
+
+/// Möller-Trumbore: `t` in the ray's `[tmin, tmax]` where it crosses `tri`, else
+/// infinity. Barycentrics within a hair (1e-6) outside the triangle count as inside, so
+/// a ray through an edge shared by two triangles is not lost between them (obvhs'
+/// own test rejects a barycentric of -0.0).
+#[inline]
+fn intersect(tri: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
+    const EDGE: f32 = 1e-6;
+    let e1 = tri.v1 - tri.v0;
+    let e2 = tri.v2 - tri.v0;
+    let p = ray.direction.cross(e2);
+    let det = e1.dot(p);
+    if det == 0.0 || !det.is_finite() {
+        return f32::INFINITY;
+    }
+    let inv = 1.0 / det;
+    let s = ray.origin - tri.v0;
+    let u = s.dot(p) * inv;
+    if !(-EDGE..=1.0 + EDGE).contains(&u) {
+        return f32::INFINITY;
+    }
+    let q = s.cross(e1);
+    let v = ray.direction.dot(q) * inv;
+    if v < -EDGE || u + v > 1.0 + EDGE {
+        return f32::INFINITY;
+    }
+    let t = e2.dot(q) * inv;
+    if t >= ray.tmin && t <= ray.tmax {
+        t
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// A BVH over one prototype's triangles in flake space (mm), built once. Triangle ids
+/// are the caller's (positions in the slice given to [`TriangleBvh::new`]).
+pub struct TriangleBvh {
+    cwbvh: CwBvh,
+    /// Triangles in wide-BVH primitive slot order.
+    tris: Vec<Triangle>,
+    /// Caller's id of each slot.
+    slot_tri: Vec<u32>,
+}
+
+impl TriangleBvh {
+    /// Builds over `tris` (each `[v0, v1, v2]`, flake mm).
+    pub fn new(tris: &[[Vec3; 3]]) -> TriangleBvh {
+        let input: Vec<Triangle> = tris
+            .iter()
+            .map(|t| Triangle {
+                v0: t[0].into(),
+                v1: t[1].into(),
+                v2: t[2].into(),
+            })
+            .collect();
+        if input.is_empty() {
+            return TriangleBvh {
+                cwbvh: CwBvh::default(),
+                tris: Vec::new(),
+                slot_tri: Vec::new(),
+            };
+        }
+        let mut time = std::time::Duration::ZERO;
+        let cwbvh = build_cwbvh_from_tris(&input, BvhBuildParams::medium_build(), &mut time);
+        let slot_tri = cwbvh.primitive_indices.clone();
+        let tris = slot_tri.iter().map(|&i| input[i as usize]).collect();
+        TriangleBvh {
+            cwbvh,
+            tris,
+            slot_tri,
+        }
+    }
+
+    /// The nearest triangle `origin + t dir` hits with `t` in `[t_min, t_max]`, other
+    /// than `skip`: `(t, id)`. `dir` need not be unit.
+    pub fn closest(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        (t_min, t_max): (f32, f32),
+        skip: Option<u32>,
+    ) -> Option<(f32, u32)> {
+        if self.tris.is_empty() {
+            return None;
+        }
+        let ray = obvhs_ray(origin, dir, t_min, t_max);
+        let mut hit = RayHit::none();
+        let found = self.cwbvh.ray_traverse(ray, &mut hit, |r, slot| {
+            if Some(self.slot_tri[slot]) == skip {
+                return f32::INFINITY;
+            }
+            intersect(&self.tris[slot], r)
+        });
+        found.then(|| (hit.t, self.slot_tri[hit.primitive_id as usize]))
+    }
+
+    /// Whether any triangle but `skip` is hit with `t` in `[t_min, t_max]`.
+    pub fn occluded(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        (t_min, t_max): (f32, f32),
+        skip: Option<u32>,
+    ) -> bool {
+        if self.tris.is_empty() {
+            return false;
+        }
+        let ray = obvhs_ray(origin, dir, t_min, t_max);
+        !self.cwbvh.ray_traverse_miss(ray, |r, slot| {
+            if Some(self.slot_tri[slot]) == skip {
+                return f32::INFINITY;
+            }
+            intersect(&self.tris[slot], r)
+        })
+    }
+
+    /// Triangles held.
+    pub fn len(&self) -> usize {
+        self.tris.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tris.is_empty()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec3;
 
     #[test]
     fn reports_exactly_the_boxes_a_ray_crosses() {
@@ -149,6 +288,49 @@ mod tests {
         let mut found = false;
         bvh.candidates(&inside, f32::INFINITY, |i| found |= i == 43);
         assert!(found);
+    }
+
+    #[test]
+    fn triangle_bvh_finds_the_nearest_hit_and_skips() {
+        // Ten unit squares (two triangles each) at z = 0..10.
+        let mut tris = Vec::new();
+        for z in 0..10 {
+            let z = z as f32;
+            let (a, b, c, d) = (
+                Vec3::new(-1.0, -1.0, z),
+                Vec3::new(1.0, -1.0, z),
+                Vec3::new(1.0, 1.0, z),
+                Vec3::new(-1.0, 1.0, z),
+            );
+            tris.push([a, b, c]);
+            tris.push([a, c, d]);
+        }
+        let bvh = TriangleBvh::new(&tris);
+        let o = Vec3::new(0.3, 0.2, -5.0);
+        let (t, id) = bvh.closest(o, Vec3::Z, (0.0, f32::INFINITY), None).unwrap();
+        assert!((t - 5.0).abs() < 1e-5 && id / 2 == 0, "{t} {id}");
+        let (t, id2) = bvh
+            .closest(o, Vec3::Z, (0.0, f32::INFINITY), Some(id))
+            .unwrap();
+        assert!((t - 6.0).abs() < 1e-5 && id2 / 2 == 1, "{t} {id2}");
+        assert!(bvh
+            .closest(o, -Vec3::Z, (0.0, f32::INFINITY), None)
+            .is_none());
+        assert!(bvh.occluded(o, Vec3::Z, (0.0, 5.5), None));
+        assert!(!bvh.occluded(o, Vec3::Z, (0.0, 4.5), None));
+        // A ray exactly along the shared diagonal of a square's two triangles hits.
+        let o = Vec3::new(0.0, 0.0, -5.0);
+        assert!(bvh
+            .closest(o, Vec3::Z, (0.0, f32::INFINITY), None)
+            .is_some());
+        let o = Vec3::new(0.3, 0.3, 9.5);
+        let (t, _) = bvh
+            .closest(o, -Vec3::Z, (0.0, f32::INFINITY), None)
+            .unwrap();
+        assert!((t - 0.5).abs() < 1e-5);
+        assert!(TriangleBvh::new(&[])
+            .closest(o, Vec3::Z, (0.0, 1.0), None)
+            .is_none());
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]`
+//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]
+//! [--renderer volume|geometry] [--spp N]`
 //! and `snowfall inspect CONFIG [--orientations N,N,...] [--levels A..B] [--write DIR]`.
 //!
 //! Everything a user passes is checked before anything is written: a bad config or
@@ -71,10 +72,57 @@ pub struct RenderArgs {
     /// Print no progress bar and no summary.
     #[arg(long)]
     pub quiet: bool,
+    /// The renderer, `volume` (the 3D textures) or `geometry` (the triangle
+    /// reference). Overrides `[render] renderer`.
+    #[arg(long, value_name = "NAME")]
+    pub renderer: Option<String>,
+    /// Samples per pixel of the geometry renderer, 1 to 4096. Overrides `[render] spp`.
+    #[arg(long, value_name = "N")]
+    pub spp: Option<String>,
 }
 
 /// Most worker threads `--threads` accepts (each thread has its own stack).
 pub const MAX_THREADS: usize = 256;
+
+/// Applies `--renderer` and `--spp` to `desc`; each bad value is an input error
+/// naming its flag.
+pub fn apply_render_flags(
+    desc: &mut config::SceneDesc,
+    renderer: Option<&str>,
+    spp: Option<&str>,
+) -> Result<()> {
+    if let Some(name) = renderer {
+        let found = config::RENDERERS.iter().find(|(n, _)| *n == name.trim());
+        let Some(&(_, r)) = found else {
+            let names: Vec<String> = config::RENDERERS
+                .iter()
+                .map(|(n, _)| format!("{n:?}"))
+                .collect();
+            return Err(Error::input(format!(
+                "{name:?} is not a renderer; allowed: one of {}",
+                names.join(", ")
+            ))
+            .at("--renderer"));
+        };
+        desc.render.renderer = r;
+    }
+    if let Some(text) = spp {
+        let n = text
+            .trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|n| (1..=config::MAX_SPP).contains(n))
+            .ok_or_else(|| {
+                Error::input(format!(
+                    "'{text}'; allowed: a whole number of samples per pixel from 1 to {}",
+                    config::MAX_SPP
+                ))
+                .at("--spp")
+            })?;
+        desc.render.spp = n;
+    }
+    Ok(())
+}
 
 /// Parses `A..B`, `A..`, `..B`, `..` or `K` against a shot of `total` frames.
 pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
@@ -148,7 +196,8 @@ fn inspect(args: InspectArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     // Step 1: check everything the user gave before anything is written.
-    let desc = config::load(&args.config)?;
+    let mut desc = config::load(&args.config)?;
+    apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
     let frames = match &args.frames {
         Some(f) => parse_frames(f, desc.output.frames)?,
         None => 0..desc.output.frames,

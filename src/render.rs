@@ -1,7 +1,10 @@
 //! The frame loop: prepare each frame (fall paths, textures, BVH), render its pixels in
-//! parallel with rayon (one ray per pixel; every pixel depends only on the scene, the
-//! frame index and its own position, so the bytes do not depend on the thread count or
-//! on which frames are rendered together), write the PNG, and keep per-phase times.
+//! parallel with rayon (one ray per pixel for the volume renderer; `[render] spp`
+//! stratified samples averaged with a box filter for the geometry renderer, see
+//! [`crate::integrator::geometry::sample_offsets`]; every pixel depends only on the
+//! scene, the frame index and its own position, so the bytes do not depend on the
+//! thread count or on which frames are rendered together), write the PNG, and keep
+//! per-phase times.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -30,6 +33,9 @@ pub struct RunSummary {
     pub textures: Vec<BuildRecord>,
     pub voxelizations: Vec<(u32, usize, usize, Duration)>,
     pub out_dir: PathBuf,
+    /// Camera rays traced (pixels times samples per pixel, over all frames; shadow
+    /// rays not counted).
+    pub camera_rays: u64,
 }
 
 /// The file name of frame `k` in a shot of `frames` frames.
@@ -55,15 +61,47 @@ pub fn scene_frame_file_name(scene: &Scene, k: u32) -> String {
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let mut film = Film::new(w, h);
+    if let Integrator::Geometry { .. } = integrator {
+        // The triangle BVHs of the prototypes in view, built (on first use) before
+        // the pixels run: obvhs builds in parallel, and a pixel task stolen by a
+        // building thread must not wait on the build it interrupted.
+        let mut protos: Vec<u32> = frame.instances.iter().map(|i| i.prototype).collect();
+        protos.sort_unstable();
+        protos.dedup();
+        for p in protos {
+            scene.geometry(p);
+        }
+    }
+    let spp = integrator.samples_per_pixel();
+    let seed = scene.desc.seed;
     film.pixels
         .par_chunks_mut(w as usize)
         .enumerate()
-        .for_each_init(Scratch::default, |scratch, (y, row)| {
-            for (x, px) in row.iter_mut().enumerate() {
-                let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
-                *px = integrator.radiance(scene, frame, &ray, scratch);
-            }
-        });
+        .for_each_init(
+            || (Scratch::default(), Vec::new()),
+            |(scratch, offsets), (y, row)| {
+                for (x, px) in row.iter_mut().enumerate() {
+                    if spp == 1 {
+                        let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+                        *px = integrator.radiance(scene, frame, &ray, scratch);
+                        continue;
+                    }
+                    crate::integrator::geometry::sample_offsets(
+                        seed,
+                        frame.index,
+                        (x as u32, y as u32),
+                        spp,
+                        offsets,
+                    );
+                    let mut sum = glam::Vec3::ZERO;
+                    for &(u, v) in offsets.iter() {
+                        let ray = scene.camera.ray(x as f32 + u, y as f32 + v);
+                        sum += integrator.radiance(scene, frame, &ray, scratch);
+                    }
+                    *px = sum / spp as f32;
+                }
+            },
+        );
     film
 }
 
@@ -104,6 +142,9 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         film.write_png(&path, scene.desc.output.exposure)?;
         summary.writing += t.elapsed();
         summary.frames.push(k);
+        summary.camera_rays += scene.camera.width as u64
+            * scene.camera.height as u64
+            * integrator.samples_per_pixel() as u64;
         summary.in_view.push(frame.instances.len());
         bvh = frame.bvh;
         (opts.progress)(done as u64 + 1, total);
@@ -186,7 +227,13 @@ impl RunSummary {
         );
         let frame_ms = (self.total.as_secs_f64() * 1e3) / n as f64;
         let render_ms = self.rendering.as_secs_f64() * 1e3 / n as f64;
-        s += &format!("per frame: {frame_ms:.1} ms in all, {render_ms:.1} ms rendering");
+        s += &format!("per frame: {frame_ms:.1} ms in all, {render_ms:.1} ms rendering\n");
+        let rate = self.camera_rays as f64 / self.rendering.as_secs_f64().max(1e-9);
+        s += &format!(
+            "camera rays: {} ({:.2} Mray/s of rendering)",
+            self.camera_rays,
+            rate * 1e-6
+        );
         s
     }
 }

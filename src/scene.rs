@@ -25,7 +25,7 @@ use crate::accel::FlakeBvh;
 use crate::cache::TextureCache;
 use crate::camera::Camera;
 use crate::config::{
-    CrystalKind, Method, ObjectDesc, ObjectShape, SceneDesc, TextureDesc, MAX_FLAKES,
+    CrystalKind, Method, ObjectDesc, ObjectShape, Renderer, SceneDesc, TextureDesc, MAX_FLAKES,
 };
 use crate::error::{Error, Result};
 use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
@@ -64,6 +64,44 @@ pub struct Scene {
     pub objects: Vec<PlacedObject>,
     /// Unit direction toward the light, world space.
     pub to_light: Vec3,
+    /// Per prototype, its triangles for the geometry renderer, built on first use.
+    geometry: Vec<std::sync::OnceLock<PrototypeGeometry>>,
+}
+
+/// One prototype's triangles in flake space (mm), for the geometry reference
+/// renderer: polygons fanned into triangles, each with its polygon's unit front
+/// normal and polygon id (for its materials' sides).
+pub struct PrototypeGeometry {
+    pub bvh: crate::accel::TriangleBvh,
+    /// Unit front normal of each triangle (its polygon's).
+    pub normals: Vec<Vec3>,
+    /// Polygon of each triangle.
+    pub polygon: Vec<u32>,
+    /// The sides of the prototype's materials, resolved against `[shading]`.
+    pub sides: crate::texture::aniso::SideTable,
+}
+
+impl PrototypeGeometry {
+    pub fn new(p: &Prototype, shading: &crate::config::ShadingDesc) -> PrototypeGeometry {
+        let (mut tris, mut normals, mut polygon) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, poly) in p.mesh.polygons.iter().enumerate() {
+            let n = poly.normal();
+            if n == Vec3::ZERO {
+                continue;
+            }
+            for k in 1..poly.verts.len().saturating_sub(1) {
+                tris.push([poly.verts[0], poly.verts[k], poly.verts[k + 1]]);
+                normals.push(n);
+                polygon.push(i as u32);
+            }
+        }
+        PrototypeGeometry {
+            bvh: crate::accel::TriangleBvh::new(&tris),
+            normals,
+            polygon,
+            sides: crate::texture::aniso::SideTable::new(&p.materials, shading),
+        }
+    }
 }
 
 /// A flake in one frame.
@@ -73,9 +111,14 @@ pub struct Instance {
     pub flake: u32,
     pub prototype: u32,
     pub level: u32,
-    pub texture: Arc<Texture>,
+    /// The level's texture; `None` when the scene is traced by the geometry
+    /// renderer, which reads no texture (none is built).
+    pub texture: Option<Arc<Texture>>,
     /// Camera-relative world (m) to the level's grid coordinates.
     pub grid_from_world: Affine3A,
+    /// Camera-relative world (m) to flake space (mm), at the flake's true size (no
+    /// blow-up): what the geometry renderer traces the prototype's triangles in.
+    pub flake_from_world: Affine3A,
     /// Resolution of the level.
     pub n: u32,
     /// Finest voxels per voxel of this level: `2^level`.
@@ -124,7 +167,11 @@ impl Scene {
         // Step 1: what the scene would hold must fit in memory, checked before any
         // large allocation.
         let camera = Camera::new(&desc.camera, &desc.output);
-        check_dense_memory(desc)?;
+        // The geometry renderer builds no texture, so it needs no texture memory.
+        let volume = desc.render.renderer == Renderer::Volume;
+        if volume {
+            check_dense_memory(desc)?;
+        }
         // The region uses the largest flake a prototype can be; an aggregate's
         // crystals may reach out to twice the largest crystal diameter.
         let margin = 2.0 * desc.snow.size_mm.1 * 1e-3;
@@ -177,7 +224,12 @@ impl Scene {
             });
         }
         let prototypes = Arc::new(protos);
-        check_sparse_memory(&desc.texture, &prototypes)?;
+        let geometry = (0..prototypes.len())
+            .map(|_| std::sync::OnceLock::new())
+            .collect();
+        if volume {
+            check_sparse_memory(&desc.texture, &prototypes)?;
+        }
         let cache = TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
@@ -201,6 +253,14 @@ impl Scene {
             flakes,
             objects,
             to_light: -desc.light.direction.normalize(),
+            geometry,
+        })
+    }
+
+    /// Prototype `p`'s triangles, built by the first caller.
+    pub fn geometry(&self, p: u32) -> &PrototypeGeometry {
+        self.geometry[p as usize].get_or_init(|| {
+            PrototypeGeometry::new(&self.prototypes[p as usize], &self.desc.shading)
         })
     }
 
@@ -269,7 +329,9 @@ impl Scene {
             .collect();
         needed.sort_unstable();
         needed.dedup();
-        self.cache.ensure(&needed);
+        if self.desc.render.renderer == Renderer::Volume {
+            self.cache.ensure(&needed);
+        }
         times.textures += start.elapsed();
 
         // Step 3: instances and their bounds, then the BVH.
@@ -368,9 +430,10 @@ impl Scene {
         k: f32,
     ) -> Instance {
         let frame = self.cache.frame(p);
-        let texture = self.cache.get(p, level);
-        let n = texture.resolution();
-        let core = n - 2 * texture.halo();
+        let texture =
+            (self.desc.render.renderer == Renderer::Volume).then(|| self.cache.get(p, level));
+        let core = frame.level_resolution(level);
+        let n = core + 2 * frame.halo(level);
         // Voxel edge in metres; the grid [0, n]^3 is centred on the flake.
         let voxel_m = 2.0 * frame.half_extent * 1e-3 * k / core as f32;
         let half_m = 0.5 * voxel_m * n as f32;
@@ -383,11 +446,12 @@ impl Scene {
         let r = Mat3::from_quat(rotation);
         let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
         let ext = abs * Vec3::splat(half_m);
-        let density_scale = if k > 1.0 {
-            let tau = self.desc.shading.gamma * texture.peak_density() * (1u64 << level) as f32;
-            blow_up_density_scale(tau, k)
-        } else {
-            1.0
+        let density_scale = match &texture {
+            Some(t) if k > 1.0 => {
+                let tau = self.desc.shading.gamma * t.peak_density() * (1u64 << level) as f32;
+                blow_up_density_scale(tau, k)
+            }
+            _ => 1.0,
         };
         Instance {
             flake,
@@ -395,6 +459,12 @@ impl Scene {
             level,
             texture,
             grid_from_world: world_from_grid.inverse(),
+            flake_from_world: Affine3A::from_scale_rotation_translation(
+                Vec3::splat(1e-3),
+                rotation,
+                rel,
+            )
+            .inverse(),
             n,
             fine_per_voxel: (1u64 << level) as f32,
             density_scale,
@@ -585,6 +655,9 @@ impl Instance {
     /// be millions of them, each met by a ray or two), whose weights are made in a
     /// per-thread buffer each time.
     pub fn with_light_facing<R>(&self, f: impl FnOnce(&[(u32, f32)]) -> R) -> R {
+        let Some(texture) = &self.texture else {
+            return f(&[]);
+        };
         if self.blow_up > 1.0 {
             thread_local! {
                 static WEIGHTS: std::cell::RefCell<Vec<(u32, f32)>> =
@@ -592,13 +665,13 @@ impl Instance {
             }
             return WEIGHTS.with(|w| {
                 let mut w = w.borrow_mut();
-                self.texture.facing(self.to_light, &mut w);
+                texture.facing(self.to_light, &mut w);
                 f(&w)
             });
         }
         f(self.light_weights.get_or_init(|| {
             let mut w = Vec::new();
-            self.texture.facing(self.to_light, &mut w);
+            texture.facing(self.to_light, &mut w);
             w
         }))
     }

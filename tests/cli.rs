@@ -76,6 +76,7 @@ fn renders_a_sequence_with_a_summary() {
         "rendering",
         "writing",
         "per frame",
+        "camera rays",
     ] {
         assert!(stderr.contains(part), "summary lacks '{part}':\n{stderr}");
     }
@@ -259,6 +260,24 @@ fn bad_input_exits_2_with_one_line_and_writes_nothing() {
         &["--threads", "100000"],
         &["--threads", "1 to 256"],
     );
+    assert_rejected(
+        Some(common::SMALL),
+        &["--renderer", "triangles"],
+        &["--renderer", "\"geometry\""],
+    );
+    assert_rejected(
+        Some(common::SMALL),
+        &["--spp", "0"],
+        &["--spp", "1 to 4096"],
+    );
+    assert_rejected(Some(common::SMALL), &["--spp", "4097"], &["--spp"]);
+    assert_rejected(Some(common::SMALL), &["--spp", "many"], &["--spp"]);
+    assert_rejected(
+        Some("[render]\nrenderer = \"geom\""),
+        &[],
+        &["render.renderer", "geometry"],
+    );
+    assert_rejected(Some("[render]\nspp = 0"), &[], &["render.spp"]);
 }
 
 #[test]
@@ -266,7 +285,15 @@ fn help_explains_every_flag() {
     let run = bin().args(["render", "--help"]).output().unwrap();
     assert!(run.status.success());
     let text = String::from_utf8_lossy(&run.stdout);
-    for flag in ["--frames", "--out", "--threads", "--quiet", "A..B"] {
+    for flag in [
+        "--frames",
+        "--out",
+        "--threads",
+        "--quiet",
+        "--renderer",
+        "--spp",
+        "A..B",
+    ] {
         assert!(text.contains(flag), "help lacks {flag}:\n{text}");
     }
     let run = bin().arg("--help").output().unwrap();

@@ -20,6 +20,8 @@ pub struct SceneDesc {
     pub snow: SnowDesc,
     pub fall: FallDesc,
     pub texture: TextureDesc,
+    /// Which renderer draws the frames (`[render]`).
+    pub render: RenderDesc,
     /// Objects placed by hand (`[[object]]`), drawn beside the falling snow.
     pub objects: Vec<ObjectDesc>,
 }
@@ -69,6 +71,24 @@ pub struct OutputDesc {
     pub exposure: f32,
     /// What each pixel shows.
     pub view: ViewMode,
+}
+
+/// Which renderer draws the frames, and how (`[render]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RenderDesc {
+    pub renderer: Renderer,
+    /// Samples per pixel of the geometry renderer (1 to 4096; the volume renderer
+    /// takes one ray per pixel whatever this says).
+    pub spp: u32,
+}
+
+/// The two renderers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Renderer {
+    /// The 3D-texture volume march (equations (16) to (20)).
+    Volume,
+    /// The reference: the flakes' triangles ray-traced, shaded with the same terms.
+    Geometry,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -75,6 +75,15 @@ pub const MAX_ORIENTATIONS: i64 = 8192;
 /// Every view mode by its name in the file.
 pub const VIEWS: &[(&str, ViewMode)] = &[("shaded", ViewMode::Shaded), ("level", ViewMode::Level)];
 
+/// Every renderer by its name in the file (`render.renderer`, `--renderer`).
+pub const RENDERERS: &[(&str, Renderer)] = &[
+    ("volume", Renderer::Volume),
+    ("geometry", Renderer::Geometry),
+];
+
+/// Most samples per pixel the geometry renderer takes (`render.spp`, `--spp`).
+pub const MAX_SPP: u32 = 4096;
+
 /// The name of `method` as the config file spells it.
 pub fn method_name(method: Method) -> &'static str {
     METHODS
@@ -195,6 +204,14 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
         )?,
         exposure: s.get("exposure", 1.0, &Float::open_closed(0.0, 1e6))?,
         view: s.get("view", ViewMode::Shaded, &Choice(VIEWS))?,
+    };
+    s.finish()?;
+
+    // [render]
+    let mut s = root.section("render")?;
+    let render = RenderDesc {
+        renderer: s.get("renderer", Renderer::Volume, &Choice(RENDERERS))?,
+        spp: s.get("spp", 1, &Int::range(1, MAX_SPP as i64))? as u32,
     };
     s.finish()?;
 
@@ -511,6 +528,7 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
         snow,
         fall,
         texture,
+        render,
         objects,
     })
 }

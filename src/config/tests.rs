@@ -37,6 +37,8 @@ fn empty_file_gives_the_defaults() {
     );
     assert_eq!(s.output.fps, 24.0);
     assert_eq!(s.output.view, ViewMode::Shaded);
+    assert_eq!(s.render.renderer, Renderer::Volume);
+    assert_eq!(s.render.spp, 1);
     assert_eq!(s.camera.position, Vec3::new(0.0, 1.5, 0.0));
     assert_eq!(s.camera.target, Vec3::new(0.0, 1.5, 1.0));
     assert_eq!(
@@ -89,6 +91,10 @@ frames = 10
 fps = 30
 exposure = 2.5
 view = "level"
+
+[render]
+renderer = "geometry"
+spp = 16
 
 [camera]
 position = [1, 2, 3]
@@ -240,6 +246,10 @@ fn full_file_sets_every_field() {
             lod_bias: -1.5,
             step: 0.25,
         },
+        render: RenderDesc {
+            renderer: Renderer::Geometry,
+            spp: 16,
+        },
         objects: vec![],
     };
     assert_eq!(ok(FULL), expected);
@@ -312,6 +322,12 @@ const BROKEN: &[(&str, &str, &str)] = &[
     // wrong type
     ("[output]\nwidth = \"640\"\n", "output.width", "expected an integer from 1 to 16384, found a string (\"640\")"),
     ("[output]\nwidth = 640.0\n", "output.width", "found a float (640.0)"),
+    ("[render]\nrenderer = \"geometric\"\n", "render.renderer", "\"geometric\" is not a valid choice (did you mean \"geometry\"?)"),
+    ("[render]\nrenderer = 2\n", "render.renderer", "expected one of \"volume\", \"geometry\""),
+    ("[render]\nspp = 0\n", "render.spp", "0 is out of range; allowed: an integer from 1 to 4096"),
+    ("[render]\nspp = 4097\n", "render.spp", "4097 is out of range"),
+    ("[render]\nspp = 2.5\n", "render.spp", "found a float (2.5)"),
+    ("[render]\nsamples = 4\n", "render.samples", "unknown key"),
     ("[output]\nview = 1\n", "output.view", "expected one of \"shaded\", \"level\", found an integer (1)"),
     ("[output]\nview = \"shadd\"\n", "output.view", "\"shadd\" is not a valid choice (did you mean \"shaded\"?)"),
     ("[texture]\nmethod = \"basik\"\n", "texture.method", "allowed: one of \"isotropic\", \"basic\", \"improved\", or an array of 1 to 3 of them"),

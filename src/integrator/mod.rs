@@ -1,15 +1,22 @@
 //! Integrators: what a camera ray returns. One enum, one module per variant
-//! (DESIGN.md convention 4); the geometry reference will join them.
+//! (DESIGN.md convention 4): `volume` (the 3D-texture march) and `geometry` (the
+//! triangle reference, `[render] renderer = "geometry"`).
 
+pub mod geometry;
 pub mod volume;
 
 use glam::Vec3;
 
-use crate::config::{SceneDesc, ViewMode};
+use crate::config::{Renderer, SceneDesc, ViewMode};
 use crate::math::Ray;
 use crate::scene::{Frame, Scene};
 
-pub use volume::Scratch;
+/// Per-thread buffers of every integrator, reused across rays.
+#[derive(Default)]
+pub struct Scratch {
+    pub volume: volume::Scratch,
+    pub geometry: geometry::Scratch,
+}
 
 /// How a frame's pixels are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -18,13 +25,28 @@ pub enum Integrator {
     Volume,
     /// The same march, each flake coloured by its level of detail (over black).
     Level,
+    /// The flakes' triangles ray-traced, `spp` stratified samples per pixel averaged
+    /// (box filter); `level` colours each hit by its flake's level (over black).
+    Geometry { spp: u32, level: bool },
 }
 
 impl Integrator {
     pub fn for_scene(desc: &SceneDesc) -> Integrator {
-        match desc.output.view {
-            ViewMode::Shaded => Integrator::Volume,
-            ViewMode::Level => Integrator::Level,
+        match (desc.render.renderer, desc.output.view) {
+            (Renderer::Volume, ViewMode::Shaded) => Integrator::Volume,
+            (Renderer::Volume, ViewMode::Level) => Integrator::Level,
+            (Renderer::Geometry, view) => Integrator::Geometry {
+                spp: desc.render.spp,
+                level: view == ViewMode::Level,
+            },
+        }
+    }
+
+    /// Samples taken per pixel.
+    pub fn samples_per_pixel(&self) -> u32 {
+        match self {
+            Integrator::Geometry { spp, .. } => *spp,
+            _ => 1,
         }
     }
 
@@ -32,9 +54,14 @@ impl Integrator {
     pub fn radiance(&self, scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Vec3 {
         match self {
             Integrator::Volume => {
-                volume::radiance(scene, frame, ray, volume::Emit::Shaded, scratch)
+                volume::radiance(scene, frame, ray, volume::Emit::Shaded, &mut scratch.volume)
             }
-            Integrator::Level => volume::radiance(scene, frame, ray, volume::Emit::Level, scratch),
+            Integrator::Level => {
+                volume::radiance(scene, frame, ray, volume::Emit::Level, &mut scratch.volume)
+            }
+            Integrator::Geometry { level, .. } => {
+                geometry::radiance(scene, frame, ray, *level, &mut scratch.geometry)
+            }
         }
     }
 }

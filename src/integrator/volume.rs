@@ -131,9 +131,10 @@ fn activate(
     let dir = h.grid.dir;
     let speed = dir.length();
     let to_eye = -dir / speed;
-    frame.instances[h.instance as usize]
-        .texture
-        .facing(to_eye, facing);
+    match &frame.instances[h.instance as usize].texture {
+        Some(t) => t.facing(to_eye, facing),
+        None => facing.clear(),
+    }
     let first = weights.len() as u32;
     weights.extend_from_slice(facing);
     Active {
@@ -282,14 +283,16 @@ fn march(
         let mut emission = Vec3::ZERO;
         for a in active.iter_mut() {
             let inst = &frame.instances[a.instance as usize];
+            // Every instance of a volume frame has its texture (see Instance::texture).
+            let Some(texture) = &inst.texture else {
+                continue;
+            };
             let g = a.origin + a.dir * ts;
-            if !inst.texture.maybe_occupied(g) {
+            if !texture.maybe_occupied(g) {
                 continue;
             }
             let eye_weights = &weights[a.weights.0 as usize..a.weights.1 as usize];
-            let sample = inst
-                .texture
-                .lookup(g, a.to_eye, eye_weights, inst.to_light, shading);
+            let sample = texture.lookup(g, a.to_eye, eye_weights, inst.to_light, shading);
             let rho = sample.density() * inst.density_scale;
             if rho <= 0.0 {
                 continue;
@@ -317,7 +320,7 @@ fn march(
                     let lit = light.intensity
                         * a.shadow
                         * (-gamma * self_depth(inst, g, inst.to_light)).exp();
-                    inst.texture.shade(
+                    texture.shade(
                         &sample,
                         inst.to_light,
                         a.to_eye,
@@ -388,12 +391,15 @@ fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
     }
     let steps = (len.ceil() as u32).clamp(1, 4096);
     let dt = len / steps as f32;
+    let Some(texture) = &inst.texture else {
+        return 0.0;
+    };
     let mut sum = 0.0;
     inst.with_light_facing(|weights| {
         for s in 0..steps {
             let p = start + dir * ((s as f32 + 0.5) * dt);
-            if inst.texture.maybe_occupied(p) {
-                sum += inst.texture.density(p, dir, weights);
+            if texture.maybe_occupied(p) {
+                sum += texture.density(p, dir, weights);
             }
         }
     });

@@ -131,6 +131,8 @@ pub enum Stream {
     Gust = 4,
     Pixel = 5,
     Aggregate = 6,
+    /// Sample positions in a pixel (geometry renderer), keyed by (frame, x, y).
+    Sample = 7,
 }
 
 /// A random generator for `(seed, purpose, ids...)`; the same key always gives the

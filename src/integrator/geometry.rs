@@ -1,0 +1,302 @@
+//! The geometry reference renderer: the flakes' triangles ray-traced and shaded with
+//! the terms of equations (17) and (20) of spec/method.md (sections 3 and 5) applied to
+//! the surface itself, both sides. It is the truth the 3D textures are measured against.
+//!
+//! # Tracing
+//! A camera ray takes its candidates from the per-frame BVH over flake bounds
+//! (`frame.bvh`), nearest bound first; each candidate's ray enters the prototype's own
+//! triangle BVH ([`crate::scene::PrototypeGeometry`], built once per prototype, by
+//! `render::render_frame` before a frame's pixels when first in view) in flake
+//! space (mm), starting at the bound's entry point so that a flake far from the camera
+//! keeps its precision. The nearest triangle hit over all candidates wins (ties: the
+//! lower instance id). Flakes are drawn at their true size: the pixel-sized blow-up
+//! of far flakes and the fade at the ends of the range are texture-renderer devices
+//! and do not apply.
+//!
+//! # Shading (per unit projected area, as (20))
+//! At a hit the side facing the eye is seen: `N_s = N` (front, the material's front
+//! colour) if `to_eye . N >= 0`, else `N_s = -N` (back colour). With `Kd` that side's
+//! colour, `cos theta = max(0, to_light . N_s)` and `alpha` the angle between the eye
+//! and the light mirrored about `N_s` ([`add_side`]'s convention):
+//!
+//! `L = albedo * ( I (Kd (C_i + C_d cos theta) + Ks cos^n alpha) + I_a C_d Kd )`
+//!
+//! which is what (20) gives a voxel per unit of projected area, so a pixel fully
+//! covered by an opaque plate matches the texture's emission of that plate up to the
+//! opacity `gamma` gives it. Surfaces are opaque: `[shading] gamma` plays no part.
+//!
+//! # Shadows
+//! `I` is `[light] intensity` if the shadow ray from the hit toward the light is free,
+//! else 0. The flake's own triangles always shadow it (self-shadowing, as the volume
+//! integrator always self-shadows); with `[light] shadows = true` every other flake's
+//! triangles do too. The triangle hit never shadows itself, so light reaching a side
+//! from behind still feeds its isotropic term `C_i`, as in (17).
+//!
+//! # Background and views
+//! Rays that hit nothing see the sky gradient, as in the volume integrator. With
+//! `[output] view = "level"` a hit shows its flake's level colour over black.
+//!
+//! TOML read (via `config`): `[render]`, `[shading]`, `[light]`, `[sky]`.
+
+use glam::Vec3;
+use rand::Rng;
+
+use super::level_colour;
+use crate::math::{rng, Ray, Stream};
+use crate::scene::{Frame, Scene};
+use crate::texture::aniso::{add_side, AnisoSample};
+
+/// Per-thread buffers reused across rays.
+#[derive(Default)]
+pub struct Scratch {
+    candidates: Vec<(f32, f32, u32)>,
+    shadow: Vec<u32>,
+}
+
+/// Where a camera ray first meets a triangle.
+#[derive(Debug, Clone, Copy)]
+struct SurfaceHit {
+    instance: u32,
+    triangle: u32,
+    /// World ray parameter (metres from the camera along the unit ray).
+    t: f32,
+}
+
+/// Linear radiance along a camera ray (unit direction, camera-relative). `level_view`
+/// colours a hit by its flake's level of detail over black.
+pub fn radiance(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    level_view: bool,
+    scratch: &mut Scratch,
+) -> Vec3 {
+    let Some(hit) = nearest_hit(scene, frame, ray, &mut scratch.candidates) else {
+        if level_view {
+            return Vec3::ZERO;
+        }
+        let sky = &scene.desc.sky;
+        return sky.top.lerp(sky.bottom, scene.camera.screen_v(ray.dir));
+    };
+    let inst = &frame.instances[hit.instance as usize];
+    if level_view {
+        return level_colour(inst.level);
+    }
+    shade(scene, frame, ray, hit, &mut scratch.shadow)
+}
+
+/// The nearest triangle hit over every flake whose bound the ray crosses.
+fn nearest_hit(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    candidates: &mut Vec<(f32, f32, u32)>,
+) -> Option<SurfaceHit> {
+    // Step 1: the flake bounds the ray crosses, nearest entry first.
+    candidates.clear();
+    frame.bvh.candidates(ray, f32::INFINITY, |i| {
+        if let Some((t0, t1)) =
+            frame.instances[i as usize]
+                .bounds
+                .intersect(ray, 0.0, f32::INFINITY)
+        {
+            candidates.push((t0, t1, i));
+        }
+    });
+    candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+    // Step 2: each flake's triangles in flake space, until the next bound starts
+    // beyond the nearest hit found.
+    let mut best: Option<SurfaceHit> = None;
+    for &(t0, t1, i) in candidates.iter() {
+        let t_best = best.map_or(f32::INFINITY, |b| b.t);
+        if t0 > t_best {
+            break;
+        }
+        let inst = &frame.instances[i as usize];
+        let geo = scene.geometry(inst.prototype);
+        let o = inst.flake_from_world.transform_point3(ray.at(t0));
+        let d = inst.flake_from_world.transform_vector3(ray.dir);
+        let end = t1.min(t_best) - t0;
+        if let Some((t, tri)) = geo.bvh.closest(o, d, (0.0, end), None) {
+            let t = t0 + t;
+            if best.is_none_or(|b| t < b.t) {
+                best = Some(SurfaceHit {
+                    instance: i,
+                    triangle: tri,
+                    t,
+                });
+            }
+        }
+    }
+    best
+}
+
+/// The radiance leaving the side of the hit triangle that faces the eye.
+fn shade(scene: &Scene, frame: &Frame, ray: &Ray, hit: SurfaceHit, shadow: &mut Vec<u32>) -> Vec3 {
+    let shading = &scene.desc.shading;
+    let light = &scene.desc.light;
+    let inst = &frame.instances[hit.instance as usize];
+    let geo = scene.geometry(inst.prototype);
+    // Step 1: the side seen, in flake space (`inst.to_light` is flake-space too: the
+    // grid's axes are the flake's, uniformly scaled).
+    let normal = geo.normals[hit.triangle as usize];
+    let to_eye = -inst.flake_from_world.transform_vector3(ray.dir).normalize();
+    let (front, back) = geo.sides.of(geo.polygon[hit.triangle as usize]);
+    let (n_s, side) = if to_eye.dot(normal) >= 0.0 {
+        (normal, front)
+    } else {
+        (-normal, back)
+    };
+    let side = &geo.sides.sides[side as usize];
+    let to_light = inst.to_light;
+    let cos_beta = to_eye.dot(n_s);
+    let cos_theta = to_light.dot(n_s);
+    // Step 2: the light reaching the point.
+    let lit = if light.intensity > 0.0 && !in_shadow(scene, frame, ray, hit, shadow) {
+        light.intensity
+    } else {
+        0.0
+    };
+    // Step 3: (20)'s terms for one side of unit projected area.
+    let mut sample = AnisoSample::default();
+    add_side(
+        &mut sample,
+        1.0,
+        cos_beta,
+        cos_theta,
+        to_eye.dot(to_light),
+        side,
+        shading,
+    );
+    sample.emission(lit, light.ambient) * shading.albedo
+}
+
+/// Whether the light is blocked from the hit: by the flake's own other triangles
+/// always, by other flakes' triangles with `light.shadows`.
+fn in_shadow(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    hit: SurfaceHit,
+    shadow: &mut Vec<u32>,
+) -> bool {
+    let inst = &frame.instances[hit.instance as usize];
+    let geo = scene.geometry(inst.prototype);
+    // Step 1: the flake itself, from the hit point in flake space (mm).
+    let world = ray.at(hit.t);
+    let p = inst.flake_from_world.transform_point3(world);
+    let eps = 1e-5 * scene.prototypes[inst.prototype as usize].size_mm.max(1e-3);
+    if geo
+        .bvh
+        .occluded(p, inst.to_light, (eps, f32::INFINITY), Some(hit.triangle))
+    {
+        return true;
+    }
+    if !scene.desc.light.shadows {
+        return false;
+    }
+    // Step 2: every other flake whose bound the shadow ray crosses.
+    let sray = Ray::new(world, scene.to_light);
+    shadow.clear();
+    frame.bvh.candidates(&sray, f32::INFINITY, |j| {
+        if j != hit.instance {
+            shadow.push(j);
+        }
+    });
+    shadow.sort_unstable();
+    shadow.iter().any(|&j| {
+        let other = &frame.instances[j as usize];
+        let Some((t0, t1)) = other.bounds.intersect(&sray, 0.0, f32::INFINITY) else {
+            return false;
+        };
+        let o = other.flake_from_world.transform_point3(sray.at(t0));
+        let d = other.flake_from_world.transform_vector3(sray.dir);
+        scene
+            .geometry(other.prototype)
+            .bvh
+            .occluded(o, d, (0.0, t1 - t0), None)
+    })
+}
+
+/// The `spp` sample positions in pixel `(x, y)` of frame `frame`, as offsets in
+/// `[0, 1)^2` from the pixel's top-left corner (a box filter over the pixel):
+/// - 1 sample: the pixel centre (as the volume renderer);
+/// - `spp = m^2`: one jittered sample in each cell of an `m x m` grid;
+/// - otherwise: N-rooks, sample `s` jittered in column `s` and in row `perm(s)` of an
+///   `spp x spp` grid, `perm` a random permutation.
+///
+/// Jitter and permutation come from the stream keyed by `(seed, frame, x, y)`, one
+/// draw per sample in order (DESIGN.md convention 6), so a pixel's samples do not
+/// depend on threads or on the other frames rendered.
+pub fn sample_offsets(
+    seed: u64,
+    frame: u32,
+    (x, y): (u32, u32),
+    spp: u32,
+    out: &mut Vec<(f32, f32)>,
+) {
+    out.clear();
+    if spp <= 1 {
+        out.push((0.5, 0.5));
+        return;
+    }
+    let mut r = rng(seed, Stream::Sample, &[frame as u64, x as u64, y as u64]);
+    let m = (spp as f64).sqrt().round() as u32;
+    if m * m == spp {
+        let cell = 1.0 / m as f32;
+        for j in 0..m {
+            for i in 0..m {
+                let (u, v): (f32, f32) = (r.random(), r.random());
+                out.push(((i as f32 + u) * cell, (j as f32 + v) * cell));
+            }
+        }
+        return;
+    }
+    let cell = 1.0 / spp as f32;
+    let mut rows: Vec<u32> = (0..spp).collect();
+    for s in (1..spp as usize).rev() {
+        let k = r.random_range(0..=s);
+        rows.swap(s, k);
+    }
+    for (s, &row) in rows.iter().enumerate() {
+        let (u, v): (f32, f32) = (r.random(), r.random());
+        out.push(((s as f32 + u) * cell, (row as f32 + v) * cell));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_stratified_in_the_pixel_and_repeatable() {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        for spp in [1, 2, 3, 4, 7, 16, 64] {
+            sample_offsets(5, 3, (10, 20), spp, &mut a);
+            sample_offsets(5, 3, (10, 20), spp, &mut b);
+            assert_eq!(a, b);
+            assert_eq!(a.len(), spp as usize);
+            assert!(a
+                .iter()
+                .all(|&(u, v)| (0.0..1.0).contains(&u) && (0.0..1.0).contains(&v)));
+            // Every column of the stratification holds exactly one sample.
+            let m = if spp == 1 {
+                1
+            } else if spp.isqrt().pow(2) == spp {
+                spp.isqrt()
+            } else {
+                spp
+            };
+            let mut columns = vec![0; m as usize];
+            for &(u, _) in &a {
+                columns[(u * m as f32) as usize] += 1;
+            }
+            let per = spp / m;
+            assert!(columns.iter().all(|&c| c == per), "spp {spp}: {columns:?}");
+        }
+        sample_offsets(5, 4, (10, 20), 16, &mut b);
+        sample_offsets(5, 3, (10, 20), 16, &mut a);
+        assert_ne!(a, b, "another frame draws other jitter");
+    }
+}
