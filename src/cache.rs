@@ -42,8 +42,8 @@ pub struct TextureCache {
     frames: Vec<GridFrame>,
     voxelizations: Vec<OnceLock<Arc<Voxelization>>>,
     levels: Mutex<HashMap<(u32, u32), Arc<Texture>>>,
-    /// The basic type's direction sets by orientation count.
-    directions: Mutex<HashMap<u32, Arc<SphereDirs>>>,
+    /// The basic type's direction sets by orientation count, with their build time.
+    directions: Mutex<HashMap<u32, (Arc<SphereDirs>, Duration)>>,
     records: Mutex<Vec<BuildRecord>>,
 }
 
@@ -77,12 +77,14 @@ impl TextureCache {
     fn directions(&self, n: u32) -> Arc<SphereDirs> {
         let lock = || self.directions.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(d) = lock().get(&n) {
-            return d.clone();
+            return d.0.clone();
         }
         // Built outside the lock so that different counts build in parallel; the set
         // is deterministic, so a rare double build gives the same set.
+        let start = Instant::now();
         let made = Arc::new(SphereDirs::new(n as usize));
-        lock().entry(n).or_insert(made).clone()
+        let time = start.elapsed();
+        lock().entry(n).or_insert((made, time)).0.clone()
     }
 
     /// Builds one level (not cached).
@@ -227,6 +229,14 @@ impl TextureCache {
                     .map(|v| (i as u32, v.voxels.len(), v.bytes(), v.build_time))
             })
             .collect()
+    }
+
+    /// The direction sets made so far: (orientation count, set, build time), by count.
+    pub fn direction_records(&self) -> Vec<(u32, Arc<SphereDirs>, Duration)> {
+        let d = self.directions.lock().unwrap_or_else(|e| e.into_inner());
+        let mut r: Vec<_> = d.iter().map(|(&n, (s, t))| (n, s.clone(), *t)).collect();
+        r.sort_by_key(|x| x.0);
+        r
     }
 
     /// Bytes held by all built levels.

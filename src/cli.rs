@@ -14,7 +14,7 @@ use clap::{Parser, Subcommand};
 
 use crate::config;
 use crate::error::{Error, Result};
-use crate::inspect::{check_options, parse_levels, parse_orientations, InspectOptions};
+use crate::inspect::{check_options, parse_orientations, InspectOptions};
 use crate::render::{render_sequence, SequenceOptions};
 use crate::scene::Scene;
 
@@ -126,16 +126,58 @@ pub fn apply_render_flags(
 
 /// Parses `A..B`, `A..`, `..B`, `..` or `K` against a shot of `total` frames.
 pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
+    parse_range(
+        text,
+        total,
+        RangeWords {
+            flag: "--frames",
+            noun: "frame range",
+            allowed: format!(
+                "A..B with 0 <= A < B <= {total} (the shot has {total} frames), A.., ..B, or one frame K < {total}"
+            ),
+            beyond: "goes beyond the shot",
+        },
+    )
+}
+
+/// Parses `--levels` (`A..B`, `A..`, `..B`, `..` or `K`) against `levels` levels.
+pub fn parse_levels(text: &str, levels: u32) -> Result<Range<u32>> {
+    let last = levels.saturating_sub(1);
+    parse_range(
+        text,
+        levels,
+        RangeWords {
+            flag: "--levels",
+            noun: "level range",
+            allowed: format!(
+                "A..B with 0 <= A < B <= {levels} (the texture has levels 0 to {last}, 0 the finest), A.., ..B, or one level K <= {last}"
+            ),
+            beyond: "goes beyond the coarsest level",
+        },
+    )
+}
+
+/// How a range flag's errors read.
+pub struct RangeWords {
+    pub flag: &'static str,
+    /// What the text should be ("frame range").
+    pub noun: &'static str,
+    /// What is allowed, for the message.
+    pub allowed: String,
+    /// Why a range past `total` is refused ("goes beyond the shot").
+    pub beyond: &'static str,
+}
+
+/// Parses Rust range syntax (`A..B`, `A..`, `..B`, `..` or `K` for `K..K+1`) within
+/// `0..total`; every error names `words.flag` and says what is allowed.
+pub fn parse_range(text: &str, total: u32, words: RangeWords) -> Result<Range<u32>> {
     let err = |why: &str| {
-        Error::input(format!(
-            "'{text}' {why}; allowed: A..B with 0 <= A < B <= {total} (the shot has {total} frames), A.., ..B, or one frame K < {total}"
-        ))
-        .at("--frames")
+        Error::input(format!("'{text}' {why}; allowed: {}", words.allowed)).at(words.flag)
     };
     let num = |s: &str| -> Result<u32> {
         s.trim()
             .parse::<u32>()
-            .map_err(|_| err("is not a frame range"))
+            .map_err(|_| err(&format!("is not a {}", words.noun)))
     };
     let range = match text.split_once("..") {
         Some((a, b)) => {
@@ -152,7 +194,7 @@ pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
         return Err(err("is empty"));
     }
     if range.end > total {
-        return Err(err("goes beyond the shot"));
+        return Err(err(words.beyond));
     }
     Ok(range)
 }

@@ -173,40 +173,6 @@ pub fn parse_orientations(text: &str) -> Result<Vec<u32>> {
     Ok(counts)
 }
 
-/// Parses `--levels` (`A..B`, `A..`, `..B`, `..` or `K`) against `levels` levels.
-pub fn parse_levels(text: &str, levels: u32) -> Result<Range<u32>> {
-    let last = levels.saturating_sub(1);
-    let err = |why: &str| {
-        Error::input(format!(
-            "'{text}' {why}; allowed: A..B with 0 <= A < B <= {levels} (the texture has levels 0 to {last}, 0 the finest), A.., ..B, or one level K <= {last}"
-        ))
-        .at("--levels")
-    };
-    let num = |s: &str| -> Result<u32> {
-        s.trim()
-            .parse::<u32>()
-            .map_err(|_| err("is not a level range"))
-    };
-    let range = match text.split_once("..") {
-        Some((a, b)) => {
-            let a = if a.trim().is_empty() { 0 } else { num(a)? };
-            let b = if b.trim().is_empty() { levels } else { num(b)? };
-            a..b
-        }
-        None => {
-            let k = num(text)?;
-            k..k.saturating_add(1)
-        }
-    };
-    if range.start >= range.end {
-        return Err(err("is empty"));
-    }
-    if range.end > levels {
-        return Err(err("goes beyond the coarsest level"));
-    }
-    Ok(range)
-}
-
 /// The checks `inspect` makes of its options against the config, before anything
 /// is built or written.
 pub fn check_options(desc: &SceneDesc, options: &InspectOptions) -> Result<()> {
@@ -287,6 +253,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
     };
     let mut stages: HashMap<(Method, Option<u32>), Vec<TextureRow>> = HashMap::new();
     let mut voxelize_time = Duration::ZERO;
+    let mut made_sets: Vec<(u32, std::sync::Arc<SphereDirs>, Duration)> = Vec::new();
     let mut textures_built = 0;
     for &method in &desc.texture.methods {
         let stage_counts = if method == Method::Basic {
@@ -303,6 +270,11 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
             }
             let cache = TextureCache::new(protos.clone(), &texture, &desc.shading);
             cache.ensure(&keys);
+            for set in cache.direction_records() {
+                if !made_sets.iter().any(|m| m.0 == set.0) {
+                    made_sets.push(set);
+                }
+            }
             let times: HashMap<(u32, u32), Duration> = cache
                 .records()
                 .into_iter()
@@ -408,34 +380,19 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         })
         .collect::<Result<Vec<MeshRow>>>()?;
 
-    // Step 5: the basic type's direction sets and their spread.
-    let mut used: Vec<u32> = if desc.texture.methods.contains(&Method::Basic) {
-        match &options.orientations {
-            Some(c) => c.clone(),
-            None => levels
-                .clone()
-                .map(|l| desc.texture.orientations_at(l))
-                .collect(),
-        }
-    } else {
-        Vec::new()
-    };
-    used.sort_unstable();
-    used.dedup();
-    let direction_sets = used
+    // Step 5: the spread of the direction sets the basic type's caches made.
+    made_sets.sort_by_key(|m| m.0);
+    let direction_sets = made_sets
         .par_iter()
-        .map(|&n| {
-            let t = Instant::now();
-            let dirs = SphereDirs::new(n as usize);
-            let build_time = t.elapsed();
+        .map(|(n, dirs, build_time)| {
             let (min, mean) = dirs.set.spacing();
             DirectionRow {
-                n,
+                n: *n,
                 min_deg: min.to_degrees(),
                 mean_deg: mean.to_degrees(),
-                ideal_deg: (4.0 * std::f32::consts::PI / n as f32).sqrt().to_degrees(),
+                ideal_deg: (4.0 * std::f32::consts::PI / *n as f32).sqrt().to_degrees(),
                 m: dirs.m,
-                build_time,
+                build_time: *build_time,
             }
         })
         .collect();
@@ -929,12 +886,12 @@ mod tests {
             assert_eq!(e.exit_code(), 2);
             assert!(e.to_string().starts_with("--orientations: "), "{e}");
         }
-        assert_eq!(parse_levels("1..3", 5).unwrap(), 1..3);
-        assert_eq!(parse_levels("2..", 5).unwrap(), 2..5);
-        assert_eq!(parse_levels("..2", 5).unwrap(), 0..2);
-        assert_eq!(parse_levels("4", 5).unwrap(), 4..5);
+        assert_eq!(crate::cli::parse_levels("1..3", 5).unwrap(), 1..3);
+        assert_eq!(crate::cli::parse_levels("2..", 5).unwrap(), 2..5);
+        assert_eq!(crate::cli::parse_levels("..2", 5).unwrap(), 0..2);
+        assert_eq!(crate::cli::parse_levels("4", 5).unwrap(), 4..5);
         for bad in ["3..3", "0..6", "5", "a", "2..1"] {
-            let e = parse_levels(bad, 5).unwrap_err();
+            let e = crate::cli::parse_levels(bad, 5).unwrap_err();
             assert!(e.to_string().starts_with("--levels: "), "{e}");
         }
         let iso = desc("[snow]\nprototypes = 1");

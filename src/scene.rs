@@ -611,15 +611,9 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
     let n0 = frame.resolution;
     let mut seen = vec![0u64; (n0 as usize).pow(3).div_ceil(64)];
     let (mut pieces, mut occupied) = (0u64, 0u64);
-    let mut cut = Vec::new();
-    let mut grid_poly = Vec::new();
-    for poly in &p.mesh.polygons {
-        grid_poly.clear();
-        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n0)));
-        cut.clear();
-        crate::texture::clip::split_into_voxels(&grid_poly, n0, &mut cut);
+    crate::texture::cut_polygons(&p.mesh, frame, n0, |_, cut| {
         pieces += cut.len() as u64;
-        for piece in &cut {
+        for piece in cut.iter() {
             let [x, y, z] = piece.voxel;
             let v = (x + n0 * (y + n0 * z)) as usize;
             if seen[v / 64] & (1 << (v % 64)) == 0 {
@@ -627,7 +621,7 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
                 occupied += 1;
             }
         }
-    }
+    });
     // Every level stores the prototype's side table: 20 bytes a side (two per
     // material) and 8 per material.
     let materials = p.materials.list.len().max(1) as u64;

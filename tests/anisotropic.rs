@@ -135,27 +135,6 @@ fn median(v: &[f32]) -> f32 {
     s[s.len() / 2]
 }
 
-/// Mean `(R - G) / (R + G)` over the pixels that show the object (over a black sky)
-/// in the upper and lower halves of the image, as in tests/objects.rs.
-fn red_green_balance(film: &Film) -> (f32, f32) {
-    let (mut top, mut bottom) = ((0.0, 0.0), (0.0, 0.0));
-    for (i, p) in film.pixels.iter().enumerate() {
-        let e = p.max(Vec3::ZERO);
-        if e.max_element() < 0.01 {
-            continue;
-        }
-        let b = (e.x - e.y) / (e.x + e.y);
-        let half = if i / (film.width as usize) < film.height as usize / 2 {
-            &mut top
-        } else {
-            &mut bottom
-        };
-        half.0 += b;
-        half.1 += 1.0;
-    }
-    (top.0 / top.1, bottom.0 / bottom.1)
-}
-
 /// Centres (grid coordinates) of the voxels of `t` that hold geometry. Trilinear
 /// lookups at a voxel centre return that voxel's value alone, and a polygon of unit
 /// normal N has |N.x| + |N.y| + |N.z| >= 1, so the summed axis densities are
@@ -763,7 +742,7 @@ fn the_helix_shows_red_undersides_above_green_tops_below_and_a_thin_middle() {
     for method in ["basic", "improved"] {
         let film = render_one(&scene(&helix_desc(method, 96, &[])), 0);
         assert_finite(&film, method);
-        let (top, bottom) = red_green_balance(&film);
+        let (top, bottom, _) = common::red_green_balance(&film, None);
         // Measured +0.778 and -0.778 for both methods (each pixel sees one side).
         assert!(
             top > 0.6 && bottom < -0.6,
@@ -783,7 +762,7 @@ fn the_helix_shows_red_undersides_above_green_tops_below_and_a_thin_middle() {
     // has 1.5 times the dimmer quarter band). Bound: above 0.7 times.
     let film = render_one(&scene(&helix_desc("isotropic", 96, &[])), 0);
     assert_finite(&film, "isotropic");
-    let (top, bottom) = red_green_balance(&film);
+    let (top, bottom, _) = common::red_green_balance(&film, None);
     // Measured 0.000 in both halves; bound as in tests/objects.rs.
     assert!(
         top.abs() < 0.05 && bottom.abs() < 0.05,
@@ -985,7 +964,7 @@ fn lowering_kept_fraction_changes_the_image_gradually() {
     // dimmer quarter; 3.2 times the light of kept_fraction 0.1; a mean absolute step
     // of 0.0154, 2.2 times the mean pixel). Bounds as for the isotropic helix.
     let lumped = films.last().unwrap();
-    let (top, bottom) = red_green_balance(lumped);
+    let (top, bottom, _) = common::red_green_balance(lumped, None);
     assert!(
         top.abs() < 0.05 && bottom.abs() < 0.05,
         "lumped helix: red-green balance top {top}, bottom {bottom}"

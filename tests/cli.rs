@@ -114,8 +114,17 @@ fn same_bytes_whatever_the_thread_count_and_frame_subset() {
 #[test]
 fn several_methods_give_one_image_each_the_same_bytes_on_any_thread_count() {
     let dir = temp("methods");
-    let text = SMALL_METHODS;
-    let config = write_config(&dir, text);
+    let text = common::edit(
+        common::SMALL,
+        &[
+            ("light", "shadows = true"),
+            (
+                "texture",
+                "method = [\"isotropic\", \"basic\", \"improved\"]\norientations = [24, 96]",
+            ),
+        ],
+    );
+    let config = write_config(&dir, &text);
     let (one, two) = (dir.join("one"), dir.join("two"));
     render(&config, &one, &["--frames", "1..3", "--threads", "1"]);
     render(&config, &two, &["--frames", "2..3", "--threads", "2"]);
@@ -139,33 +148,6 @@ fn several_methods_give_one_image_each_the_same_bytes_on_any_thread_count() {
     let b = std::fs::read(one.join("frame_0002_improved.png")).unwrap();
     assert_ne!(a, b, "the methods draw differently");
 }
-
-const SMALL_METHODS: &str = r#"
-[scene]
-name = "methods"
-seed = 11
-[output]
-width = 64
-height = 48
-frames = 6
-fps = 12
-[camera]
-position = [0.0, 0.0, 0.0]
-target = [0.0, 0.0, 1.0]
-fov_deg = 12
-near = 0.05
-far = 2.0
-[light]
-shadows = true
-[snow]
-density = 3000
-prototypes = 3
-size_mm = [3.0, 6.0]
-[texture]
-resolution = 32
-method = ["isotropic", "basic", "improved"]
-orientations = [24, 96]
-"#;
 
 #[test]
 fn a_different_seed_changes_the_image() {

@@ -206,28 +206,6 @@ fn black_sky() -> String {
     format!("{BASE}\n[sky]\ntop = [0, 0, 0]\nbottom = [0, 0, 0]\n")
 }
 
-/// Mean (R - G) / (R + G) of the light added over the sky in the upper and lower
-/// halves of the image, and the mean added colour.
-fn red_green_balance(film: &Film, sky: &Film) -> (f32, f32, Vec3) {
-    let (mut top, mut bottom, mut sum) = ((0.0, 0.0), (0.0, 0.0), Vec3::ZERO);
-    for (i, (p, s)) in film.pixels.iter().zip(&sky.pixels).enumerate() {
-        let e = (*p - *s).max(Vec3::ZERO);
-        if e.max_element() < 0.01 {
-            continue;
-        }
-        sum += e;
-        let b = (e.x - e.y) / (e.x + e.y);
-        let half = if i / (film.width as usize) < film.height as usize / 2 {
-            &mut top
-        } else {
-            &mut bottom
-        };
-        half.0 += b;
-        half.1 += 1.0;
-    }
-    (top.0 / top.1, bottom.0 / bottom.1, sum)
-}
-
 #[test]
 fn the_isotropic_helix_mixes_its_green_tops_and_red_undersides_everywhere() {
     // Figure 29 of the source: the conventional (isotropic) texture shows the helix
@@ -239,7 +217,7 @@ fn the_isotropic_helix_mixes_its_green_tops_and_red_undersides_everywhere() {
         "{base}\n[[object]]\nshape = \"helix\"\nsize_mm = 8\nposition = [0.0, 0.0, 0.07]\n"
     );
     let film = render_one(&scene_in(&dir, &text), 0);
-    let (top, bottom, sum) = red_green_balance(&film, &sky);
+    let (top, bottom, sum) = common::red_green_balance(&film, Some(&sky));
     assert!(
         top.abs() < 0.05 && bottom.abs() < 0.05,
         "red-green balance top {top}, bottom {bottom}"
@@ -265,7 +243,7 @@ fn an_obj_material_colours_the_mesh() {
         "{base}\n[[object]]\nshape = \"obj\"\npath = \"plate.obj\"\nposition = [0.0, 0.0, 0.2]\n"
     );
     let film = render_one(&scene_in(&dir, &text), 0);
-    let (_, _, sum) = red_green_balance(&film, &sky);
+    let (_, _, sum) = common::red_green_balance(&film, Some(&sky));
     let ratio = sum / sum.z;
     assert!(
         (ratio.x - 0.1 / 0.9).abs() < 0.02 && (ratio.y - 0.2 / 0.9).abs() < 0.02,

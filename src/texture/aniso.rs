@@ -147,18 +147,12 @@ pub fn cut_level(mesh: &Mesh, frame: GridFrame, level: u32) -> LevelCut {
     // Area in this level's face units, then per finest edge: divide by 2^level.
     let to_s = 1.0 / (1u64 << level) as f32;
     let mut pieces = Vec::new();
-    let mut cut = Vec::new();
-    let mut grid_poly = Vec::new();
-    for (i, poly) in mesh.polygons.iter().enumerate() {
-        let normal = poly.area_vector().normalize_or_zero();
+    super::cut_polygons(mesh, frame, core, |i, cut| {
+        let normal = mesh.polygons[i].area_vector().normalize_or_zero();
         if normal == Vec3::ZERO {
-            continue;
+            return;
         }
-        grid_poly.clear();
-        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, core)));
-        cut.clear();
-        clip::split_into_voxels(&grid_poly, core, &mut cut);
-        for piece in &cut {
+        for piece in cut.iter() {
             let area = clip::area_vector(&piece.verts).length() * to_s;
             if area.is_nan() || area <= 0.0 {
                 continue;
@@ -171,7 +165,7 @@ pub fn cut_level(mesh: &Mesh, frame: GridFrame, level: u32) -> LevelCut {
                 polygon: i as u32,
             });
         }
-    }
+    });
     pieces.sort_by_key(|p| (p.voxel, p.polygon));
     LevelCut { n, halo, pieces }
 }

@@ -470,7 +470,7 @@ pub(crate) mod tests {
         Polygon::new(v)
     }
 
-    fn proto(polygons: Vec<Polygon>, materials: Materials) -> Prototype {
+    pub(super) fn proto(polygons: Vec<Polygon>, materials: Materials) -> Prototype {
         Prototype {
             kind: CrystalKind::Mesh,
             mesh: Mesh { polygons },
@@ -479,7 +479,7 @@ pub(crate) mod tests {
         }
     }
 
-    const ONE_VOXEL: GridFrame = GridFrame {
+    pub(super) const ONE_VOXEL: GridFrame = GridFrame {
         half_extent: 0.5,
         resolution: 1,
     };
@@ -571,24 +571,9 @@ pub(crate) mod tests {
 
 #[cfg(test)]
 mod review_tests {
-    use super::tests::{shading, texture_desc};
+    use super::tests::{proto, shading, texture_desc, ONE_VOXEL};
     use super::*;
-    use crate::config::CrystalKind;
-    use crate::flake::{Material, Materials, Mesh, Polygon};
-
-    fn proto(polygons: Vec<Polygon>, materials: Materials) -> Prototype {
-        Prototype {
-            kind: CrystalKind::Mesh,
-            mesh: Mesh { polygons },
-            size_mm: 1.0,
-            materials,
-        }
-    }
-
-    const ONE_VOXEL: GridFrame = GridFrame {
-        half_extent: 0.5,
-        resolution: 1,
-    };
+    use crate::flake::{Material, Materials, Polygon};
 
     fn tilted(angle_deg: f32, z: f32) -> Polygon {
         let (s, c) = angle_deg.to_radians().sin_cos();

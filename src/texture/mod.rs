@@ -149,6 +149,26 @@ impl Voxelization {
     }
 }
 
+/// Step 1-1 of section 3 for every polygon of `mesh` against a grid of `n` voxels
+/// spanning the frame's cube (no halo): calls `f(polygon index, its pieces)` polygon
+/// by polygon, with one buffer reused (the callee may drain it).
+pub fn cut_polygons(
+    mesh: &Mesh,
+    frame: GridFrame,
+    n: u32,
+    mut f: impl FnMut(usize, &mut Vec<clip::Piece>),
+) {
+    let mut cut = Vec::new();
+    let mut grid_poly = Vec::new();
+    for (i, poly) in mesh.polygons.iter().enumerate() {
+        grid_poly.clear();
+        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n)));
+        cut.clear();
+        clip::split_into_voxels(&grid_poly, n, &mut cut);
+        f(i, &mut cut);
+    }
+}
+
 /// Steps 1-1 to 1-3 of section 3 at the finest resolution: clip every polygon to every
 /// voxel it touches, combine the normals per voxel, and take the mean of the three
 /// axis shadow ratios as the density.
@@ -164,16 +184,12 @@ pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Vo
     let n = frame.resolution;
     // Step 1-1: clip every polygon into per-voxel pieces.
     let mut pieces = Vec::new();
-    let mut grid_poly = Vec::new();
-    for (i, poly) in mesh.polygons.iter().enumerate() {
-        grid_poly.clear();
-        grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n)));
-        let before = pieces.len();
-        clip::split_into_voxels(&grid_poly, n, &mut pieces);
-        for p in &mut pieces[before..] {
+    cut_polygons(mesh, frame, n, |i, cut| {
+        pieces.extend(cut.drain(..).map(|mut p| {
             p.polygon = i as u32;
-        }
-    }
+            p
+        }));
+    });
     let index_of = |v: [u32; 3]| v[0] + n * (v[1] + n * v[2]);
     pieces.sort_by_key(|p| index_of(p.voxel));
 

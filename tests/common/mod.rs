@@ -83,3 +83,30 @@ pub fn temp_dir(prefix: &str, name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// Mean red-green balance `(R - G) / (R + G)` of the pixels brighter than the sky by
+/// more than 0.01 in the top and bottom halves of `film` (`sky`: the same view without
+/// the object, or `None` for a black sky), and their summed excess.
+pub fn red_green_balance(
+    film: &snowfall::film::Film,
+    sky: Option<&snowfall::film::Film>,
+) -> (f32, f32, glam::Vec3) {
+    let (mut top, mut bottom, mut sum) = ((0.0, 0.0), (0.0, 0.0), glam::Vec3::ZERO);
+    for (i, p) in film.pixels.iter().enumerate() {
+        let s = sky.map_or(glam::Vec3::ZERO, |s| s.pixels[i]);
+        let e = (*p - s).max(glam::Vec3::ZERO);
+        if e.max_element() < 0.01 {
+            continue;
+        }
+        sum += e;
+        let b = (e.x - e.y) / (e.x + e.y);
+        let half = if i / (film.width as usize) < film.height as usize / 2 {
+            &mut top
+        } else {
+            &mut bottom
+        };
+        half.0 += b;
+        half.1 += 1.0;
+    }
+    (top.0 / top.1, bottom.0 / bottom.1, sum)
+}
