@@ -74,6 +74,8 @@ fn texture_desc(method: Method) -> TextureDesc {
         resolution: 1,
         lod_bias: 0.0,
         step: 0.5,
+        level: None,
+        lod_blend: 0.0,
     }
 }
 

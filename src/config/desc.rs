@@ -288,6 +288,13 @@ pub struct TextureDesc {
     pub lod_bias: f32,
     /// Marching step, in voxel edges of the level being marched.
     pub step: f32,
+    /// Draw every flake at this level whatever its distance (an object's own
+    /// `level` wins); `None`: the level picked by footprint.
+    pub level: Option<u32>,
+    /// Width, in levels, of the band around each switch between two levels in which
+    /// a flake is drawn as a blend of both (0: hard switches; 1: always blending the
+    /// two nearest levels).
+    pub lod_blend: f32,
 }
 
 impl ReductionDesc {

@@ -415,6 +415,13 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
         resolution,
         lod_bias: s.get("lod_bias", 0.0, &Float::closed(-16.0, 16.0).unit("levels"))?,
         step: s.get("step", 0.5, &Float::closed(0.05, 4.0).unit("voxel edges"))?,
+        level: if s.has("level") {
+            let coarsest = resolution.trailing_zeros() as i64;
+            Some(s.get("level", 0, &Int::range(0, coarsest))? as u32)
+        } else {
+            None
+        },
+        lod_blend: s.get("lod_blend", 0.0, &Float::closed(0.0, 1.0).unit("levels"))?,
     };
     s.finish()?;
 

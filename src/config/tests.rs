@@ -245,6 +245,8 @@ fn full_file_sets_every_field() {
             resolution: 128,
             lod_bias: -1.5,
             step: 0.25,
+            level: None,
+            lod_blend: 0.0,
         },
         render: RenderDesc {
             renderer: Renderer::Geometry,

@@ -443,6 +443,8 @@ pub(crate) mod tests {
             resolution: 8,
             lod_bias: 0.0,
             step: 0.5,
+            level: None,
+            lod_blend: 0.0,
         }
     }
 
