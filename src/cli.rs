@@ -33,6 +33,30 @@ pub enum Command {
     /// Print what every prototype's textures (per method and level) and polygon
     /// model take in memory and on disk, and how long each took to build.
     Inspect(InspectArgs),
+    /// Render a scene at every point of a sweep and against a supersampled geometry
+    /// reference; write a CSV, plots, comparison images and report.md of what each
+    /// setting costs and gains (out/<study>/). Resumes: finished points are kept.
+    Study(StudyArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StudyArgs {
+    /// The study file (TOML; see README.md "Studies").
+    pub config: PathBuf,
+    /// The folder that receives the results. Default: out/<study name>.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Worker threads, 1 to 256. Default: one per core. Times depend on it; images
+    /// and errors do not.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Measure every point again instead of keeping the ones a previous run of the
+    /// same study finished.
+    #[arg(long)]
+    pub fresh: bool,
+    /// Print no progress bar and no summary.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -204,7 +228,59 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
+        Command::Study(args) => study(args),
     }
+}
+
+/// Checks `--threads` and makes the pool.
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    if let Some(n) = threads {
+        if !(1..=MAX_THREADS).contains(&n) {
+            return Err(Error::input(format!(
+                "{n} threads; allowed: a whole number from 1 to {MAX_THREADS}"
+            ))
+            .at("--threads"));
+        }
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::input(format!("cannot start threads: {e}")).at("--threads"))
+}
+
+fn study(args: StudyArgs) -> Result<()> {
+    // Step 1: the study file, its scene and every point's scene, checked.
+    let study = config::study::load_study(&args.config)?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::study::default_out(&study));
+    if out_dir.exists() && !out_dir.is_dir() {
+        return Err(Error::input("exists and is not a folder")
+            .at("--out")
+            .in_file(&out_dir));
+    }
+    let pool = thread_pool(args.threads)?;
+    if args.fresh {
+        let csv = out_dir.join("points.csv");
+        if csv.is_file() {
+            std::fs::remove_file(&csv).map_err(|e| Error::io(&csv, &e))?;
+        }
+    }
+    // Step 2: run.
+    let outcome = pool.install(|| {
+        crate::study::run(
+            &study,
+            &crate::study::StudyOptions {
+                out_dir: out_dir.clone(),
+                progress: !args.quiet,
+            },
+        )
+    })?;
+    if !args.quiet {
+        eprintln!("{}", outcome.summary());
+    }
+    Ok(())
 }
 
 fn inspect(args: InspectArgs) -> Result<()> {
@@ -244,14 +320,6 @@ fn render(args: RenderArgs) -> Result<()> {
         Some(f) => parse_frames(f, desc.output.frames)?,
         None => 0..desc.output.frames,
     };
-    if let Some(n) = args.threads {
-        if !(1..=MAX_THREADS).contains(&n) {
-            return Err(Error::input(format!(
-                "{n} threads; allowed: a whole number from 1 to {MAX_THREADS}"
-            ))
-            .at("--threads"));
-        }
-    }
     let out_dir = args
         .out
         .clone()
@@ -261,10 +329,7 @@ fn render(args: RenderArgs) -> Result<()> {
             .at("--out")
             .in_file(&out_dir));
     }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::input(format!("cannot start threads: {e}")).at("--threads"))?;
+    let pool = thread_pool(args.threads)?;
 
     // Step 2: build the scene and render, once per method the config names.
     // Every method's scene is built (and checked) before the first frame is written.

@@ -14,6 +14,8 @@ pub mod flake;
 pub mod inspect;
 pub mod integrator;
 pub mod math;
+pub mod metrics;
 pub mod render;
 pub mod scene;
+pub mod study;
 pub mod texture;

@@ -42,6 +42,7 @@
 
 mod desc;
 mod raw;
+pub mod study;
 #[cfg(test)]
 mod tests;
 

@@ -356,6 +356,12 @@ impl<'a> Section<'a> {
         self.table.is_some_and(|t| t.contains_key(key))
     }
 
+    /// The value of `key` as the file wrote it (checked by the caller); the key
+    /// counts as known.
+    pub fn raw(&mut self, key: &'static str) -> Option<&'a Value> {
+        self.value(key)
+    }
+
     fn value(&mut self, key: &'static str) -> Option<&'a Value> {
         self.known.push(key);
         self.table.and_then(|t| t.get(key))

@@ -1,0 +1,657 @@
+//! Study files: a scene, a reference, and the settings to sweep (`snowfall study`).
+//!
+//! ```toml
+//! [study]
+//! name = "methods"            # output under out/<name>/ (default: the file stem)
+//! scene = "quickstart.toml"   # relative to this file
+//! frames = "0..2"             # frames rendered at every point (Rust range, or K)
+//! repeats = 3                 # timed runs per point (the median is reported)
+//!
+//! [reference]
+//! spp = 256                   # the geometry renderer's samples per pixel
+//!
+//! [base]                      # keys of the scene file, overriding it for every point
+//! output = { width = 160, height = 90 }
+//!
+//! [sweep]                     # each axis: one value or an array of values
+//! method = ["isotropic", "basic", "improved"]
+//! resolution = [32, 64]
+//! geometry_spp = [1, 4, 16]   # points of the geometry renderer
+//!
+//! [lod]                       # optional: per-frame level-of-detail analysis
+//! blend = [0, 1]              # texture.lod_blend values compared
+//!
+//! [gamma]                     # optional: the best gamma per method and level
+//! range = [0.05, 20]
+//! ```
+//!
+//! Every axis value is written into the point's scene table at the axis's key and
+//! validated by the scene schema, so a bad value is reported as the scene key it
+//! sets, prefixed by the axis (`sweep.gamma[2]: shading.gamma: ...`).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use toml::{Table, Value};
+
+use super::raw::{found, Float, Int, Name, Section};
+use crate::error::{Error, Result};
+
+/// Which points an axis varies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Applies {
+    /// Every texture (volume) point.
+    Volume,
+    /// Texture points of the basic type only.
+    Basic,
+    /// Texture points of the improved type only.
+    Improved,
+    /// Texture points and geometry points.
+    Both,
+}
+
+/// A sweep axis: its name in `[sweep]`, the scene key it sets, the points it varies.
+#[derive(Debug, Clone, Copy)]
+pub struct Axis {
+    pub name: &'static str,
+    pub key: &'static str,
+    pub applies: Applies,
+    pub meaning: &'static str,
+}
+
+/// Every axis a study may sweep (besides `geometry_spp`), in CSV column order.
+pub const AXES: &[Axis] = &[
+    Axis {
+        name: "method",
+        key: "texture.method",
+        applies: Applies::Volume,
+        meaning: "the texture method",
+    },
+    Axis {
+        name: "resolution",
+        key: "texture.resolution",
+        applies: Applies::Volume,
+        meaning: "the finest grid resolution",
+    },
+    Axis {
+        name: "lod_bias",
+        key: "texture.lod_bias",
+        applies: Applies::Volume,
+        meaning: "the level bias",
+    },
+    Axis {
+        name: "level",
+        key: "texture.level",
+        applies: Applies::Volume,
+        meaning: "a level forced on every flake",
+    },
+    Axis {
+        name: "lod_blend",
+        key: "texture.lod_blend",
+        applies: Applies::Volume,
+        meaning: "the level blending band",
+    },
+    Axis {
+        name: "orientations",
+        key: "texture.orientations",
+        applies: Applies::Basic,
+        meaning: "the basic type's orientation count",
+    },
+    Axis {
+        name: "interpolation",
+        key: "texture.interpolation",
+        applies: Applies::Basic,
+        meaning: "the basic type's density interpolation",
+    },
+    Axis {
+        name: "merge_angle_deg",
+        key: "texture.merge_angle_deg",
+        applies: Applies::Improved,
+        meaning: "the improved type's merge angle",
+    },
+    Axis {
+        name: "max_entries",
+        key: "reduction.max_entries",
+        applies: Applies::Improved,
+        meaning: "the improved type's entries per voxel",
+    },
+    Axis {
+        name: "kept_fraction",
+        key: "reduction.kept_fraction",
+        applies: Applies::Improved,
+        meaning: "the improved type's kept area",
+    },
+    Axis {
+        name: "gamma",
+        key: "shading.gamma",
+        applies: Applies::Volume,
+        meaning: "the attenuation gamma",
+    },
+    Axis {
+        name: "step",
+        key: "texture.step",
+        applies: Applies::Volume,
+        meaning: "the marching step",
+    },
+    Axis {
+        name: "shadows",
+        key: "light.shadows",
+        applies: Applies::Both,
+        meaning: "flake-on-flake shadows",
+    },
+];
+
+/// Most points a study may have (texture points plus geometry points).
+pub const MAX_POINTS: usize = 2000;
+
+/// A validated study file.
+#[derive(Debug, Clone)]
+pub struct StudyDesc {
+    /// The study file.
+    pub file: PathBuf,
+    pub name: String,
+    /// The scene file the study starts from.
+    pub scene_file: PathBuf,
+    /// The scene file's table with `[base]` merged over it.
+    pub base: Table,
+    /// Frames rendered at every point.
+    pub frames: Range<u32>,
+    /// Timed runs per point.
+    pub repeats: u32,
+    /// Samples per pixel of the reference (geometry renderer).
+    pub reference_spp: u32,
+    /// Swept axes with their values, in [`AXES`] order; absent axes are not listed.
+    pub sweep: Vec<(Axis, Vec<Value>)>,
+    /// Samples per pixel of the geometry points (none: no geometry points).
+    pub geometry_spp: Vec<u32>,
+    /// `[lod]`: the `texture.lod_blend` values compared frame by frame.
+    pub lod_blend: Option<Vec<f32>>,
+    /// `[gamma]`: the range searched for the best gamma per method and level.
+    pub gamma_range: Option<(f32, f32)>,
+}
+
+/// Reads and validates the study file at `path` and the scene it names. Every point's
+/// scene is validated later by [`StudyDesc::point_desc`], before anything is rendered.
+pub fn load_study(path: &Path) -> Result<StudyDesc> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::input(format!("cannot read study file: {e}")).in_file(path))?;
+    let table: Table =
+        toml::from_str(&text).map_err(|e| super::syntax_error(&text, &e).in_file(path))?;
+    build_study(&table, path).map_err(|e| e.in_file(path))
+}
+
+fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
+    let mut root = Section::root(table);
+    let mut s = root.section("study")?;
+    let name = s.get("name", super::default_name(path), &Name)?;
+    if !s.has("scene") {
+        return Err(s.error(
+            "scene",
+            "missing; allowed: the path of a scene file, relative to the study file",
+        ));
+    }
+    let rel = s.get("scene", String::new(), &super::raw::Text)?;
+    let base_dir = path.parent().unwrap_or(Path::new(""));
+    let scene_file = base_dir.join(&rel);
+    if !scene_file.is_file() {
+        return Err(s.error(
+            "scene",
+            format!(
+                "{rel:?}: no such file (looked for {})",
+                scene_file.display()
+            ),
+        ));
+    }
+    let frames_text = s.get("frames", "0".to_string(), &super::raw::Text)?;
+    let repeats = s.get("repeats", 3, &Int::range(1, 100))? as u32;
+    s.finish()?;
+
+    let mut r = root.section("reference")?;
+    let reference_spp = r.get("spp", 256, &Int::range(1, super::MAX_SPP as i64))? as u32;
+    r.finish()?;
+
+    // The scene, then [base] over it.
+    let scene_text = std::fs::read_to_string(&scene_file)
+        .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(&scene_file))?;
+    let mut base: Table = toml::from_str(&scene_text)
+        .map_err(|e| super::syntax_error(&scene_text, &e).in_file(&scene_file))?;
+    match root.raw("base") {
+        None => {}
+        Some(Value::Table(over)) => merge(&mut base, over),
+        Some(v) => {
+            return Err(Error::key(
+                "base",
+                format!("expected a table of scene keys, found {}", found(v)),
+            ))
+        }
+    }
+    // The base scene itself must be valid (errors name the study file's [base]).
+    let base_desc = super::build(&base, &super::default_name(&scene_file), base_dir)
+        .map_err(|e| prefix(e, "base (the scene with [base] over it)"))?;
+    let frames = crate::cli::parse_range(
+        &frames_text,
+        base_desc.output.frames,
+        crate::cli::RangeWords {
+            flag: "study.frames",
+            noun: "frame range",
+            allowed: format!(
+                "A..B with 0 <= A < B <= {0} (the scene has {0} frames), or one frame K",
+                base_desc.output.frames
+            ),
+            beyond: "goes beyond the shot",
+        },
+    )?;
+
+    let mut w = root.section("sweep")?;
+    let mut sweep = Vec::new();
+    for axis in AXES {
+        let Some(v) = w.raw(axis.name) else { continue };
+        let values = match v {
+            Value::Array(items) if items.is_empty() => {
+                return Err(w.error(
+                    axis.name,
+                    "an empty array; allowed: one value or an array of values",
+                ))
+            }
+            Value::Array(items) => items.clone(),
+            v => vec![v.clone()],
+        };
+        sweep.push((*axis, values));
+    }
+    let geometry_spp = w
+        .list(
+            "geometry_spp",
+            Vec::new(),
+            64,
+            &Int::range(1, super::MAX_SPP as i64),
+        )?
+        .into_iter()
+        .map(|n| n as u32)
+        .collect();
+    w.finish()?;
+
+    let lod_blend = if root.has("lod") {
+        let mut l = root.section("lod")?;
+        let v = l.list(
+            "blend",
+            vec![0.0, 1.0],
+            8,
+            &Float::closed(0.0, 1.0).unit("levels"),
+        )?;
+        l.finish()?;
+        Some(v)
+    } else {
+        None
+    };
+    let gamma_range = if root.has("gamma") {
+        let mut g = root.section("gamma")?;
+        let (lo, hi) = g.pair(
+            "range",
+            ["lo", "hi"],
+            (0.05, 20.0),
+            &Float::closed(1e-4, 1e4),
+        )?;
+        g.finish()?;
+        if lo >= hi {
+            return Err(Error::key(
+                "gamma.range",
+                format!("[{lo}, {hi}]; allowed: [lo, hi] with lo < hi"),
+            ));
+        }
+        Some((lo, hi))
+    } else {
+        None
+    };
+    root.finish()?;
+    let study = StudyDesc {
+        file: path.to_path_buf(),
+        name,
+        scene_file,
+        base,
+        frames,
+        repeats,
+        reference_spp,
+        sweep,
+        geometry_spp,
+        lod_blend,
+        gamma_range,
+    };
+    // Every point must be a valid scene: checked now, before anything runs.
+    let points = study.points();
+    if points.len() > MAX_POINTS {
+        return Err(Error::key(
+            "sweep",
+            format!(
+                "{} points; allowed: at most {MAX_POINTS} (sweep fewer values)",
+                points.len()
+            ),
+        ));
+    }
+    for p in &points {
+        study.point_desc(p)?;
+    }
+    Ok(study)
+}
+
+/// `error` with `what: ` before its location.
+fn prefix(mut e: Error, what: &str) -> Error {
+    e.location = Some(match e.location.take() {
+        Some(l) => format!("{what}: {l}"),
+        None => what.to_string(),
+    });
+    e.file = None;
+    e
+}
+
+/// Merges `over` into `base`: tables key by key, every other value replaced.
+pub fn merge(base: &mut Table, over: &Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(Value::Table(b)), Value::Table(o)) => merge(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+}
+
+/// Sets the dotted `key` of `table` to `value`, making tables on the way.
+pub fn set_key(table: &mut Table, key: &str, value: Value) {
+    let mut t = table;
+    let mut parts = key.split('.').peekable();
+    while let Some(part) = parts.next() {
+        if parts.peek().is_none() {
+            t.insert(part.to_string(), value);
+            return;
+        }
+        let entry = t
+            .entry(part.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
+        if !entry.is_table() {
+            *entry = Value::Table(Table::new());
+        }
+        let Value::Table(next) = entry else { return };
+        t = next;
+    }
+}
+
+/// One point of a study: the values it sets (axis index into `StudyDesc::sweep`,
+/// value index), or a geometry point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Point {
+    /// `(sweep index, value index)` of every axis this point sets.
+    pub settings: Vec<(usize, usize)>,
+    /// `Some(spp)`: a geometry point.
+    pub geometry_spp: Option<u32>,
+}
+
+/// A TOML value as a short label (`32`, `improved`, `[6, 24]`).
+pub fn value_label(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        Value::Array(items) => {
+            let parts: Vec<String> = items.iter().map(value_label).collect();
+            format!("[{}]", parts.join(" "))
+        }
+        Value::Integer(i) => i.to_string(),
+        Value::Float(f) => f.to_string(),
+        Value::Boolean(b) => b.to_string(),
+        v => super::raw::found(v),
+    }
+}
+
+impl StudyDesc {
+    /// The methods the texture points use: the swept ones, else the base scene's.
+    fn method_values(&self) -> Vec<Option<usize>> {
+        match self.sweep.iter().position(|(a, _)| a.name == "method") {
+            Some(i) => (0..self.sweep[i].1.len()).map(Some).collect(),
+            None => vec![None],
+        }
+    }
+
+    /// The method a texture point with `method` (value index into the method axis)
+    /// uses.
+    fn method_of(&self, method: Option<usize>) -> Option<crate::config::Method> {
+        let value = match method {
+            Some(v) => {
+                let i = self.sweep.iter().position(|(a, _)| a.name == "method")?;
+                self.sweep[i].1[v].clone()
+            }
+            None => {
+                let t = self.base.get("texture").and_then(|t| t.get("method"));
+                match t {
+                    Some(Value::Array(a)) => a.first()?.clone(),
+                    Some(v) => v.clone(),
+                    None => Value::String("isotropic".into()),
+                }
+            }
+        };
+        let name = value.as_str()?;
+        super::METHODS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, m)| *m)
+    }
+
+    /// Every point, in a fixed order: per method, the product of the axes that apply
+    /// to it (last axis fastest); then the geometry points (spp, by shadows).
+    pub fn points(&self) -> Vec<Point> {
+        use crate::config::Method;
+        let mut points = Vec::new();
+        let method_axis = self.sweep.iter().position(|(a, _)| a.name == "method");
+        for m in self.method_values() {
+            let method = self.method_of(m);
+            let axes: Vec<usize> = (0..self.sweep.len())
+                .filter(|&i| Some(i) != method_axis)
+                .filter(|&i| match self.sweep[i].0.applies {
+                    Applies::Volume | Applies::Both => true,
+                    Applies::Basic => method == Some(Method::Basic),
+                    Applies::Improved => method == Some(Method::Improved),
+                })
+                .collect();
+            for combo in product(
+                &axes
+                    .iter()
+                    .map(|&i| self.sweep[i].1.len())
+                    .collect::<Vec<_>>(),
+            ) {
+                let mut settings: Vec<(usize, usize)> = Vec::new();
+                if let (Some(ai), Some(v)) = (method_axis, m) {
+                    settings.push((ai, v));
+                }
+                settings.extend(axes.iter().zip(combo).map(|(&a, v)| (a, v)));
+                settings.sort_unstable();
+                points.push(Point {
+                    settings,
+                    geometry_spp: None,
+                });
+            }
+        }
+        let shadows = self.sweep.iter().position(|(a, _)| a.name == "shadows");
+        for &spp in &self.geometry_spp {
+            let n = shadows.map_or(1, |i| self.sweep[i].1.len());
+            for v in 0..n {
+                points.push(Point {
+                    settings: shadows.map(|i| vec![(i, v)]).unwrap_or_default(),
+                    geometry_spp: Some(spp),
+                });
+            }
+        }
+        points
+    }
+
+    /// The scene table of `point`.
+    pub fn point_table(&self, point: &Point) -> Table {
+        let mut t = self.base.clone();
+        for &(a, v) in &point.settings {
+            let (axis, values) = &self.sweep[a];
+            set_key(&mut t, axis.key, values[v].clone());
+        }
+        match point.geometry_spp {
+            Some(spp) => {
+                set_key(&mut t, "render.renderer", Value::String("geometry".into()));
+                set_key(&mut t, "render.spp", Value::Integer(spp as i64));
+            }
+            None => {
+                set_key(&mut t, "render.renderer", Value::String("volume".into()));
+            }
+        }
+        t
+    }
+
+    /// The validated scene of `point`; errors name the axis values that made it.
+    pub fn point_desc(&self, point: &Point) -> Result<crate::config::SceneDesc> {
+        let t = self.point_table(point);
+        let dir = self.scene_file.parent().unwrap_or(Path::new(""));
+        let mut desc =
+            super::build(&t, &super::default_name(&self.scene_file), dir).map_err(|e| {
+                let at: Vec<String> = point
+                    .settings
+                    .iter()
+                    .map(|&(a, v)| format!("sweep.{}[{v}]", self.sweep[a].0.name))
+                    .collect();
+                let what = if at.is_empty() {
+                    "the point".to_string()
+                } else {
+                    format!("the point {}", at.join(", "))
+                };
+                prefix(e, &what)
+            })?;
+        // A point renders one method.
+        desc.texture.methods.truncate(1);
+        Ok(desc)
+    }
+
+    /// The reference scene for `point` (geometry, `reference.spp`, the point's
+    /// shadow setting).
+    pub fn reference_desc(&self, point: &Point) -> Result<crate::config::SceneDesc> {
+        let shadows = point
+            .settings
+            .iter()
+            .find(|&&(a, _)| self.sweep[a].0.name == "shadows")
+            .copied();
+        let p = Point {
+            settings: shadows.into_iter().collect(),
+            geometry_spp: Some(self.reference_spp),
+        };
+        self.point_desc(&p)
+    }
+
+    /// A short label: the method (or `geometry`), then every axis with several values.
+    pub fn label(&self, point: &Point) -> String {
+        let mut parts = Vec::new();
+        match point.geometry_spp {
+            Some(spp) => parts.push(format!("geometry spp={spp}")),
+            None => {
+                let m = self.method_of(
+                    point
+                        .settings
+                        .iter()
+                        .find(|&&(a, _)| self.sweep[a].0.name == "method")
+                        .map(|&(_, v)| v),
+                );
+                parts.push(m.map_or("?", super::method_name).to_string());
+            }
+        }
+        for &(a, v) in &point.settings {
+            let (axis, values) = &self.sweep[a];
+            if axis.name == "method" || values.len() < 2 {
+                continue;
+            }
+            parts.push(format!("{}={}", axis.name, value_label(&values[v])));
+        }
+        parts.join(" ")
+    }
+}
+
+/// Every combination of indices below `sizes` (last fastest); one empty combination
+/// for no sizes.
+fn product(sizes: &[usize]) -> Vec<Vec<usize>> {
+    let mut out = vec![Vec::new()];
+    for &n in sizes {
+        let mut next = Vec::with_capacity(out.len() * n);
+        for c in &out {
+            for v in 0..n {
+                let mut c = c.clone();
+                c.push(v);
+                next.push(c);
+            }
+        }
+        out = next;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn study(text: &str) -> Result<StudyDesc> {
+        let dir = std::env::temp_dir().join(format!("snowfall-study-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("scene.toml"),
+            "[output]\nwidth = 32\nheight = 18\n",
+        )
+        .unwrap();
+        let path = dir.join(format!("s{}.toml", text.len()));
+        std::fs::write(&path, text).unwrap();
+        load_study(&path)
+    }
+
+    #[test]
+    fn points_cover_the_product_with_method_specific_axes() {
+        let s = study(
+            r#"
+[study]
+scene = "scene.toml"
+[sweep]
+method = ["isotropic", "basic", "improved"]
+resolution = [16, 32]
+orientations = [6, 24, 96]
+max_entries = [4, 32]
+geometry_spp = [1, 4]
+shadows = [false, true]
+"#,
+        )
+        .unwrap();
+        let points = s.points();
+        // isotropic 2 x 2, basic 2 x 3 x 2, improved 2 x 2 x 2, geometry 2 x 2.
+        assert_eq!(points.len(), 4 + 12 + 8 + 4);
+        let labels: Vec<String> = points.iter().map(|p| s.label(p)).collect();
+        assert_eq!(labels[0], "isotropic resolution=16 shadows=false");
+        assert!(labels.contains(&"basic resolution=32 orientations=96 shadows=true".to_string()));
+        assert_eq!(labels.last().unwrap(), "geometry spp=4 shadows=true");
+        let d = s.point_desc(&points[5]).unwrap();
+        assert_eq!(d.texture.method, crate::config::Method::Basic);
+        let g = s.point_desc(points.last().unwrap()).unwrap();
+        assert_eq!(
+            (g.render.renderer, g.render.spp),
+            (crate::config::Renderer::Geometry, 4)
+        );
+        assert!(g.light.shadows);
+        let r = s.reference_desc(&points[1]).unwrap();
+        assert_eq!(r.render.spp, 256);
+        assert!(r.light.shadows);
+    }
+
+    #[test]
+    fn bad_values_name_the_axis_and_the_key() {
+        let e = study("[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [1, -2]\n").unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("sweep.gamma[1]") && m.contains("shading.gamma"),
+            "{m}"
+        );
+        let e = study("[study]\nscene = \"nope.toml\"\n").unwrap_err();
+        assert!(e.to_string().contains("study.scene"), "{e}");
+        let e = study("[study]\nscene = \"scene.toml\"\n[sweep]\ngama = 1\n").unwrap_err();
+        assert!(e.to_string().contains("did you mean `gamma`"), "{e}");
+        let e = study("[study]\nscene = \"scene.toml\"\nframes = \"0..99\"\n").unwrap_err();
+        assert!(e.to_string().contains("study.frames"), "{e}");
+        let e =
+            study("[study]\nscene = \"scene.toml\"\n[base]\noutput = { widht = 3 }\n").unwrap_err();
+        assert!(e.to_string().contains("output.widht"), "{e}");
+        assert_eq!(e.exit_code(), 2);
+    }
+}

@@ -1,0 +1,877 @@
+//! `snowfall study STUDY [--out DIR]`: renders a scene at every point of a sweep and
+//! against a supersampled geometry reference, and writes what each setting costs and
+//! gains (see [`crate::config::study`] for the file, README.md "Studies" for the
+//! outputs).
+//!
+//! Per point: the scene is built, one warm-up run over the study's frames builds what
+//! it needs (texture build time and bytes from the cache's records; the geometry
+//! renderer's triangle BVHs), then `repeats` timed runs; the median run gives the
+//! per-frame times of the phases (prepare: fall paths and BVH; render: the pixels).
+//! The last run's films are compared with the reference ([`crate::metrics`]).
+//! Results are written to `points.csv` after every point; a rerun with the same study
+//! keeps every row whose key (a hash of the point's whole scene, the frames, repeats
+//! and reference) is still planned and whose image is on disk, and renders the rest.
+
+pub mod plot;
+mod report;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+
+use crate::accel::FlakeBvh;
+use crate::config::study::{Point, StudyDesc};
+use crate::config::{Method, Renderer, SceneDesc};
+use crate::error::{Error, Result};
+use crate::film::Film;
+use crate::integrator::Integrator;
+use crate::metrics::{compare, flicker, ImageMetrics, Shot};
+use crate::render::render_frame;
+use crate::scene::{Frame, PrepareTimes, Scene};
+
+/// How a study runs.
+pub struct StudyOptions {
+    /// The output folder (default `out/<study name>`).
+    pub out_dir: PathBuf,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// What one point measured (one CSV row).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointResult {
+    pub key: String,
+    pub label: String,
+    pub renderer: Renderer,
+    pub method: Method,
+    /// Every axis value of the point, as written in the CSV (in `AXES` order).
+    pub axes: Vec<String>,
+    pub spp: u32,
+    /// Texture build time (voxelization included), or the triangle BVH builds, ms.
+    pub build_ms: f64,
+    /// Texture bytes built, or the polygon models' bytes for geometry points.
+    pub bytes: f64,
+    /// Median per-frame time of the fall paths and BVH, ms.
+    pub prepare_ms: f64,
+    /// Median per-frame time of the pixels, ms.
+    pub render_ms: f64,
+    pub metrics: ImageMetrics,
+    /// `(flicker, flicker_ratio)` over the study's frames, when it has two or more.
+    pub flicker: Option<(f64, f64)>,
+}
+
+/// `v` as the CSV prints it, read back: a result measured now and the same result
+/// read from `points.csv` are equal, and so are the rows written from either.
+fn canonical(v: f64) -> f64 {
+    report::g(v).parse().unwrap_or(v)
+}
+
+impl PointResult {
+    /// Every number rounded as the CSV writes it.
+    fn canonical(mut self) -> PointResult {
+        for v in [
+            &mut self.build_ms,
+            &mut self.bytes,
+            &mut self.prepare_ms,
+            &mut self.render_ms,
+        ] {
+            *v = canonical(*v);
+        }
+        let m = &mut self.metrics;
+        for v in [
+            &mut m.rmse,
+            &mut m.psnr,
+            &mut m.rmse_flake,
+            &mut m.psnr_flake,
+            &mut m.bias,
+            &mut m.light_ratio,
+        ] {
+            *v = canonical(*v);
+        }
+        m.light = 0.0;
+        m.reference_light = 0.0;
+        self.flicker = self.flicker.map(|(a, b)| (canonical(a), canonical(b)));
+        self
+    }
+
+    /// Per-frame time: prepare plus render, ms.
+    pub fn frame_ms(&self) -> f64 {
+        self.prepare_ms + self.render_ms
+    }
+}
+
+/// The reference of one shadow setting: films and backgrounds per frame.
+struct Reference {
+    films: Vec<Film>,
+    backgrounds: Vec<Film>,
+    frame_ms: f64,
+    spp: u32,
+}
+
+/// FNV-1a, 64 bits: a stable key for a point's whole setup.
+fn fnv(text: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in text.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// The key of a run of `desc` over the study's frames and repeats.
+fn run_key(study: &StudyDesc, desc: &SceneDesc) -> String {
+    fnv(&format!(
+        "{desc:?}|{:?}|{}|{}",
+        study.frames, study.repeats, study.reference_spp
+    ))
+}
+
+/// The same frame with no flake: what each pixel shows behind the flakes, from the
+/// same renderer (its samples included).
+fn background(scene: &Scene, index: u32, integrator: Integrator) -> Film {
+    let mut bvh = FlakeBvh::new();
+    bvh.build(&[]);
+    let frame = Frame {
+        index,
+        instances: Vec::new(),
+        bvh,
+    };
+    render_frame(scene, &frame, integrator)
+}
+
+/// Per frame: (flake id, level, distance in metres) of every instance.
+pub type FrameLevels = Vec<(u32, u32, f32)>;
+
+/// Per frame: the metrics against the reference and the render time (ms); and the
+/// instances' levels.
+type PerFrame = (Vec<(ImageMetrics, f64)>, Vec<FrameLevels>);
+
+/// What one run over the study's frames took, and its films.
+struct Run {
+    prepare: Duration,
+    textures: Duration,
+    render: Duration,
+    films: Vec<Film>,
+}
+
+/// Prepares and renders every frame of `frames` once.
+fn run_once(scene: &Scene, frames: std::ops::Range<u32>) -> Run {
+    let integrator = Integrator::for_scene(&scene.desc);
+    let mut times = PrepareTimes::default();
+    let mut run = Run {
+        prepare: Duration::ZERO,
+        textures: Duration::ZERO,
+        render: Duration::ZERO,
+        films: Vec::new(),
+    };
+    let mut bvh = FlakeBvh::new();
+    for k in frames {
+        let frame = scene.prepare(k, bvh, &mut times);
+        if let Integrator::Geometry { .. } = integrator {
+            // The triangle BVHs are a build, not a render: made before the clock.
+            let mut protos: Vec<u32> = frame.instances.iter().map(|i| i.prototype).collect();
+            protos.sort_unstable();
+            protos.dedup();
+            let t = Instant::now();
+            for p in protos {
+                scene.geometry(p);
+            }
+            run.textures += t.elapsed();
+        }
+        let t = Instant::now();
+        run.films.push(render_frame(scene, &frame, integrator));
+        run.render += t.elapsed();
+        bvh = frame.bvh;
+    }
+    run.prepare = times.fall + times.bvh;
+    run.textures += times.textures;
+    run
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// Pooled metrics of a sequence of frames against the reference's.
+fn sequence_metrics(
+    films: &[Film],
+    backgrounds: &[Film],
+    reference: &Reference,
+    exposure: f32,
+) -> (ImageMetrics, Option<(f64, f64)>) {
+    let per: Vec<ImageMetrics> = films
+        .iter()
+        .zip(backgrounds)
+        .zip(reference.films.iter().zip(&reference.backgrounds))
+        .map(|((f, b), (r, rb))| {
+            compare(
+                Shot {
+                    pixels: &f.pixels,
+                    background: &b.pixels,
+                },
+                Shot {
+                    pixels: &r.pixels,
+                    background: &rb.pixels,
+                },
+                exposure,
+            )
+        })
+        .collect();
+    let pixels = films.first().map_or(1, |f| f.pixels.len()) as f64;
+    let n = per.len().max(1) as f64;
+    let mse = per.iter().map(|m| m.rmse * m.rmse).sum::<f64>() / n;
+    let flake_px: usize = per.iter().map(|m| m.flake_pixels).sum();
+    let mse_flake = if flake_px > 0 {
+        per.iter()
+            .map(|m| m.rmse_flake * m.rmse_flake * m.flake_pixels as f64)
+            .sum::<f64>()
+            / flake_px as f64
+    } else {
+        0.0
+    };
+    let light: f64 = per.iter().map(|m| m.light).sum();
+    let reference_light: f64 = per.iter().map(|m| m.reference_light).sum();
+    let light_ratio = if reference_light.abs() > 1e-12 {
+        light / reference_light
+    } else {
+        1.0
+    };
+    let _ = pixels;
+    let pooled = ImageMetrics {
+        rmse: mse.sqrt(),
+        psnr: crate::metrics::psnr(mse),
+        rmse_flake: mse_flake.sqrt(),
+        psnr_flake: crate::metrics::psnr(mse_flake),
+        flake_pixels: (flake_px as f64 / n).round() as usize,
+        bias: per.iter().map(|m| m.bias).sum::<f64>() / n,
+        light_ratio,
+        light,
+        reference_light,
+    };
+    let images: Vec<&[Vec3]> = films.iter().map(|f| f.pixels.as_slice()).collect();
+    let refs: Vec<&[Vec3]> = reference
+        .films
+        .iter()
+        .map(|f| f.pixels.as_slice())
+        .collect();
+    let fl = flicker(&images, &refs, exposure).map(|f| (f.flicker, f.flicker_ratio));
+    (pooled, fl)
+}
+
+/// Bytes of what a point built: its textures, or (geometry) its polygon models.
+fn built_bytes(scene: &Scene) -> usize {
+    match scene.desc.render.renderer {
+        Renderer::Volume => scene.cache.records().iter().map(|r| r.bytes).sum(),
+        Renderer::Geometry => scene
+            .prototypes
+            .iter()
+            .map(crate::inspect::mesh_bytes)
+            .sum(),
+    }
+}
+
+/// Everything a study produced, for the report and the summary.
+pub struct StudyOutcome {
+    pub results: Vec<PointResult>,
+    /// Points measured now (the others came from a previous run).
+    pub measured: usize,
+    pub references: Vec<(bool, f64, u32)>,
+    pub lod: Option<report::LodTables>,
+    pub gamma: Option<Vec<report::GammaRow>>,
+    /// Keys of the LOD tables and the gamma fit (their CSVs' first column).
+    pub lod_key: String,
+    pub gamma_key: String,
+    pub out_dir: PathBuf,
+    pub phases: Vec<(&'static str, Duration)>,
+}
+
+/// A progress bar, or a hidden one.
+fn bar(total: u64, show: bool) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>10} [{bar:30}] {pos}/{len} {msg}  {elapsed} elapsed, {eta} left",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+/// Runs `study` into `opts.out_dir`.
+pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
+    let mut phases = Vec::new();
+    // Step 1: the plan (every point validated when the study was loaded).
+    let points = study.points();
+    let descs: Vec<SceneDesc> = points
+        .iter()
+        .map(|p| study.point_desc(p))
+        .collect::<Result<_>>()?;
+    let keys: Vec<String> = descs.iter().map(|d| run_key(study, d)).collect();
+    let out = &opts.out_dir;
+    for sub in ["", "images", "heat"] {
+        let d = out.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, &e))?;
+    }
+    let csv_path = out.join("points.csv");
+    let previous = report::read_csv(&csv_path);
+    let exposure = descs.first().map_or(1.0, |d| d.output.exposure);
+
+    // Step 2: the references, one per shadow setting in use.
+    let start = Instant::now();
+    let mut references: BTreeMap<bool, Reference> = BTreeMap::new();
+    let nframes = study.frames.len() as u64;
+    let todo: Vec<usize> = (0..points.len())
+        .filter(|&i| {
+            !previous.iter().any(|r| r.key == keys[i])
+                || !out
+                    .join("images")
+                    .join(format!("{}.png", keys[i]))
+                    .is_file()
+        })
+        .collect();
+    let mut shadow_modes: Vec<bool> = points
+        .iter()
+        .zip(&descs)
+        .map(|(_, d)| d.light.shadows)
+        .collect();
+    shadow_modes.sort_unstable();
+    shadow_modes.dedup();
+    let methods = study_methods(&descs);
+    let base = descs
+        .iter()
+        .find(|d| d.render.renderer == Renderer::Volume)
+        .cloned();
+    let levels = base
+        .as_ref()
+        .map_or(0, |b| b.texture.resolution.trailing_zeros() as u64 + 1);
+    let nm = methods.len() as u64;
+    let lod_units = study
+        .lod_blend
+        .as_ref()
+        .map_or(0, |b| nm * (b.len() as u64 + 1) * nframes);
+    let gamma_units = study
+        .gamma_range
+        .map_or(0, |_| nm * levels * (17 + levels) * nframes);
+    let base_key = |what: &str| {
+        base.as_ref().map_or(String::new(), |b| {
+            fnv(&format!(
+                "{what}|{b:?}|{methods:?}|{:?}|{:?}|{:?}|{}",
+                study.lod_blend, study.gamma_range, study.frames, study.reference_spp
+            ))
+        })
+    };
+    let (lod_key, gamma_key) = (base_key("lod"), base_key("gamma"));
+    let lod_cached = report::read_lod(&out.join("lod.csv"), &lod_key);
+    let gamma_cached = report::read_gamma(&out.join("gamma.csv"), &gamma_key);
+    let lod_todo = study.lod_blend.is_some() && base.is_some() && lod_cached.is_none();
+    let gamma_todo = study.gamma_range.is_some() && base.is_some() && gamma_cached.is_none();
+    let need_references = !todo.is_empty() || lod_todo || gamma_todo;
+    let total = if need_references {
+        shadow_modes.len() as u64 * nframes
+    } else {
+        0
+    } + todo
+        .iter()
+        .map(|_| (1 + study.repeats as u64) * nframes)
+        .sum::<u64>()
+        + if lod_todo { lod_units } else { 0 }
+        + if gamma_todo { gamma_units } else { 0 };
+    let bar = bar(total, opts.progress);
+    bar.set_prefix(study.name.clone());
+    let reference_of = |shadows: bool| -> Result<SceneDesc> {
+        let p = points
+            .iter()
+            .zip(&descs)
+            .find(|(_, d)| d.light.shadows == shadows)
+            .map(|(p, _)| p.clone())
+            .unwrap_or(Point {
+                settings: Vec::new(),
+                geometry_spp: None,
+            });
+        study.reference_desc(&p)
+    };
+    let reference_keys: Vec<(bool, String)> = shadow_modes
+        .iter()
+        .map(|&s| Ok((s, run_key(study, &reference_of(s)?))))
+        .collect::<Result<_>>()?;
+    let mut reference_times = report::read_references(&out.join("references.csv"), &reference_keys);
+    for &shadows in shadow_modes.iter().filter(|_| need_references) {
+        bar.set_message(format!("reference ({} spp)", study.reference_spp));
+        let desc = reference_of(shadows)?;
+        let scene = Scene::new(&desc).map_err(|e| e.in_file(&study.scene_file))?;
+        let run = run_once(&scene, study.frames.clone());
+        let integrator = Integrator::for_scene(&desc);
+        let backgrounds = study
+            .frames
+            .clone()
+            .map(|k| background(&scene, k, integrator))
+            .collect();
+        bar.inc(nframes);
+        references.insert(
+            shadows,
+            Reference {
+                frame_ms: canonical(ms(run.render + run.prepare) / nframes as f64),
+                films: run.films,
+                backgrounds,
+                spp: study.reference_spp,
+            },
+        );
+    }
+    if need_references {
+        reference_times = references
+            .iter()
+            .map(|(&s, r)| (s, r.frame_ms, r.spp))
+            .collect();
+        report::write_references(
+            &out.join("references.csv"),
+            &reference_keys,
+            &reference_times,
+        )?;
+    }
+    phases.push(("references", start.elapsed()));
+    // The heat maps share one scale: a quarter of the brightest flake pixel of the
+    // first reference frame above its background.
+    let heat_max = references
+        .values()
+        .next()
+        .map(|r| {
+            r.films[0]
+                .pixels
+                .iter()
+                .zip(&r.backgrounds[0].pixels)
+                .map(|(p, b)| crate::metrics::luminance((*p - *b).abs() * exposure))
+                .fold(0.0f64, f64::max)
+                * 0.25
+        })
+        .unwrap_or(0.1)
+        .max(1e-6) as f32;
+    if let Some(r) = references.values().next() {
+        let first = &r.films[0];
+        plot::write_png(
+            &plot::film_image(&first.pixels, first.width, first.height, exposure),
+            &out.join("images").join("reference.png"),
+        )?;
+    }
+
+    // Step 3: every point not measured before.
+    let start = Instant::now();
+    let mut results: Vec<Option<PointResult>> = keys
+        .iter()
+        .map(|k| previous.iter().find(|r| &r.key == k).cloned())
+        .collect();
+    let mut measured = 0;
+    for &i in &todo {
+        let desc = &descs[i];
+        let label = study.label(&points[i]);
+        bar.set_message(label.clone());
+        let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
+        let warm = run_once(&scene, study.frames.clone());
+        bar.inc(nframes);
+        let voxelization: Duration = scene.cache.voxelization_records().iter().map(|v| v.3).sum();
+        let build_ms = match desc.render.renderer {
+            Renderer::Volume => ms(scene
+                .cache
+                .records()
+                .iter()
+                .map(|r| r.time)
+                .sum::<Duration>()
+                + voxelization),
+            Renderer::Geometry => ms(warm.textures),
+        };
+        let mut prepare = Vec::new();
+        let mut render = Vec::new();
+        let mut last = warm;
+        for _ in 0..study.repeats {
+            let run = run_once(&scene, study.frames.clone());
+            prepare.push(ms(run.prepare) / nframes as f64);
+            render.push(ms(run.render) / nframes as f64);
+            last = run;
+            bar.inc(nframes);
+        }
+        let integrator = Integrator::for_scene(desc);
+        let backgrounds: Vec<Film> = study
+            .frames
+            .clone()
+            .map(|k| background(&scene, k, integrator))
+            .collect();
+        let reference = &references[&desc.light.shadows];
+        let (metrics, fl) = sequence_metrics(&last.films, &backgrounds, reference, exposure);
+        let first = &last.films[0];
+        plot::write_png(
+            &plot::film_image(&first.pixels, first.width, first.height, exposure),
+            &out.join("images").join(format!("{}.png", keys[i])),
+        )?;
+        plot::write_png(
+            &plot::heat_map(
+                &reference.films[0].pixels,
+                &first.pixels,
+                first.width,
+                first.height,
+                heat_max,
+            ),
+            &out.join("heat").join(format!("{}.png", keys[i])),
+        )?;
+        results[i] = Some(
+            PointResult {
+                key: keys[i].clone(),
+                label,
+                renderer: desc.render.renderer,
+                method: desc.texture.method,
+                axes: report::axis_values(study, &points[i], desc),
+                spp: if desc.render.renderer == Renderer::Geometry {
+                    desc.render.spp
+                } else {
+                    1
+                },
+                build_ms,
+                bytes: built_bytes(&scene) as f64,
+                prepare_ms: median(prepare),
+                render_ms: median(render),
+                metrics,
+                flicker: fl,
+            }
+            .canonical(),
+        );
+        measured += 1;
+        let done: Vec<PointResult> = results.iter().flatten().cloned().collect();
+        report::write_csv(&csv_path, &done, nframes >= 2)?;
+    }
+    let results: Vec<PointResult> = results.into_iter().flatten().collect();
+    report::write_csv(&csv_path, &results, nframes >= 2)?;
+    phases.push(("points", start.elapsed()));
+
+    // Step 4: the level-of-detail tables and the gamma fit.
+    let start = Instant::now();
+    let lod = match (&study.lod_blend, &base) {
+        _ if lod_cached.is_some() => lod_cached,
+        (Some(blends), Some(base)) => Some(lod_tables(
+            study,
+            base,
+            &methods,
+            blends,
+            &references,
+            exposure,
+            &bar,
+        )?),
+        _ => None,
+    };
+    if lod.is_some() {
+        phases.push(("level of detail", start.elapsed()));
+    }
+    let start = Instant::now();
+    let gamma = match (study.gamma_range, &base) {
+        _ if gamma_cached.is_some() => gamma_cached,
+        (Some(range), Some(base)) => Some(gamma_fit(
+            study,
+            base,
+            &methods,
+            range,
+            &references,
+            exposure,
+            &bar,
+        )?),
+        _ => None,
+    };
+    if gamma.is_some() {
+        phases.push(("gamma fit", start.elapsed()));
+    }
+    bar.finish_and_clear();
+
+    // Step 5: plots, images and the report.
+    let start = Instant::now();
+    let outcome = StudyOutcome {
+        results,
+        measured,
+        references: reference_times,
+        lod,
+        gamma,
+        lod_key,
+        gamma_key,
+        out_dir: out.clone(),
+        phases: Vec::new(),
+    };
+    report::write_all(study, &outcome)?;
+    phases.push(("report", start.elapsed()));
+    Ok(StudyOutcome { phases, ..outcome })
+}
+
+/// The texture methods the study's points use, in first-seen order.
+fn study_methods(descs: &[SceneDesc]) -> Vec<Method> {
+    let mut methods = Vec::new();
+    for d in descs {
+        if d.render.renderer == Renderer::Volume && !methods.contains(&d.texture.method) {
+            methods.push(d.texture.method);
+        }
+    }
+    methods
+}
+
+/// Renders `desc` over the study's frames once and compares each frame with the
+/// reference: per frame (metrics, render ms), and the instances' levels.
+fn per_frame(
+    study: &StudyDesc,
+    desc: &SceneDesc,
+    references: &BTreeMap<bool, Reference>,
+    exposure: f32,
+) -> Result<PerFrame> {
+    let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
+    // Warm: textures built outside the timed run.
+    let _ = run_once(&scene, study.frames.clone());
+    let integrator = Integrator::for_scene(desc);
+    let reference = &references[&desc.light.shadows];
+    let mut rows = Vec::new();
+    let mut levels = Vec::new();
+    let mut times = PrepareTimes::default();
+    let mut bvh = FlakeBvh::new();
+    for (j, k) in study.frames.clone().enumerate() {
+        let frame = scene.prepare(k, bvh, &mut times);
+        let t = Instant::now();
+        let film = render_frame(&scene, &frame, integrator);
+        let render_ms = ms(t.elapsed());
+        let bg = background(&scene, k, integrator);
+        let m = compare(
+            Shot {
+                pixels: &film.pixels,
+                background: &bg.pixels,
+            },
+            Shot {
+                pixels: &reference.films[j].pixels,
+                background: &reference.backgrounds[j].pixels,
+            },
+            exposure,
+        );
+        rows.push((m, render_ms));
+        levels.push(
+            frame
+                .instances
+                .iter()
+                .map(|i| (i.flake, i.level, i.distance))
+                .collect(),
+        );
+        bvh = frame.bvh;
+    }
+    Ok((rows, levels))
+}
+
+/// Per method: the automatic pick at every blend value, and every level forced.
+fn lod_tables(
+    study: &StudyDesc,
+    base: &SceneDesc,
+    methods: &[Method],
+    blends: &[f32],
+    references: &BTreeMap<bool, Reference>,
+    exposure: f32,
+    bar: &indicatif::ProgressBar,
+) -> Result<report::LodTables> {
+    let nframes = study.frames.len() as u64;
+    let mut tables = report::LodTables::default();
+    // The tracked flake: the first placed object, else none.
+    let tracked = if base.objects.is_empty() {
+        None
+    } else {
+        Some(Scene::new(base)?.flakes.len() as u32)
+    };
+    tables.tracked = tracked.is_some();
+    let levels = base.texture.resolution.trailing_zeros() + 1;
+    for &method in methods {
+        let mut desc = base.clone();
+        desc.texture.method = method;
+        desc.texture.methods = vec![method];
+        desc.texture.level = None;
+        for &b in blends {
+            bar.set_message(format!(
+                "lod: {} blend {b}",
+                crate::config::method_name(method)
+            ));
+            desc.texture.lod_blend = b;
+            let (rows, lv) = per_frame(study, &desc, references, exposure)?;
+            bar.inc(nframes);
+            tables.push(method, report::LodMode::Blend(b), study, rows, lv, tracked);
+        }
+        desc.texture.lod_blend = 0.0;
+        for l in 0..levels {
+            bar.set_message(format!(
+                "lod: {} level {l}",
+                crate::config::method_name(method)
+            ));
+            desc.texture.level = Some(l);
+            let (rows, lv) = per_frame(study, &desc, references, exposure)?;
+            tables.push(method, report::LodMode::Level(l), study, rows, lv, tracked);
+        }
+        bar.inc(nframes);
+    }
+    Ok(tables)
+}
+
+/// Per method and level (forced): the gamma in `range` minimising the pooled flake-pixel
+/// RMSE against the reference (golden-section search on log gamma), and the error of
+/// one gamma shared by every level.
+fn gamma_fit(
+    study: &StudyDesc,
+    base: &SceneDesc,
+    methods: &[Method],
+    (lo, hi): (f32, f32),
+    references: &BTreeMap<bool, Reference>,
+    exposure: f32,
+    bar: &indicatif::ProgressBar,
+) -> Result<Vec<report::GammaRow>> {
+    let levels = base.texture.resolution.trailing_zeros() + 1;
+    let reference = &references[&base.light.shadows];
+    let mut rows = Vec::new();
+    for &method in methods {
+        // One scene per level; its gamma changed between evaluations (the textures do
+        // not depend on gamma).
+        let mut scenes = Vec::new();
+        for l in 0..levels {
+            let mut desc = base.clone();
+            desc.texture.method = method;
+            desc.texture.methods = vec![method];
+            desc.texture.level = Some(l);
+            desc.texture.lod_blend = 0.0;
+            scenes.push(Scene::new(&desc).map_err(|e| e.in_file(&study.scene_file))?);
+        }
+        let backgrounds: Vec<Film> = {
+            let integrator = Integrator::for_scene(&scenes[0].desc);
+            study
+                .frames
+                .clone()
+                .map(|k| background(&scenes[0], k, integrator))
+                .collect()
+        };
+        let mut error = |l: usize, g: f32| -> f64 {
+            scenes[l].desc.shading.gamma = g;
+            let run = run_once(&scenes[l], study.frames.clone());
+            bar.inc(study.frames.len() as u64);
+            sequence_metrics(&run.films, &backgrounds, reference, exposure)
+                .0
+                .rmse_flake
+        };
+        let mut best = Vec::new();
+        for l in 0..levels as usize {
+            bar.set_message(format!(
+                "gamma: {} level {l}",
+                crate::config::method_name(method)
+            ));
+            let at_base = error(l, base.shading.gamma);
+            let (g, e) = golden_log(|g| error(l, g), lo, hi, 14);
+            best.push((g, e, at_base));
+        }
+        // One gamma for every level: the candidate (each level's best) with the least
+        // summed error.
+        let mut shared = (base.shading.gamma, f64::INFINITY, Vec::new());
+        for &(g, _, _) in &best {
+            let errs: Vec<f64> = (0..levels as usize).map(|l| error(l, g)).collect();
+            let sum: f64 = errs.iter().sum();
+            if sum < shared.1 {
+                shared = (g, sum, errs);
+            }
+        }
+        for (l, &(g, e, at_base)) in best.iter().enumerate() {
+            let c32 = |v: f32| canonical(v as f64) as f32;
+            rows.push(report::GammaRow {
+                method,
+                level: l as u32,
+                resolution: base.texture.resolution >> l,
+                best_gamma: c32(g),
+                best_rmse: canonical(e),
+                base_gamma: base.shading.gamma,
+                base_rmse: canonical(at_base),
+                shared_gamma: c32(shared.0),
+                shared_rmse: canonical(shared.2[l]),
+            });
+        }
+    }
+    Ok(rows)
+}
+
+/// Golden-section search of `f` over `[lo, hi]` in log space (`iterations` narrowing
+/// steps after the two probes); the best argument seen and its value.
+fn golden_log(mut f: impl FnMut(f32) -> f64, lo: f32, hi: f32, iterations: u32) -> (f32, f64) {
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = ((lo as f64).ln(), (hi as f64).ln());
+    let mut c = b - phi * (b - a);
+    let mut d = a + phi * (b - a);
+    let mut fc = f(c.exp() as f32);
+    let mut fd = f(d.exp() as f32);
+    let mut best = if fc <= fd { (c, fc) } else { (d, fd) };
+    for _ in 0..iterations {
+        if fc <= fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = f(c.exp() as f32);
+            if fc < best.1 {
+                best = (c, fc);
+            }
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = f(d.exp() as f32);
+            if fd < best.1 {
+                best = (d, fd);
+            }
+        }
+    }
+    (best.0.exp() as f32, best.1)
+}
+
+/// The folder a study writes to when `--out` is not given.
+pub fn default_out(study: &StudyDesc) -> PathBuf {
+    Path::new("out").join(&study.name)
+}
+
+impl StudyOutcome {
+    /// The short summary printed at the end.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "study: {} point(s) ({} measured now, {} kept from a previous run) into {}\n",
+            self.results.len(),
+            self.measured,
+            self.results.len() - self.measured,
+            self.out_dir.display()
+        );
+        let phases: Vec<String> = self
+            .phases
+            .iter()
+            .map(|(n, d)| format!("{n} {:.2} s", d.as_secs_f64()))
+            .collect();
+        s += &format!("phases: {}\n", phases.join(", "));
+        s += &format!("report: {}", self.out_dir.join("report.md").display());
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn golden_search_finds_a_log_minimum() {
+        let (g, e) = golden_log(|g| ((g as f64).ln() - 0.7f64.ln()).powi(2), 0.01, 100.0, 30);
+        assert!((g - 0.7).abs() < 1e-3 && e < 1e-6, "{g} {e}");
+    }
+
+    #[test]
+    fn medians() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+    }
+}

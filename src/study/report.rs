@@ -1,0 +1,1368 @@
+//! A study's outputs: `points.csv` (read back to resume), the plots, the comparison
+//! image, `lod.csv`, `gamma.csv` and `report.md`.
+
+use std::fmt::Write;
+use std::path::Path;
+
+use super::plot::{self, Marker, Plot, Series};
+use super::{PointResult, StudyOutcome};
+use crate::config::study::{Applies, Point, StudyDesc, AXES};
+use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
+use crate::error::Result;
+use crate::film::write_atomically;
+use crate::metrics::ImageMetrics;
+
+/// The CSV columns before the axes and after them.
+const HEAD: &[&str] = &["key", "label", "renderer", "method"];
+const TAIL: &[&str] = &[
+    "spp",
+    "build_ms",
+    "bytes",
+    "prepare_ms",
+    "render_ms",
+    "frame_ms",
+    "rmse",
+    "psnr",
+    "rmse_flake",
+    "psnr_flake",
+    "bias",
+    "light_ratio",
+    "flake_pixels",
+];
+const FLICKER: &[&str] = &["flicker", "flicker_ratio"];
+const FRONT: &[&str] = &["front_time", "front_bytes"];
+
+fn header(with_flicker: bool) -> Vec<String> {
+    let mut h: Vec<String> = HEAD.iter().map(|s| s.to_string()).collect();
+    h.extend(
+        AXES.iter()
+            .filter(|a| a.name != "method")
+            .map(|a| a.name.to_string()),
+    );
+    h.extend(TAIL.iter().map(|s| s.to_string()));
+    if with_flicker {
+        h.extend(FLICKER.iter().map(|s| s.to_string()));
+    }
+    h.extend(FRONT.iter().map(|s| s.to_string()));
+    h
+}
+
+/// The value of every axis but the method for one point, as the CSV writes it: the
+/// point's scene value, or `-` where the axis does not apply to the point.
+pub fn axis_values(_study: &StudyDesc, point: &Point, desc: &SceneDesc) -> Vec<String> {
+    let t = &desc.texture;
+    let geometry = point.geometry_spp.is_some();
+    let join = |v: &[u32]| {
+        v.iter()
+            .map(|n| n.to_string())
+            .collect::<Vec<_>>()
+            .join("/")
+    };
+    AXES.iter()
+        .filter(|a| a.name != "method")
+        .map(|a| {
+            let applies = match a.applies {
+                Applies::Both => true,
+                Applies::Volume => !geometry,
+                Applies::Basic => !geometry && t.method == Method::Basic,
+                Applies::Improved => !geometry && t.method == Method::Improved,
+            };
+            if !applies {
+                return "-".to_string();
+            }
+            match a.name {
+                "resolution" => t.resolution.to_string(),
+                "lod_bias" => t.lod_bias.to_string(),
+                "level" => t.level.map_or("auto".into(), |l| l.to_string()),
+                "lod_blend" => t.lod_blend.to_string(),
+                "orientations" => join(&t.orientations),
+                "interpolation" => format!("{:?}", t.interpolation).to_lowercase(),
+                "merge_angle_deg" => t.merge_angle_deg.to_string(),
+                "max_entries" => join(&t.reduction.max_entries),
+                "kept_fraction" => t.reduction.kept_fraction.to_string(),
+                "gamma" => desc.shading.gamma.to_string(),
+                "step" => t.step.to_string(),
+                "shadows" => desc.light.shadows.to_string(),
+                _ => "-".to_string(),
+            }
+        })
+        .collect()
+}
+
+/// Indices of the points on the lower-left front of `(x, y)` (no other point has
+/// both smaller or equal x and y with one strictly smaller), by increasing x.
+pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
+        .collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .0
+            .total_cmp(&points[b].0)
+            .then(points[a].1.total_cmp(&points[b].1))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for i in order {
+        if points[i].1 < best {
+            best = points[i].1;
+            front.push(i);
+        }
+    }
+    front
+}
+
+pub(super) fn g(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if v.abs() >= 1e-3 && v.abs() < 1e6 {
+        let s = format!("{v:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{v:.6e}")
+    }
+}
+
+/// Writes `points.csv` (front columns recomputed from `results`).
+pub fn write_csv(path: &Path, results: &[PointResult], with_flicker: bool) -> Result<()> {
+    let time: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
+        .collect();
+    let bytes: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (r.bytes, r.metrics.rmse_flake))
+        .collect();
+    let (ft, fb) = (pareto(&time), pareto(&bytes));
+    let mut out = header(with_flicker).join(",") + "\n";
+    for (i, r) in results.iter().enumerate() {
+        let m = &r.metrics;
+        let mut row: Vec<String> = vec![
+            r.key.clone(),
+            format!("\"{}\"", r.label),
+            renderer_name(r.renderer).into(),
+            if r.renderer == Renderer::Geometry {
+                "-".into()
+            } else {
+                method_name(r.method).into()
+            },
+        ];
+        row.extend(r.axes.iter().cloned());
+        row.extend(
+            [
+                r.spp as f64,
+                r.build_ms,
+                r.bytes,
+                r.prepare_ms,
+                r.render_ms,
+                r.frame_ms(),
+                m.rmse,
+                m.psnr,
+                m.rmse_flake,
+                m.psnr_flake,
+                m.bias,
+                m.light_ratio,
+                m.flake_pixels as f64,
+            ]
+            .map(g),
+        );
+        if with_flicker {
+            let (f, fr) = r.flicker.unwrap_or((0.0, 1.0));
+            row.push(g(f));
+            row.push(g(fr));
+        }
+        row.push(ft.contains(&i).to_string());
+        row.push(fb.contains(&i).to_string());
+        out += &row.join(",");
+        out += "\n";
+    }
+    write_atomically(path, out.as_bytes())
+}
+
+fn renderer_name(r: Renderer) -> &'static str {
+    match r {
+        Renderer::Volume => "volume",
+        Renderer::Geometry => "geometry",
+    }
+}
+
+/// Splits one CSV line (quoted fields may hold commas).
+fn split_csv(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut cur = String::new();
+    let mut quoted = false;
+    for c in line.chars() {
+        match c {
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out
+}
+
+/// The rows of a previous run's `points.csv`, or none if it is missing or was written
+/// with other columns.
+pub fn read_csv(path: &Path) -> Vec<PointResult> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    let mut lines = text.lines();
+    let Some(head) = lines.next() else {
+        return Vec::new();
+    };
+    let names = split_csv(head);
+    let with_flicker = names.iter().any(|n| n == "flicker");
+    if names != header(with_flicker) {
+        return Vec::new();
+    }
+    let col = |n: &str| names.iter().position(|x| x == n).unwrap_or(0);
+    let mut out = Vec::new();
+    for line in lines {
+        let f = split_csv(line);
+        if f.len() != names.len() {
+            continue;
+        }
+        let num = |n: &str| f[col(n)].parse::<f64>().unwrap_or(f64::NAN);
+        let renderer = if f[col("renderer")] == "geometry" {
+            Renderer::Geometry
+        } else {
+            Renderer::Volume
+        };
+        let method = METHODS
+            .iter()
+            .find(|(n, _)| *n == f[col("method")])
+            .map_or(Method::Isotropic, |(_, m)| *m);
+        let axes = AXES
+            .iter()
+            .filter(|a| a.name != "method")
+            .map(|a| f[col(a.name)].clone())
+            .collect();
+        let r = PointResult {
+            key: f[0].clone(),
+            label: f[1].clone(),
+            renderer,
+            method,
+            axes,
+            spp: num("spp") as u32,
+            build_ms: num("build_ms"),
+            bytes: num("bytes"),
+            prepare_ms: num("prepare_ms"),
+            render_ms: num("render_ms"),
+            metrics: ImageMetrics {
+                rmse: num("rmse"),
+                psnr: num("psnr"),
+                rmse_flake: num("rmse_flake"),
+                psnr_flake: num("psnr_flake"),
+                flake_pixels: num("flake_pixels") as usize,
+                bias: num("bias"),
+                light_ratio: num("light_ratio"),
+                light: 0.0,
+                reference_light: 0.0,
+            },
+            flicker: with_flicker.then(|| (num("flicker"), num("flicker_ratio"))),
+        };
+        let finite = [r.build_ms, r.bytes, r.render_ms, r.metrics.rmse_flake]
+            .iter()
+            .all(|v| v.is_finite());
+        if finite {
+            out.push(r);
+        }
+    }
+    out
+}
+
+/// How a LOD run picked its levels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LodMode {
+    /// Picked by footprint, with `texture.lod_blend` = the value.
+    Blend(f32),
+    /// Every flake forced to this level.
+    Level(u32),
+}
+
+/// One frame of one LOD run.
+#[derive(Debug, Clone)]
+pub struct LodRow {
+    pub method: Method,
+    pub mode: LodMode,
+    pub frame: u32,
+    /// The tracked object's distance (m), or the mean distance of the flakes in view.
+    pub distance: f64,
+    /// The tracked object's level (the finer of two when blended), or the mean level.
+    pub level: f64,
+    pub metrics: ImageMetrics,
+    pub render_ms: f64,
+}
+
+/// Every LOD run's rows.
+#[derive(Debug, Clone, Default)]
+pub struct LodTables {
+    pub rows: Vec<LodRow>,
+    /// Whether a placed object is tracked (else the field's means are shown).
+    pub tracked: bool,
+}
+
+impl LodTables {
+    pub fn push(
+        &mut self,
+        method: Method,
+        mode: LodMode,
+        study: &StudyDesc,
+        rows: Vec<(ImageMetrics, f64)>,
+        levels: Vec<super::FrameLevels>,
+        tracked: Option<u32>,
+    ) {
+        for ((k, (m, render_ms)), lv) in study.frames.clone().zip(rows).zip(levels) {
+            let (distance, level) = match tracked {
+                Some(id) => lv
+                    .iter()
+                    .filter(|(f, _, _)| *f == id)
+                    .map(|&(_, l, d)| (d as f64, l as f64))
+                    .fold((f64::NAN, f64::INFINITY), |(_, a), (d, l)| (d, a.min(l))),
+                None if !lv.is_empty() => {
+                    let n = lv.len() as f64;
+                    (
+                        lv.iter().map(|x| x.2 as f64).sum::<f64>() / n,
+                        lv.iter().map(|x| x.1 as f64).sum::<f64>() / n,
+                    )
+                }
+                None => (f64::NAN, f64::NAN),
+            };
+            let level = if level.is_finite() { level } else { f64::NAN };
+            let c = super::canonical;
+            self.rows.push(LodRow {
+                method,
+                mode,
+                frame: k,
+                distance: c(distance),
+                level: c(level),
+                metrics: ImageMetrics {
+                    rmse_flake: c(m.rmse_flake),
+                    psnr_flake: c(m.psnr_flake),
+                    light_ratio: c(m.light_ratio),
+                    ..Default::default()
+                },
+                render_ms: c(render_ms),
+            });
+        }
+    }
+
+    fn series(&self, method: Method, mode: LodMode) -> Vec<&LodRow> {
+        self.rows
+            .iter()
+            .filter(|r| r.method == method && r.mode == mode)
+            .collect()
+    }
+
+    fn methods(&self) -> Vec<Method> {
+        let mut m = Vec::new();
+        for r in &self.rows {
+            if !m.contains(&r.method) {
+                m.push(r.method);
+            }
+        }
+        m
+    }
+
+    fn blends(&self) -> Vec<f32> {
+        let mut b = Vec::new();
+        for r in &self.rows {
+            if let LodMode::Blend(v) = r.mode {
+                if !b.contains(&v) {
+                    b.push(v);
+                }
+            }
+        }
+        b
+    }
+
+    fn levels(&self) -> Vec<u32> {
+        let mut b = Vec::new();
+        for r in &self.rows {
+            if let LodMode::Level(v) = r.mode {
+                if !b.contains(&v) {
+                    b.push(v);
+                }
+            }
+        }
+        b
+    }
+}
+
+/// The popping of one run: (largest |step| of the light ratio at a level switch of the
+/// unblended run, median |step| elsewhere, switches).
+fn popping(run: &[&LodRow], switches: &[usize]) -> (f64, f64) {
+    let steps: Vec<f64> = run
+        .windows(2)
+        .map(|w| (w[1].metrics.light_ratio - w[0].metrics.light_ratio).abs())
+        .collect();
+    let at = switches
+        .iter()
+        .filter_map(|&i| steps.get(i).copied())
+        .fold(0.0, f64::max);
+    let elsewhere: Vec<f64> = steps
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !switches.contains(i))
+        .map(|(_, s)| *s)
+        .collect();
+    (at, super::median(elsewhere))
+}
+
+/// Frames `i` after which the tracked level changes (between rows i and i + 1).
+fn switches(run: &[&LodRow]) -> Vec<usize> {
+    run.windows(2)
+        .enumerate()
+        .filter(|(_, w)| {
+            w[0].level.is_finite() && w[1].level.is_finite() && w[0].level != w[1].level
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// One method and level of the gamma fit.
+#[derive(Debug, Clone)]
+pub struct GammaRow {
+    pub method: Method,
+    pub level: u32,
+    pub resolution: u32,
+    pub best_gamma: f32,
+    pub best_rmse: f64,
+    pub base_gamma: f32,
+    pub base_rmse: f64,
+    pub shared_gamma: f32,
+    pub shared_rmse: f64,
+}
+
+const COLOURS: &[[u8; 3]] = &[
+    [31, 119, 180],
+    [214, 39, 40],
+    [44, 160, 44],
+    [148, 103, 189],
+    [255, 127, 14],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+];
+const MARKERS: &[Marker] = &[
+    Marker::Circle,
+    Marker::Square,
+    Marker::Triangle,
+    Marker::Diamond,
+    Marker::Cross,
+];
+
+/// The series name of a point: its method, or `geometry`.
+fn family(r: &PointResult) -> String {
+    match r.renderer {
+        Renderer::Geometry => "geometry".into(),
+        Renderer::Volume => method_name(r.method).into(),
+    }
+}
+
+/// A log-log plot of the points' error against `x`, a series per family, the front.
+fn error_plot(
+    results: &[PointResult],
+    x: impl Fn(&PointResult) -> f64,
+    title: &str,
+    x_label: &str,
+) -> Plot {
+    let mut families: Vec<String> = Vec::new();
+    for r in results {
+        let f = family(r);
+        if !families.contains(&f) {
+            families.push(f);
+        }
+    }
+    let series = families
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
+            if f == "geometry" {
+                pts.sort_by_key(|r| r.spp);
+            }
+            Series {
+                label: f.clone(),
+                colour: COLOURS[i % COLOURS.len()],
+                marker: MARKERS[i % MARKERS.len()],
+                line: f == "geometry",
+                points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
+                point_labels: pts.iter().map(|r| short_label(&r.label)).collect(),
+            }
+        })
+        .collect();
+    let xy: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (x(r), r.metrics.rmse_flake))
+        .collect();
+    let front = pareto(&xy).into_iter().map(|i| xy[i]).collect();
+    Plot {
+        title: title.into(),
+        x_label: x_label.into(),
+        y_label: "RMSE over flake pixels (linear)".into(),
+        x_log: true,
+        y_log: true,
+        width: 900,
+        height: 600,
+        series,
+        front: Some(front),
+    }
+}
+
+/// A point label without its first word (the method or `geometry`: the series says it).
+fn short_label(label: &str) -> String {
+    label.split_once(' ').map_or(String::new(), |(_, rest)| rest.to_string())
+}
+
+/// Piecewise-linear interpolation in log-log of `y` at `x` on points sorted by x;
+/// `None` outside their range.
+fn interpolate(curve: &[(f64, f64)], x: f64) -> Option<f64> {
+    let ok = |v: f64| v.is_finite() && v > 0.0;
+    let pts: Vec<(f64, f64)> = curve
+        .iter()
+        .copied()
+        .filter(|p| ok(p.0) && ok(p.1))
+        .collect();
+    if !ok(x) {
+        return None;
+    }
+    for w in pts.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        let (lo, hi) = (x0.min(x1), x0.max(x1));
+        if x >= lo && x <= hi {
+            if x1 == x0 {
+                return Some(y0.min(y1));
+            }
+            let t = (x.ln() - x0.ln()) / (x1.ln() - x0.ln());
+            return Some((y0.ln() + t * (y1.ln() - y0.ln())).exp());
+        }
+    }
+    if pts.len() == 1 && pts[0].0 == x {
+        return Some(pts[0].1);
+    }
+    None
+}
+
+fn fmt_ms(v: f64) -> String {
+    if v >= 100.0 {
+        format!("{v:.0} ms")
+    } else if v >= 1.0 {
+        format!("{v:.1} ms")
+    } else {
+        format!("{v:.3} ms")
+    }
+}
+
+fn fmt_bytes(v: f64) -> String {
+    if v >= 1024.0 * 1024.0 {
+        format!("{:.2} MiB", v / (1024.0 * 1024.0))
+    } else if v >= 1024.0 {
+        format!("{:.1} KiB", v / 1024.0)
+    } else {
+        format!("{v:.0} B")
+    }
+}
+
+/// Writes the plots, the comparison image, the LOD and gamma tables and `report.md`.
+pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
+    let out = &o.out_dir;
+    let results = &o.results;
+    plot::write_png(
+        &error_plot(
+            results,
+            |r| r.frame_ms(),
+            "Error against time per frame",
+            "time per frame (ms, prepare + render)",
+        )
+        .render(),
+        &out.join("error_vs_time.png"),
+    )?;
+    plot::write_png(
+        &error_plot(
+            results,
+            |r| r.bytes,
+            "Error against memory",
+            "bytes (textures built; polygon models for geometry)",
+        )
+        .render(),
+        &out.join("error_vs_bytes.png"),
+    )?;
+
+    // The comparison image: the reference, then the time front's points (up to 7),
+    // each beside its heat map.
+    let xy: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
+        .collect();
+    let front = pareto(&xy);
+    let load = |p: &Path| -> Option<image::RgbImage> { image::open(p).ok().map(|i| i.to_rgb8()) };
+    let mut tiles = Vec::new();
+    if let Some(r) = load(&out.join("images").join("reference.png")) {
+        let blank = image::RgbImage::from_pixel(r.width(), r.height(), image::Rgb([0, 0, 0]));
+        tiles.push((format!("reference ({} spp)", study.reference_spp), r));
+        tiles.push(("error (heat map)".to_string(), blank));
+    }
+    let mut chosen: Vec<usize> = front.iter().copied().take(7).collect();
+    for (i, r) in results.iter().enumerate() {
+        if r.renderer == Renderer::Geometry && r.spp == 1 && !chosen.contains(&i) {
+            chosen.push(i);
+        }
+    }
+    for &i in &chosen {
+        let r = &results[i];
+        let img = load(&out.join("images").join(format!("{}.png", r.key)));
+        let heat = load(&out.join("heat").join(format!("{}.png", r.key)));
+        if let (Some(img), Some(heat)) = (img, heat) {
+            tiles.push((r.label.clone(), img));
+            tiles.push((format!("rmse {:.2e}", r.metrics.rmse_flake), heat));
+        }
+    }
+    if !tiles.is_empty() {
+        let w = tiles[0].1.width();
+        let zoom = (480 / w.max(1)).clamp(1, 4);
+        plot::write_png(
+            &plot::side_by_side(&tiles, 2, zoom),
+            &out.join("compare.png"),
+        )?;
+    }
+
+    let mut md = String::new();
+    let _ = writeln!(md, "# Study `{}`\n", study.name);
+    let _ = writeln!(
+        md,
+        "Scene `{}` (with the study's `[base]`), frames {}..{} ({} frame(s)), {} timed run(s) per point (median), reference: the geometry renderer at {} samples per pixel. Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine ({} threads).\n",
+        study.scene_file.display(),
+        study.frames.start,
+        study.frames.end,
+        study.frames.len(),
+        study.repeats,
+        study.reference_spp,
+        rayon::current_num_threads()
+    );
+    for (shadows, frame_ms, spp) in &o.references {
+        let _ = writeln!(
+            md,
+            "- reference (shadows {shadows}): {} per frame at {spp} spp",
+            fmt_ms(*frame_ms)
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nFiles: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front marked), `compare.png` (the reference and the front's images beside their error heat maps), `images/`, `heat/`{}{}.\n",
+        if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png`" } else { "" },
+        if o.gamma.is_some() { ", `gamma.csv`" } else { "" }
+    );
+
+    // The points, best first.
+    let mut order: Vec<usize> = (0..results.len()).collect();
+    order.sort_by(|&a, &b| {
+        results[a]
+            .metrics
+            .rmse_flake
+            .total_cmp(&results[b].metrics.rmse_flake)
+    });
+    let _ = writeln!(md, "## Every point, most accurate first\n");
+    let _ = writeln!(
+        md,
+        "| point | rmse (flake px) | PSNR (flake px) | bias | light ratio | time per frame | build | bytes | on the time front |"
+    );
+    let _ = writeln!(
+        md,
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    );
+    for &i in &order {
+        let r = &results[i];
+        let _ = writeln!(
+            md,
+            "| {} | {:.3e} | {:.1} dB | {:+.2e} | {:.3} | {} | {} | {} | {} |",
+            r.label,
+            r.metrics.rmse_flake,
+            r.metrics.psnr_flake,
+            r.metrics.bias,
+            r.metrics.light_ratio,
+            fmt_ms(r.frame_ms()),
+            fmt_ms(r.build_ms),
+            fmt_bytes(r.bytes),
+            if front.contains(&i) { "yes" } else { "" }
+        );
+    }
+    if results.iter().any(|r| r.flicker.is_some()) {
+        let _ = writeln!(md, "\n### Flicker\n");
+        let _ = writeln!(md, "`flicker` is the RMS of (the image's frame-to-frame change minus the reference's); `flicker ratio` is the image's change over the reference's (1 = as steady as the reference).\n");
+        let _ = writeln!(
+            md,
+            "| point | flicker | flicker ratio |\n| --- | --- | --- |"
+        );
+        for &i in &order {
+            if let Some((f, fr)) = results[i].flicker {
+                let _ = writeln!(md, "| {} | {f:.3e} | {fr:.3} |", results[i].label);
+            }
+        }
+    }
+
+    let _ = writeln!(md, "\n## The Pareto front (error against time)\n");
+    for &i in &front {
+        let r = &results[i];
+        let _ = writeln!(
+            md,
+            "- {}: rmse {:.3e} in {}",
+            r.label,
+            r.metrics.rmse_flake,
+            fmt_ms(r.frame_ms())
+        );
+    }
+    let bytes_xy: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (r.bytes, r.metrics.rmse_flake))
+        .collect();
+    let _ = writeln!(md, "\nOn the memory front (error against bytes):\n");
+    for i in pareto(&bytes_xy) {
+        let r = &results[i];
+        let _ = writeln!(
+            md,
+            "- {}: rmse {:.3e} in {}",
+            r.label,
+            r.metrics.rmse_flake,
+            fmt_bytes(r.bytes)
+        );
+    }
+
+    write_geometry_comparison(&mut md, results, &front);
+    write_marginals(&mut md, study, results);
+    if let Some(lod) = &o.lod {
+        write_lod(&mut md, out, lod, &o.lod_key)?;
+    }
+    if let Some(rows) = &o.gamma {
+        write_gamma(&mut md, out, rows, &o.gamma_key)?;
+    }
+    write_atomically(&out.join("report.md"), md.as_bytes())
+}
+
+/// Textures against supersampled geometry at equal error and at equal time.
+fn write_geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]) {
+    let mut geo: Vec<&PointResult> = results
+        .iter()
+        .filter(|r| r.renderer == Renderer::Geometry)
+        .collect();
+    if geo.is_empty() {
+        return;
+    }
+    geo.sort_by_key(|r| r.spp);
+    let _ = writeln!(md, "\n## Textures against supersampled geometry\n");
+    let _ = writeln!(
+        md,
+        "The geometry points (renderer `geometry`, supersampled): {}.\n",
+        geo.iter()
+            .map(|r| format!(
+                "{} spp: rmse {:.3e} in {}",
+                r.spp,
+                r.metrics.rmse_flake,
+                fmt_ms(r.frame_ms())
+            ))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    // Error as a function of time, and time as a function of error, along the
+    // geometry points (interpolated in log-log between measured points only).
+    let err_of_time: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
+        .collect();
+    let mut time_of_err: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|r| (r.metrics.rmse_flake, r.frame_ms()))
+        .collect();
+    time_of_err.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let textures: Vec<&PointResult> = front
+        .iter()
+        .map(|&i| &results[i])
+        .filter(|r| r.renderer == Renderer::Volume)
+        .collect();
+    if textures.is_empty() {
+        let _ = writeln!(md, "No texture point is on the time front: supersampled geometry is faster at every error measured.\n");
+    } else {
+        let _ = writeln!(md, "| texture point (time front) | rmse | time | geometry time at equal error | speed-up | geometry error at equal time | error ratio (geometry / texture) |");
+        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |");
+        let best_geo = geo
+            .iter()
+            .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+        for r in textures {
+            let e = r.metrics.rmse_flake;
+            let t = r.frame_ms();
+            let (eq_time, speed) = match interpolate(&time_of_err, e) {
+                Some(tg) => (fmt_ms(tg), format!("{:.1}x", tg / t)),
+                None => match best_geo {
+                    Some(b) if e < b.metrics.rmse_flake => (
+                        format!(
+                            "> {} (below every geometry point's error)",
+                            fmt_ms(b.frame_ms())
+                        ),
+                        format!("> {:.1}x", b.frame_ms() / t),
+                    ),
+                    _ => ("above every geometry point's error".into(), "-".into()),
+                },
+            };
+            let (eq_err, ratio) = match interpolate(&err_of_time, t) {
+                Some(eg) => (format!("{eg:.3e}"), format!("{:.2}", eg / e)),
+                None => ("outside the geometry points' times".into(), "-".into()),
+            };
+            let _ = writeln!(
+                md,
+                "| {} | {e:.3e} | {} | {eq_time} | {speed} | {eq_err} | {ratio} |",
+                r.label,
+                fmt_ms(t)
+            );
+        }
+    }
+    // The goal of issue 4: the textures at 1 sample reach the error of geometry at 16
+    // samples in at most one eighth of its time.
+    if let Some(g16) = geo.iter().find(|r| r.spp == 16) {
+        let fastest = results
+            .iter()
+            .filter(|r| {
+                r.renderer == Renderer::Volume && r.metrics.rmse_flake <= g16.metrics.rmse_flake
+            })
+            .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+        let _ = writeln!(md);
+        match fastest {
+            Some(r) => {
+                let ratio = g16.frame_ms() / r.frame_ms();
+                let _ = writeln!(
+                    md,
+                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): {}.** Geometry at 16 spp: rmse {:.3e} in {}; the fastest texture point at or below that error, {}: rmse {:.3e} in {} ({ratio:.1}x faster).",
+                    if ratio >= 8.0 { "met" } else { "not met" },
+                    g16.metrics.rmse_flake,
+                    fmt_ms(g16.frame_ms()),
+                    r.label,
+                    r.metrics.rmse_flake,
+                    fmt_ms(r.frame_ms())
+                );
+            }
+            None => {
+                let best = results
+                    .iter()
+                    .filter(|r| r.renderer == Renderer::Volume)
+                    .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+                let _ = writeln!(
+                    md,
+                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): not met.** Geometry at 16 spp: rmse {:.3e} in {}; no texture point reaches that error{}.",
+                    g16.metrics.rmse_flake,
+                    fmt_ms(g16.frame_ms()),
+                    best.map_or(String::new(), |b| format!(
+                        " (the most accurate, {}, has {:.3e} in {})",
+                        b.label,
+                        b.metrics.rmse_flake,
+                        fmt_ms(b.frame_ms())
+                    ))
+                );
+            }
+        }
+    }
+}
+
+/// Per swept axis: the median error and time of the points at each value, and what a
+/// step to the next value buys per millisecond.
+fn write_marginals(md: &mut String, study: &StudyDesc, results: &[PointResult]) {
+    let swept: Vec<&str> = study
+        .sweep
+        .iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(a, _)| a.name)
+        .collect();
+    if swept.is_empty() {
+        return;
+    }
+    let _ = writeln!(md, "\n## What each setting buys\n");
+    let _ = writeln!(md, "For each swept setting, the texture points at each of its values (medians over the other settings); `per ms` is the error removed per extra millisecond per frame going from the previous value (negative time: the value is also faster).\n");
+    let axis_names: Vec<&str> = AXES
+        .iter()
+        .filter(|a| a.name != "method")
+        .map(|a| a.name)
+        .collect();
+    for name in swept {
+        let value_of = |r: &PointResult| -> String {
+            if name == "method" {
+                method_name(r.method).to_string()
+            } else {
+                let i = axis_names.iter().position(|n| *n == name).unwrap_or(0);
+                r.axes[i].clone()
+            }
+        };
+        let mut values: Vec<String> = Vec::new();
+        for r in results.iter().filter(|r| r.renderer == Renderer::Volume) {
+            let v = value_of(r);
+            if v != "-" && !values.contains(&v) {
+                values.push(v);
+            }
+        }
+        if values.len() < 2 {
+            continue;
+        }
+        let _ = writeln!(md, "### `{name}`\n");
+        let _ = writeln!(
+            md,
+            "| value | points | median rmse | median time per frame | median bytes | per ms |"
+        );
+        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
+        let mut prev: Option<(f64, f64)> = None;
+        for v in values {
+            let sel: Vec<&PointResult> = results
+                .iter()
+                .filter(|r| r.renderer == Renderer::Volume && value_of(r) == v)
+                .collect();
+            let e = super::median(sel.iter().map(|r| r.metrics.rmse_flake).collect());
+            let t = super::median(sel.iter().map(|r| r.frame_ms()).collect());
+            let b = super::median(sel.iter().map(|r| r.bytes).collect());
+            let per = match prev {
+                Some((pe, pt)) if (t - pt).abs() > 1e-9 => {
+                    format!("{:+.2e} / ms", (pe - e) / (t - pt))
+                }
+                Some(_) => "same time".into(),
+                None => "-".into(),
+            };
+            let _ = writeln!(
+                md,
+                "| {v} | {} | {e:.3e} | {} | {} | {per} |",
+                sel.len(),
+                fmt_ms(t),
+                fmt_bytes(b)
+            );
+            prev = Some((e, t));
+        }
+        let _ = writeln!(md);
+    }
+}
+
+fn mode_label(m: LodMode) -> String {
+    match m {
+        LodMode::Blend(b) => format!("auto, lod_blend {b}"),
+        LodMode::Level(l) => format!("level {l}"),
+    }
+}
+
+/// The level-of-detail section: per frame the level chosen, every level's error, the
+/// light's jumps at the switches with and without blending, the cost.
+const LOD_HEADER: &str =
+    "key,tracked,method,mode,frame,distance_m,level,rmse_flake,psnr_flake,light_ratio,render_ms";
+
+fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<()> {
+    let mut csv = format!("{LOD_HEADER}\n");
+    for r in &lod.rows {
+        let _ = writeln!(
+            csv,
+            "{key},{},{},\"{}\",{},{},{},{},{},{},{}",
+            lod.tracked,
+            method_name(r.method),
+            mode_label(r.mode),
+            r.frame,
+            g(r.distance),
+            g(r.level),
+            g(r.metrics.rmse_flake),
+            g(r.metrics.psnr_flake),
+            g(r.metrics.light_ratio),
+            g(r.render_ms)
+        );
+    }
+    write_atomically(&out.join("lod.csv"), csv.as_bytes())?;
+    let _ = writeln!(md, "\n## Level-of-detail switching\n");
+    let who = if lod.tracked {
+        "the tracked flake (the scene's first `[[object]]`)"
+    } else {
+        "the flakes in view (means)"
+    };
+    let _ = writeln!(md, "Distances and levels are those of {who}. The light ratio is the flakes' light over the reference's (1 = exact); a level switch pops when the ratio jumps between two frames. `lod.csv` has every frame.\n");
+    let blends = lod.blends();
+    let levels = lod.levels();
+    let mut light_series = Vec::new();
+    let mut level_series = Vec::new();
+    for (mi, &method) in lod.methods().iter().enumerate() {
+        let name = method_name(method);
+        let hard = lod.series(
+            method,
+            LodMode::Blend(blends.first().copied().unwrap_or(0.0)),
+        );
+        let sw = switches(&hard);
+        let _ = writeln!(md, "### {name}\n");
+        // Per frame: the chosen level, its error, the best level's error.
+        let _ = writeln!(
+            md,
+            "| frame | distance | level chosen | rmse chosen | best level | rmse best | {} |",
+            levels
+                .iter()
+                .map(|l| format!("rmse level {l}"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(
+            md,
+            "| --- | --- | --- | --- | --- | --- |{}",
+            " --- |".repeat(levels.len())
+        );
+        let mut agree = 0;
+        let mut excess = Vec::new();
+        for (j, h) in hard.iter().enumerate() {
+            let per: Vec<f64> = levels
+                .iter()
+                .map(|&l| {
+                    lod.series(method, LodMode::Level(l))
+                        .get(j)
+                        .map_or(f64::NAN, |r| r.metrics.rmse_flake)
+                })
+                .collect();
+            let (bi, be) = per
+                .iter()
+                .enumerate()
+                .fold(
+                    (0, f64::INFINITY),
+                    |acc, (i, &e)| if e < acc.1 { (i, e) } else { acc },
+                );
+            if h.level == levels.get(bi).map_or(-1.0, |&l| l as f64) {
+                agree += 1;
+            }
+            if be > 0.0 && be.is_finite() {
+                excess.push(h.metrics.rmse_flake / be);
+            }
+            let _ = writeln!(
+                md,
+                "| {} | {:.3} m | {} | {:.3e} | {} | {:.3e} | {} |",
+                h.frame,
+                h.distance,
+                g(h.level),
+                h.metrics.rmse_flake,
+                levels.get(bi).map_or("-".into(), |l| l.to_string()),
+                be,
+                per.iter()
+                    .map(|e| format!("{e:.2e}"))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\nThe footprint rule picks the most accurate level in {agree} of {} frames; its error is {:.2}x the best level's (median).\n",
+            hard.len(),
+            super::median(excess)
+        );
+        let _ = writeln!(
+            md,
+            "Time per frame with every flake at one level: {}.\n",
+            levels
+                .iter()
+                .map(|&l| {
+                    let s = lod.series(method, LodMode::Level(l));
+                    format!(
+                        "level {l} {}",
+                        fmt_ms(s.iter().map(|r| r.render_ms).sum::<f64>() / s.len().max(1) as f64)
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        let _ = writeln!(
+            md,
+            "Switches of the unblended run after frame(s): {}.\n",
+            if sw.is_empty() {
+                "none".into()
+            } else {
+                sw.iter()
+                    .map(|&i| hard[i].frame.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        );
+        let _ = writeln!(md, "| lod_blend | largest light jump at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |");
+        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
+        let base_ms = hard.iter().map(|r| r.render_ms).sum::<f64>() / hard.len().max(1) as f64;
+        for (bi, &b) in blends.iter().enumerate() {
+            let run = lod.series(method, LodMode::Blend(b));
+            let (at, elsewhere) = popping(&run, &sw);
+            let t = run.iter().map(|r| r.render_ms).sum::<f64>() / run.len().max(1) as f64;
+            let e = run.iter().map(|r| r.metrics.rmse_flake).sum::<f64>() / run.len().max(1) as f64;
+            let _ = writeln!(
+                md,
+                "| {b} | {at:.4} | {elsewhere:.4} | {e:.3e} | {} | {:.2}x |",
+                fmt_ms(t),
+                t / base_ms.max(1e-9)
+            );
+            light_series.push(Series {
+                label: format!("{name} lod_blend {b}"),
+                colour: COLOURS[(mi * blends.len() + bi) % COLOURS.len()],
+                marker: MARKERS[bi % MARKERS.len()],
+                line: true,
+                points: run
+                    .iter()
+                    .map(|r| (r.frame as f64, r.metrics.light_ratio))
+                    .collect(),
+                point_labels: Vec::new(),
+            });
+        }
+        let _ = writeln!(md);
+        if mi == 0 {
+            for (li, &l) in levels.iter().enumerate() {
+                let s = lod.series(method, LodMode::Level(l));
+                level_series.push(Series {
+                    label: format!("{name} level {l}"),
+                    colour: COLOURS[li % COLOURS.len()],
+                    marker: MARKERS[li % MARKERS.len()],
+                    line: true,
+                    points: s
+                        .iter()
+                        .map(|r| (r.frame as f64, r.metrics.rmse_flake))
+                        .collect(),
+                    point_labels: Vec::new(),
+                });
+            }
+            level_series.push(Series {
+                label: format!("{name} chosen level"),
+                colour: [0, 0, 0],
+                marker: Marker::Cross,
+                line: false,
+                points: hard
+                    .iter()
+                    .map(|r| (r.frame as f64, r.metrics.rmse_flake))
+                    .collect(),
+                point_labels: Vec::new(),
+            });
+        }
+    }
+    let light = Plot {
+        title: "Flake light over the reference's, per frame".into(),
+        x_label: "frame".into(),
+        y_label: "light ratio".into(),
+        x_log: false,
+        y_log: false,
+        width: 900,
+        height: 600,
+        series: light_series,
+        front: None,
+    };
+    plot::write_png(&light.render(), &out.join("lod_light.png"))?;
+    let levels_plot = Plot {
+        title: "Error of every level per frame (first method)".into(),
+        x_label: "frame".into(),
+        y_label: "RMSE over flake pixels".into(),
+        x_log: false,
+        y_log: true,
+        width: 900,
+        height: 600,
+        series: level_series,
+        front: None,
+    };
+    plot::write_png(&levels_plot.render(), &out.join("lod_levels.png"))?;
+    Ok(())
+}
+
+/// The gamma section and `gamma.csv`.
+const GAMMA_HEADER: &str = "key,method,level,resolution,best_gamma,best_rmse,base_gamma,base_rmse,shared_gamma,shared_rmse";
+
+fn write_gamma(md: &mut String, out: &Path, rows: &[GammaRow], key: &str) -> Result<()> {
+    let mut csv = format!("{GAMMA_HEADER}\n");
+    for r in rows {
+        let _ = writeln!(
+            csv,
+            "{key},{},{},{},{},{},{},{},{},{}",
+            method_name(r.method),
+            r.level,
+            r.resolution,
+            g(r.best_gamma as f64),
+            g(r.best_rmse),
+            g(r.base_gamma as f64),
+            g(r.base_rmse),
+            g(r.shared_gamma as f64),
+            g(r.shared_rmse)
+        );
+    }
+    write_atomically(&out.join("gamma.csv"), csv.as_bytes())?;
+    let _ = writeln!(md, "\n## Gamma\n");
+    let _ = writeln!(md, "Every flake forced to one level; gamma searched (golden section on log gamma) for the least flake-pixel RMSE against the reference. `shared` is the one gamma (among the levels' best) with the least summed error over the levels.\n");
+    let _ = writeln!(md, "| method | level | resolution | best gamma | rmse at best | rmse at the scene's gamma | rmse at the shared gamma | shared costs |");
+    let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut methods: Vec<Method> = Vec::new();
+    for r in rows {
+        if !methods.contains(&r.method) {
+            methods.push(r.method);
+        }
+        let _ = writeln!(
+            md,
+            "| {} | {} | {}^3 | {:.3} | {:.3e} | {:.3e} (gamma {}) | {:.3e} (gamma {:.3}) | {:+.1} % |",
+            method_name(r.method),
+            r.level,
+            r.resolution,
+            r.best_gamma,
+            r.best_rmse,
+            r.base_rmse,
+            r.base_gamma,
+            r.shared_rmse,
+            r.shared_gamma,
+            100.0 * (r.shared_rmse / r.best_rmse.max(1e-30) - 1.0)
+        );
+    }
+    let _ = writeln!(md);
+    for m in methods {
+        let sel: Vec<&GammaRow> = rows.iter().filter(|r| r.method == m).collect();
+        let worst = sel
+            .iter()
+            .map(|r| r.shared_rmse / r.best_rmse.max(1e-30) - 1.0)
+            .fold(0.0, f64::max);
+        let (lo, hi) = sel.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), r| {
+            (lo.min(r.best_gamma), hi.max(r.best_gamma))
+        });
+        let _ = writeln!(
+            md,
+            "- {}: best gammas from {lo:.3} to {hi:.3}; one gamma ({:.3}) {} every level (worst level {:+.1} % over its own best).",
+            method_name(m),
+            sel.first().map_or(0.0, |r| r.shared_gamma),
+            if worst <= 0.05 { "serves" } else { "does not serve" },
+            100.0 * worst
+        );
+    }
+    Ok(())
+}
+
+/// The data rows of `path` whose first field is `key`, if its header is `header`
+/// and every row has that key (a table of one run).
+fn keyed_rows(path: &Path, header: &str, key: &str) -> Option<Vec<Vec<String>>> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut lines = text.lines();
+    if lines.next()? != header || key.is_empty() {
+        return None;
+    }
+    let n = header.split(',').count();
+    let rows: Vec<Vec<String>> = lines.map(split_csv).collect();
+    (!rows.is_empty() && rows.iter().all(|r| r.len() == n && r[0] == key)).then_some(rows)
+}
+
+fn method_of(name: &str) -> Option<Method> {
+    METHODS.iter().find(|(n, _)| *n == name).map(|(_, m)| *m)
+}
+
+fn mode_of(label: &str) -> Option<LodMode> {
+    if let Some(b) = label.strip_prefix("auto, lod_blend ") {
+        return b.parse().ok().map(LodMode::Blend);
+    }
+    label
+        .strip_prefix("level ")?
+        .parse()
+        .ok()
+        .map(LodMode::Level)
+}
+
+/// The LOD tables a previous run with the same `key` wrote.
+pub fn read_lod(path: &Path, key: &str) -> Option<LodTables> {
+    let rows = keyed_rows(path, LOD_HEADER, key)?;
+    let mut t = LodTables {
+        rows: Vec::new(),
+        tracked: rows[0][1] == "true",
+    };
+    for r in rows {
+        let num = |i: usize| r[i].parse::<f64>().ok();
+        t.rows.push(LodRow {
+            method: method_of(&r[2])?,
+            mode: mode_of(&r[3])?,
+            frame: r[4].parse().ok()?,
+            distance: num(5)?,
+            level: num(6)?,
+            metrics: ImageMetrics {
+                rmse_flake: num(7)?,
+                psnr_flake: num(8)?,
+                light_ratio: num(9)?,
+                ..Default::default()
+            },
+            render_ms: num(10)?,
+        });
+    }
+    Some(t)
+}
+
+/// The gamma fit a previous run with the same `key` wrote.
+pub fn read_gamma(path: &Path, key: &str) -> Option<Vec<GammaRow>> {
+    keyed_rows(path, GAMMA_HEADER, key)?
+        .into_iter()
+        .map(|r| {
+            Some(GammaRow {
+                method: method_of(&r[1])?,
+                level: r[2].parse().ok()?,
+                resolution: r[3].parse().ok()?,
+                best_gamma: r[4].parse().ok()?,
+                best_rmse: r[5].parse().ok()?,
+                base_gamma: r[6].parse().ok()?,
+                base_rmse: r[7].parse().ok()?,
+                shared_gamma: r[8].parse().ok()?,
+                shared_rmse: r[9].parse().ok()?,
+            })
+        })
+        .collect()
+}
+
+const REFERENCE_HEADER: &str = "key,shadows,spp,frame_ms";
+
+/// The references' times (shadows, ms per frame, spp).
+pub fn write_references(
+    path: &Path,
+    keys: &[(bool, String)],
+    times: &[(bool, f64, u32)],
+) -> Result<()> {
+    let mut csv = format!("{REFERENCE_HEADER}\n");
+    for (shadows, ms, spp) in times {
+        let key = keys
+            .iter()
+            .find(|(s, _)| s == shadows)
+            .map_or("", |(_, k)| k.as_str());
+        let _ = writeln!(csv, "{key},{shadows},{spp},{}", g(*ms));
+    }
+    write_atomically(path, csv.as_bytes())
+}
+
+/// The references' times a previous run wrote, for the references still planned.
+pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<(bool, f64, u32)> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Vec::new();
+    };
+    let mut lines = text.lines();
+    if lines.next() != Some(REFERENCE_HEADER) {
+        return Vec::new();
+    }
+    lines
+        .filter_map(|l| {
+            let f = split_csv(l);
+            let shadows = f.get(1)? == "true";
+            keys.iter()
+                .any(|(s, k)| *s == shadows && *k == f[0])
+                .then_some(())?;
+            Some((shadows, f.get(3)?.parse().ok()?, f.get(2)?.parse().ok()?))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pareto_keeps_the_lower_left_front() {
+        let pts = [
+            (1.0, 5.0),
+            (2.0, 3.0),
+            (3.0, 4.0),
+            (4.0, 1.0),
+            (2.0, 6.0),
+            (f64::NAN, 0.0),
+        ];
+        assert_eq!(pareto(&pts), vec![0, 1, 3]);
+    }
+
+    #[test]
+    fn interpolation_is_log_log_and_refuses_to_extrapolate() {
+        let c = [(1.0, 1.0), (100.0, 0.01)];
+        assert!((interpolate(&c, 10.0).unwrap() - 0.1).abs() < 1e-12);
+        assert!(interpolate(&c, 1000.0).is_none());
+    }
+
+    #[test]
+    fn csv_fields_split_on_unquoted_commas() {
+        assert_eq!(split_csv("a,\"b c, d\",3"), vec!["a", "b c, d", "3"]);
+    }
+}

@@ -1,0 +1,304 @@
+//! `snowfall study` end to end (a tiny study: CSV complete and finite, plots and
+//! report written, a rerun keeps the finished points, bad study files exit 2 and
+//! write nothing) and the texture renderer against the geometry reference.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use snowfall::config::{self, SceneDesc};
+use snowfall::film::Film;
+use snowfall::metrics::{compare, ImageMetrics, Shot};
+use snowfall::render::render_one;
+use snowfall::scene::Scene;
+
+fn temp(name: &str) -> PathBuf {
+    common::temp_dir("snowfall-study", name)
+}
+
+fn study(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_snowfall"))
+        .arg("study")
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+const TINY_SCENE: &str = r#"
+[output]
+width = 40
+height = 24
+frames = 4
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 12
+near = 0.05
+far = 1.5
+[snow]
+count = 40
+prototypes = 2
+[texture]
+resolution = 16
+[[object]]
+position = [0.0, 0.0, 0.12]
+velocity = [0.0, 0.0, 1.5]
+rotation_deg = [80, 0, 0]
+"#;
+
+const TINY_STUDY: &str = r#"
+[study]
+name = "tiny"
+scene = "scene.toml"
+frames = "0..3"
+repeats = 1
+[reference]
+spp = 16
+[sweep]
+method = ["isotropic", "basic", "improved"]
+orientations = [6, 24]
+gamma = [1, 3]
+geometry_spp = [1, 4]
+[lod]
+blend = [0, 1]
+[gamma]
+range = [0.2, 5]
+"#;
+
+fn write_tiny(dir: &Path) -> PathBuf {
+    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(&path, TINY_STUDY).unwrap();
+    path
+}
+
+#[test]
+fn a_tiny_study_runs_end_to_end_and_resumes() {
+    let dir = temp("tiny");
+    let path = write_tiny(&dir);
+    let out = dir.join("out");
+    let run = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "rmse",
+        "psnr",
+        "rmse_flake",
+        "bias",
+        "flicker",
+        "render_ms",
+        "bytes",
+    ] {
+        assert!(header.contains(&col), "no column {col}: {header:?}");
+    }
+    let rows: Vec<&str> = lines.collect();
+    // isotropic 2 gammas, basic 2 x 2, improved 2, geometry 2.
+    assert_eq!(rows.len(), 2 + 4 + 2 + 2, "{csv}");
+    for row in &rows {
+        // Labels are quoted and hold no comma.
+        let fields: Vec<&str> = row.split(',').collect();
+        assert_eq!(fields.len(), header.len(), "{row}");
+        for (name, f) in header.iter().zip(&fields) {
+            assert!(!f.is_empty(), "empty {name} in {row}");
+            if let Ok(v) = f.parse::<f64>() {
+                assert!(v.is_finite(), "{name} = {f} in {row}");
+            }
+            assert!(
+                !["nan", "NaN", "inf", "-inf"].contains(f),
+                "{name} = {f} in {row}"
+            );
+        }
+    }
+    for f in [
+        "report.md",
+        "error_vs_time.png",
+        "error_vs_bytes.png",
+        "compare.png",
+        "lod.csv",
+        "lod_light.png",
+        "lod_levels.png",
+        "gamma.csv",
+    ] {
+        let p = out.join(f);
+        assert!(
+            p.is_file() && p.metadata().unwrap().len() > 0,
+            "{f} missing"
+        );
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for heading in [
+        "## The Pareto front",
+        "## Textures against supersampled geometry",
+        "## Level-of-detail switching",
+        "## Gamma",
+    ] {
+        assert!(report.contains(heading), "report lacks {heading}");
+    }
+
+    // A rerun keeps every point and writes the same rows.
+    let again = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    assert!(again.status.success());
+    let text = String::from_utf8_lossy(&again.stderr);
+    assert!(text.contains("0 measured now, 10 kept"), "{text}");
+    let csv2 = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    assert_eq!(csv, csv2);
+}
+
+#[test]
+fn bad_study_files_exit_2_and_write_nothing() {
+    let dir = temp("bad");
+    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+    let cases: &[(&str, &str)] = &[
+        ("[study]\nscene = \"missing.toml\"\n", "study.scene"),
+        (
+            "[study]\nscene = \"scene.toml\"\nframes = \"0..9\"\n",
+            "study.frames",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[sweep]\nmethod = [\"isotropc\"]\n",
+            "sweep.method[0]",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[sweep]\nresolution = [16, 24]\n",
+            "texture.resolution",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[sweeps]\n",
+            "did you mean `sweep`",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[reference]\nspp = 0\n",
+            "reference.spp",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[gamma]\nrange = [2, 1]\n",
+            "gamma.range",
+        ),
+    ];
+    for (i, (text, expect)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = dir.join(format!("out{i}"));
+        let run = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{text}: {err}");
+        assert!(err.contains(expect), "{text}: expected {expect:?} in {err}");
+        assert!(!out.exists(), "{text}: output written");
+    }
+}
+
+fn load(dir: &Path, text: &str) -> SceneDesc {
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, text).unwrap();
+    config::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Renders frame 0 of `desc` and of the same scene with nothing in it.
+fn shot(desc: &SceneDesc) -> (Film, Film) {
+    let film = render_one(&Scene::new(desc).unwrap(), 0);
+    let mut empty = desc.clone();
+    empty.objects.clear();
+    let bg = render_one(&Scene::new(&empty).unwrap(), 0);
+    (film, bg)
+}
+
+fn against(a: &(Film, Film), r: &(Film, Film)) -> ImageMetrics {
+    let s = |x: &(Film, Film)| (x.0.pixels.clone(), x.1.pixels.clone());
+    let (ap, ab) = s(a);
+    let (rp, rb) = s(r);
+    compare(
+        Shot {
+            pixels: &ap,
+            background: &ab,
+        },
+        Shot {
+            pixels: &rp,
+            background: &rb,
+        },
+        1.0,
+    )
+}
+
+/// One dendrite at a moderate distance (about 11 pixels across, drawn at level 2 of
+/// 64^3): the improved texture at 1 sample per pixel is within a stated error of the
+/// 256-sample geometry reference, and closer to it than geometry at 1 sample.
+#[test]
+fn the_improved_texture_beats_one_sample_of_geometry_at_moderate_distance() {
+    let dir = temp("moderate");
+    let text = r#"
+[output]
+width = 48
+height = 48
+frames = 1
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 6
+near = 0.05
+far = 2.0
+[light]
+direction = [-0.3, -0.5, 0.8]
+[shading]
+gamma = 2.0
+[snow]
+count = 0
+prototypes = 1
+size_mm = [5.0, 5.0]
+mix = { dendrite = 1.0 }
+[texture]
+method = "improved"
+resolution = 64
+[[object]]
+position = [0.0, 0.0, 0.2]
+rotation_deg = [-60, 20, 0]
+"#;
+    let volume = load(&dir, text);
+    let geometry = |spp: u32| {
+        let mut d = volume.clone();
+        d.render.renderer = config::Renderer::Geometry;
+        d.render.spp = spp;
+        d
+    };
+    let reference = shot(&geometry(256));
+    let one = against(&shot(&geometry(1)), &reference);
+    let scene = Scene::new(&volume).unwrap();
+    let frame = scene.prepare(0, Default::default(), &mut Default::default());
+    assert_eq!(frame.instances.len(), 1);
+    let level = frame.instances[0].level;
+    let texture = against(&shot(&volume), &reference);
+    eprintln!(
+        "level {level}: improved rmse {:.4e} (light ratio {:.3}), geometry 1 spp {:.4e} (light ratio {:.3}), flake pixels {}",
+        texture.rmse_flake, texture.light_ratio, one.rmse_flake, one.light_ratio, texture.flake_pixels
+    );
+    assert!((1..=3).contains(&level), "level {level}");
+    assert!(texture.flake_pixels > 50, "{texture:?}");
+    // At the scene's gamma 2 (measured: rmse 0.052, light ratio 0.45; the volume
+    // absorbs more of its own light than the opaque surface hides, see the gamma
+    // study) and at gamma 0.5, near the best for this flake (measured: rmse 0.026,
+    // light ratio 0.97). Geometry at 1 sample: rmse 0.093.
+    assert!(texture.rmse_flake < 0.065, "{texture:?}");
+    assert!(
+        texture.rmse_flake < 0.7 * one.rmse_flake,
+        "texture {texture:?} vs one sample {one:?}"
+    );
+    let mut thin = volume.clone();
+    thin.shading.gamma = 0.5;
+    let best = against(&shot(&thin), &reference);
+    eprintln!(
+        "gamma 0.5: rmse {:.4e}, light ratio {:.3}",
+        best.rmse_flake, best.light_ratio
+    );
+    assert!(best.rmse_flake < 0.033, "{best:?}");
+    assert!(
+        best.rmse_flake < 0.4 * one.rmse_flake,
+        "{best:?} vs {one:?}"
+    );
+    assert!((best.light_ratio - 1.0).abs() < 0.1, "{best:?}");
+}
