@@ -15,11 +15,72 @@
 //!   extension (back), `Ks` (the specular coefficient on all three channels) and `Ns`
 //!   (the Phong exponent), so the reader gives back the same [`Material`]; snow is
 //!   `Kd 1 1 1`, `Ks 1 1 1`, `Ns 1`, which reads back as [`Material::SNOW`].
+//! - The pieces are public for `snowfall export` (`crate::export`), which writes many
+//!   placed flakes into one file: [`share_vertices`], [`write_faces`] (indices after
+//!   the vertices already in the file) and [`write_material`].
 
 use std::collections::HashMap;
 use std::fmt::Write;
 
+use glam::Vec3;
+
 use super::{Material, Materials, Mesh};
+
+/// A mesh's polygon corners with equal positions (bit for bit) shared: the distinct
+/// positions in first-seen order, and each polygon's corners as 0-based indices into
+/// them, in the mesh's order and winding.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SharedVertices {
+    pub positions: Vec<Vec3>,
+    pub faces: Vec<Vec<u32>>,
+}
+
+/// The shared vertices of `mesh` (see [`SharedVertices`]).
+pub fn share_vertices(mesh: &Mesh) -> SharedVertices {
+    let mut index: HashMap<[u32; 3], u32> = HashMap::new();
+    let mut positions = Vec::new();
+    let mut faces = Vec::with_capacity(mesh.polygons.len());
+    for p in &mesh.polygons {
+        let mut face = Vec::with_capacity(p.verts.len());
+        for v in &p.verts {
+            let key = v.to_array().map(f32::to_bits);
+            let i = *index.entry(key).or_insert_with(|| {
+                positions.push(*v);
+                positions.len() as u32 - 1
+            });
+            face.push(i);
+        }
+        faces.push(face);
+    }
+    SharedVertices { positions, faces }
+}
+
+/// Appends the `f` lines of `faces` (0-based indices, written 1-based after the
+/// `offset` vertices earlier in the file). Before polygon `i`, `material(i, current)`
+/// names the material it needs (`None`: no statement needed); a `usemtl` line is
+/// written whenever that differs from the one in effect, `current`, which is updated.
+pub fn write_faces<S: AsRef<str>>(
+    out: &mut String,
+    faces: &[Vec<u32>],
+    offset: usize,
+    current: &mut Option<String>,
+    mut material: impl FnMut(usize, Option<&str>) -> Option<S>,
+) {
+    for (i, face) in faces.iter().enumerate() {
+        if let Some(name) = material(i, current.as_deref()) {
+            let name = name.as_ref();
+            if current.as_deref() != Some(name) {
+                let _ = writeln!(out, "usemtl {name}");
+                *current = Some(name.to_string());
+            }
+        }
+        out.push('f');
+        for &v in face {
+            let _ = write!(out, " {}", v as usize + offset + 1);
+        }
+        out.push('\n');
+    }
+}
 
 /// The OBJ text of `mesh`; `mtl_name` is the material library to name (`mtllib`),
 /// written by [`write_mtl`] next to the OBJ file.
@@ -36,72 +97,53 @@ pub fn write_obj(mesh: &Mesh, materials: &Materials, mtl_name: Option<&str>) -> 
     if let Some(name) = library {
         let _ = writeln!(out, "mtllib {name}");
     }
-    // Shared vertices, by bit pattern.
-    let mut index: HashMap<[u32; 3], usize> = HashMap::new();
-    let mut faces: Vec<Vec<usize>> = Vec::with_capacity(mesh.polygons.len());
-    for p in &mesh.polygons {
-        let mut face = Vec::with_capacity(p.verts.len());
-        for v in &p.verts {
-            let key = v.to_array().map(f32::to_bits);
-            let next = index.len() + 1;
-            let i = *index.entry(key).or_insert_with(|| {
-                let _ = writeln!(out, "v {} {} {}", v.x, v.y, v.z);
-                next
-            });
-            face.push(i);
-        }
-        faces.push(face);
+    let shared = share_vertices(mesh);
+    for v in &shared.positions {
+        let _ = writeln!(out, "v {} {} {}", v.x, v.y, v.z);
     }
     // `None` until the first usemtl: the reader's snow.
     let mut current: Option<String> = None;
-    for (i, face) in faces.iter().enumerate() {
-        if library.is_some() {
-            let m = materials
-                .of_polygon
-                .get(i)
-                .copied()
-                .filter(|&m| (m as usize) < materials.list.len());
-            let wanted = match m {
-                Some(m) if materials.list[m as usize] != Material::SNOW || current.is_some() => {
-                    Some(format!("m{m}"))
-                }
-                None if current.is_some() => Some("snow".to_string()),
-                _ => None,
-            };
-            if let Some(name) = wanted {
-                if current.as_deref() != Some(name.as_str()) {
-                    let _ = writeln!(out, "usemtl {name}");
-                    current = Some(name);
-                }
+    write_faces(&mut out, &shared.faces, 0, &mut current, |i, current| {
+        library?;
+        let m = materials
+            .of_polygon
+            .get(i)
+            .copied()
+            .filter(|&m| (m as usize) < materials.list.len());
+        match m {
+            Some(m) if materials.list[m as usize] != Material::SNOW || current.is_some() => {
+                Some(format!("m{m}"))
             }
+            None if current.is_some() => Some("snow".to_string()),
+            _ => None,
         }
-        out.push('f');
-        for v in face {
-            let _ = write!(out, " {v}");
-        }
-        out.push('\n');
-    }
+    });
     out
+}
+
+/// Appends one MTL entry: `newmtl name`, `Kd` (front), `Kd_back` (back, the reader's
+/// extension), `Ks` (the specular coefficient on all three channels) and `Ns`.
+pub fn write_material(out: &mut String, name: &str, m: &Material) {
+    let _ = writeln!(out, "newmtl {name}");
+    let _ = writeln!(out, "Kd {} {} {}", m.front.x, m.front.y, m.front.z);
+    let _ = writeln!(out, "Kd_back {} {} {}", m.back.x, m.back.y, m.back.z);
+    let s = m.specular;
+    let _ = writeln!(out, "Ks {s} {s} {s}");
+    let _ = writeln!(out, "Ns {}", m.phong_exponent);
 }
 
 /// The MTL text of `materials`: `newmtl m<index>` per entry of the list, then `snow`.
 pub fn write_mtl(materials: &Materials) -> String {
-    let mut out =
-        String::from("# snowfall materials: Kd front, Kd_back back (snowfall extension)\n");
-    let mut entry = |name: &str, m: &Material| {
-        let _ = writeln!(out, "newmtl {name}");
-        let _ = writeln!(out, "Kd {} {} {}", m.front.x, m.front.y, m.front.z);
-        let _ = writeln!(out, "Kd_back {} {} {}", m.back.x, m.back.y, m.back.z);
-        let s = m.specular;
-        let _ = writeln!(out, "Ks {s} {s} {s}");
-        let _ = writeln!(out, "Ns {}", m.phong_exponent);
-    };
+    let mut out = String::from(MTL_HEADER);
     for (i, m) in materials.list.iter().enumerate() {
-        entry(&format!("m{i}"), m);
+        write_material(&mut out, &format!("m{i}"), m);
     }
-    entry("snow", &Material::SNOW);
+    write_material(&mut out, "snow", &Material::SNOW);
     out
 }
+
+/// The first line of every MTL file written here.
+pub const MTL_HEADER: &str = "# snowfall materials: Kd front, Kd_back back (snowfall extension)\n";
 
 #[cfg(test)]
 mod tests {
