@@ -33,6 +33,9 @@ pub enum Command {
     /// Print what every prototype's textures (per method and level) and polygon
     /// model take in memory and on disk, and how long each took to build.
     Inspect(InspectArgs),
+    /// Write one frame's flakes as world-space meshes (OBJ + MTL or PLY) and the
+    /// camera, light, sky and shading as scene.json.
+    Export(crate::export::ExportArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -204,6 +207,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
+        Command::Export(args) => crate::export::export(args),
     }
 }
 

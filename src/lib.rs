@@ -8,6 +8,7 @@ pub mod camera;
 pub mod cli;
 pub mod config;
 pub mod error;
+pub mod export;
 pub mod fall;
 pub mod film;
 pub mod flake;
