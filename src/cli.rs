@@ -33,6 +33,9 @@ pub enum Command {
     /// Print what every prototype's textures (per method and level) and polygon
     /// model take in memory and on disk, and how long each took to build.
     Inspect(InspectArgs),
+    /// Write one frame's flakes as world-space meshes (OBJ + MTL or PLY) and the
+    /// camera, light, sky and shading as scene.json.
+    Export(crate::export::ExportArgs),
     /// Render a scene at every point of a sweep and against a supersampled geometry
     /// reference; write a CSV, plots, comparison images and report.md of what each
     /// setting costs and gains (out/<study>/). Resumes: finished points are kept.
@@ -229,6 +232,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
         Command::Study(args) => study(args),
+        Command::Export(args) => crate::export::export(args),
     }
 }
 
