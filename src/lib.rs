@@ -16,4 +16,5 @@ pub mod integrator;
 pub mod math;
 pub mod render;
 pub mod scene;
+pub mod study;
 pub mod texture;
