@@ -231,8 +231,52 @@ fn bvh_refit_or_rebuild(c: &mut Criterion) {
     g.finish();
 }
 
+/// The geometry renderer's camera rays per second on quickstart frame 0 (triangle
+/// BVHs built beforehand), at 1 and 2 threads and at 1 and 16 samples per pixel;
+/// then, in the same run, the texture renderer (improved, 1 ray per pixel) on the
+/// same frame, for the time ratio of the equal-error comparison (the errors come from
+/// `snowfall study configs/study.toml`).
+fn geometry_rays(c: &mut Criterion) {
+    let base = config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
+    let mut g = c.benchmark_group("geometry_rays");
+    g.sample_size(10);
+    let pixels = (base.output.width * base.output.height) as u64;
+    for spp in [1u32, 16] {
+        let mut desc = base.clone();
+        desc.render.renderer = config::Renderer::Geometry;
+        desc.render.spp = spp;
+        let scene = Scene::new(&desc).expect("scene");
+        let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+        for i in &frame.instances {
+            scene.geometry(i.prototype);
+        }
+        let integrator = Integrator::for_scene(&desc);
+        g.throughput(criterion::Throughput::Elements(pixels * spp as u64));
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("thread pool");
+            g.bench_function(format!("spp{spp}_{threads}_threads"), |b| {
+                b.iter(|| pool.install(|| render_frame(&scene, &frame, integrator)))
+            });
+        }
+    }
+    let mut desc = base.clone();
+    desc.texture.method = Method::Improved;
+    let scene = Scene::new(&desc).expect("scene");
+    let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+    let integrator = Integrator::for_scene(&desc);
+    g.throughput(criterion::Throughput::Elements(pixels));
+    g.bench_function("improved_texture_2_threads", |b| {
+        b.iter(|| render_frame(&scene, &frame, integrator))
+    });
+    g.finish();
+}
+
 criterion_group!(
     benches,
+    geometry_rays,
     voxelization,
     texture_build,
     method_frame,

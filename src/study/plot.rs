@@ -1189,8 +1189,8 @@ pub fn heat_map(reference: &[Vec3], test: &[Vec3], width: u32, height: u32, max:
     let gap = 6 * s;
     let bar_w = 10 * s;
     let labels = [
-        format_g(max as f64, 6),
-        format_g(max as f64 / 2.0, 6),
+        format_g(max as f64, 3),
+        format_g(max as f64 / 2.0, 3),
         "0".to_string(),
     ];
     let label_w = labels

@@ -987,6 +987,15 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
         let sw = switches(&hard);
         let _ = writeln!(md, "### {name}\n");
         // Per frame: the chosen level, its error, the best level's error.
+        // Shown: every frame of a short run; of a long one every `every`-th frame and
+        // the frames on both sides of each switch (lod.csv has them all).
+        let every = hard.len().div_ceil(24).max(1);
+        let shown = |j: usize| {
+            j % every == 0 || sw.iter().any(|&i| j == i || j == i + 1) || j + 1 == hard.len()
+        };
+        if every > 1 {
+            let _ = writeln!(md, "(every {every}th frame and the frames around each switch)\n");
+        }
         let _ = writeln!(
             md,
             "| frame | distance | level chosen | rmse chosen | best level | rmse best | {} |",
@@ -1025,6 +1034,9 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
             if be > 0.0 && be.is_finite() {
                 excess.push(h.metrics.rmse_flake / be);
             }
+            if !shown(j) {
+                continue;
+            }
             let _ = writeln!(
                 md,
                 "| {} | {:.3} m | {} | {:.3e} | {} | {:.3e} | {} |",
@@ -1040,12 +1052,16 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                     .join(" | ")
             );
         }
-        let _ = writeln!(
-            md,
-            "\nThe footprint rule picks the most accurate level in {agree} of {} frames; its error is {:.2}x the best level's (median).\n",
-            hard.len(),
-            super::median(excess)
-        );
+        if lod.tracked {
+            let _ = writeln!(
+                md,
+                "\nThe footprint rule picks the most accurate level in {agree} of {} frames; its error is {:.2}x the best level's (median).\n",
+                hard.len(),
+                super::median(excess)
+            );
+        } else {
+            let _ = writeln!(md);
+        }
         let _ = writeln!(
             md,
             "Time per frame with every flake at one level: {}.\n",
