@@ -1,7 +1,8 @@
 //! `cargo bench`: voxelizing one flake at 32^3, building one level by each texture
 //! method and orientation count (bytes printed beside), the per-frame BVH over 100,000
 //! flake bounds (rebuild, and obvhs' refit for comparison), one quickstart frame at 1
-//! and 2 threads, and one quickstart frame by each method.
+//! and 2 threads, one quickstart frame by each method, and one quickstart frame at
+//! three widths of the level blend.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -111,6 +112,31 @@ fn method_frame(c: &mut Criterion) {
             scene.cache.bytes()
         );
         g.bench_function(config::method_name(method), |b| {
+            b.iter(|| render_frame(&scene, &frame, integrator))
+        });
+    }
+    g.finish();
+}
+
+/// Quickstart frame 0 at 2 threads with `texture.lod_blend` 0, 0.5 and 1 (textures
+/// built beforehand): what drawing blended flakes as two instances costs.
+fn lod_blend(c: &mut Criterion) {
+    let mut g = c.benchmark_group("lod_blend");
+    g.sample_size(10);
+    for blend in [0.0f32, 0.5, 1.0] {
+        let mut desc =
+            config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
+        desc.texture.lod_blend = blend;
+        let scene = Scene::new(&desc).expect("scene");
+        let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+        let integrator = Integrator::for_scene(&desc);
+        eprintln!(
+            "lod_blend {blend}: {} flakes in view as {} instances, {} textures",
+            frame.flakes_in_view(),
+            frame.instances.len(),
+            scene.cache.records().len()
+        );
+        g.bench_function(format!("quickstart_frame0_blend_{blend}"), |b| {
             b.iter(|| render_frame(&scene, &frame, integrator))
         });
     }
@@ -236,6 +262,7 @@ criterion_group!(
     voxelization,
     texture_build,
     method_frame,
+    lod_blend,
     bvh,
     bvh_refit_or_rebuild,
     quickstart_frame

@@ -145,7 +145,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         summary.camera_rays += scene.camera.width as u64
             * scene.camera.height as u64
             * integrator.samples_per_pixel() as u64;
-        summary.in_view.push(frame.instances.len());
+        summary.in_view.push(frame.flakes_in_view());
         bvh = frame.bvh;
         (opts.progress)(done as u64 + 1, total);
     }

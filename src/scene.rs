@@ -13,6 +13,21 @@
 //! are reconstructed with soft edges (see `texture::isotropic`), so a flake a few
 //! pixels wide or smaller adds the same light to the image wherever it falls between
 //! pixel centres instead of flickering between hit and miss.
+//!
+//! `texture.level` (or an object's own `level`, which wins) replaces the level picked
+//! by footprint; at the one-voxel level a sub-pixel flake is still widened, as above.
+//!
+//! # Blending across a level switch (`texture.lod_blend`)
+//! With `x = log2(f / e_0) + lod_bias` the continuous level and a band `b > 0`, a flake
+//! with `m = floor(x)` is drawn at level `m + 1` with weight
+//! `w = clamp((x - m - 0.5) / b + 0.5, 0, 1)` and at level `m` with `1 - w` (levels
+//! clamped to the range): two instances of the same pose, twins (see
+//! [`Instance::twin`]), each with its density (and so its emission) scaled by its
+//! weight. The volume integrator marches overlapping bounds together, so it sees the
+//! density `(1 - w) rho_m + w rho_(m+1)`, which moves continuously with the distance
+//! instead of jumping at `x = m + 0.5`. `w` of 0 or 1 gives one instance, as the hard
+//! rule; widened flakes and forced levels are never blended, and neither is any flake
+//! of the geometry renderer (which reads no level's texture).
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -143,6 +158,21 @@ pub struct Instance {
     pub distance: f32,
     /// Camera-relative world bounds.
     pub bounds: Bounds,
+    /// With `texture.lod_blend`, the index in `Frame::instances` of the same flake
+    /// drawn at the other of its two blended levels (each twin's `density_scale`
+    /// carries its weight); they shade and shadow as one flake.
+    pub twin: Option<u32>,
+}
+
+/// The level (or two) a flake is drawn at, from [`Scene::pick_levels`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LevelPick {
+    /// The level drawn, with weight `1 - w` when blended.
+    pub level: u32,
+    /// `k >= 1`: the blow-up of a sub-pixel flake at the one-voxel level.
+    pub blow_up: f32,
+    /// The coarser level blended in and its weight `w` in (0, 1).
+    pub blend: Option<(u32, f32)>,
 }
 
 /// What one frame needs to be rendered.
@@ -150,6 +180,14 @@ pub struct Frame {
     pub index: u32,
     pub instances: Vec<Instance>,
     pub bvh: FlakeBvh,
+}
+
+impl Frame {
+    /// Flakes in view: instances, a blended flake's two twins counted once.
+    pub fn flakes_in_view(&self) -> usize {
+        let twins = self.instances.iter().filter(|i| i.twin.is_some()).count();
+        self.instances.len() - twins / 2
+    }
 }
 
 /// Time spent preparing a frame, by phase.
@@ -294,37 +332,93 @@ impl Scene {
         (ideal.round().clamp(0.0, coarsest_level as f32) as u32, 1.0)
     }
 
+    /// The level or two levels a flake is drawn at (see the module's doc):
+    /// [`Scene::pick_level`], or the `forced` level (widened, as there, only at the
+    /// one-voxel level), or with `texture.lod_blend > 0` (and `blend`) the two levels
+    /// around the continuous level and the coarser one's weight.
+    pub fn pick_levels(
+        &self,
+        fine_voxel_m: f32,
+        levels: u32,
+        distance: f32,
+        forced: Option<u32>,
+        blend: bool,
+    ) -> LevelPick {
+        let coarsest_level = levels - 1;
+        let hard = |level, blow_up| LevelPick {
+            level,
+            blow_up,
+            blend: None,
+        };
+        let (level, k) = self.pick_level(fine_voxel_m, levels, distance);
+        if let Some(l) = forced {
+            let l = l.min(coarsest_level);
+            // Only the one-voxel level is widened: a finer level is at least a pixel
+            // wherever the rule would pick it, and is drawn as asked elsewhere.
+            let widened = l == coarsest_level && k > 1.0;
+            return hard(l, if widened { k } else { 1.0 });
+        }
+        let band = self.desc.texture.lod_blend;
+        if k > 1.0 || band <= 0.0 || !blend {
+            return hard(level, k);
+        }
+        let footprint = self.camera.footprint(distance.max(1e-9));
+        let x = (footprint / fine_voxel_m).log2() + self.desc.texture.lod_bias;
+        let m = x.floor();
+        let w = ((x - m - 0.5) / band + 0.5).clamp(0.0, 1.0);
+        let clamp = |l: f32| l.clamp(0.0, coarsest_level as f32) as u32;
+        let (lo, hi) = (clamp(m), clamp(m + 1.0));
+        if lo == hi || w <= 0.0 {
+            hard(lo, 1.0)
+        } else if w >= 1.0 {
+            hard(hi, 1.0)
+        } else {
+            LevelPick {
+                level: lo,
+                blow_up: 1.0,
+                blend: Some((hi, w)),
+            }
+        }
+    }
+
     /// Everything frame `index` needs: flakes in view, their levels, the textures
-    /// they use (built now if new), and the BVH over their bounds.
+    /// they use (built now if new), and the BVH over their bounds. A flake blended
+    /// between two levels (`texture.lod_blend`) is two instances, next to each other
+    /// (its finer level first), linked by [`Instance::twin`]; the order is the flakes'
+    /// then the objects', so it does not depend on the thread count.
     pub fn prepare(&self, index: u32, bvh: FlakeBvh, times: &mut PrepareTimes) -> Frame {
         let t = self.time(index);
         let start = Instant::now();
         // Step 1: positions and orientations; keep what the camera can see.
+        let forced = self.desc.texture.level;
         let mut placed = Vec::new();
         for (id, flake) in self.flakes.iter().enumerate() {
             let rel = self.relative_position(&flake.path, t);
-            if let Some((level, k)) = self.visible_level(flake.prototype, rel, None) {
-                placed.push((id as u32, rel, level, k));
+            if let Some(pick) = self.visible_level(flake.prototype, rel, forced) {
+                placed.push((id as u32, rel, pick));
             }
         }
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
-            if let Some((level, k)) = self.visible_level(o.prototype, rel, o.desc.level) {
-                placed_objects.push((j, rel, rotation, level, k));
+            if let Some(pick) = self.visible_level(o.prototype, rel, o.desc.level.or(forced)) {
+                placed_objects.push((j, rel, rotation, pick));
             }
         }
         times.fall += start.elapsed();
 
         // Step 2: make sure every (prototype, level) in use is built.
         let start = Instant::now();
+        let levels_of = |p: u32, pick: &LevelPick| {
+            std::iter::once((p, pick.level)).chain(pick.blend.map(|(l, _)| (p, l)))
+        };
         let mut needed: Vec<(u32, u32)> = placed
             .iter()
-            .map(|&(id, _, level, _)| (self.flakes[id as usize].prototype, level))
+            .flat_map(|(id, _, pick)| levels_of(self.flakes[*id as usize].prototype, pick))
             .chain(
                 placed_objects
                     .iter()
-                    .map(|&(j, _, _, level, _)| (self.objects[j].prototype, level)),
+                    .flat_map(|(j, _, _, pick)| levels_of(self.objects[*j].prototype, pick)),
             )
             .collect();
         needed.sort_unstable();
@@ -336,21 +430,28 @@ impl Scene {
 
         // Step 3: instances and their bounds, then the BVH.
         let start = Instant::now();
-        let mut instances: Vec<Instance> = placed
-            .iter()
-            .map(|&(id, rel, level, k)| {
-                let flake = &self.flakes[id as usize];
-                let rotation: Quat = self.fall.rotation(&flake.path, t);
-                let mut inst = self.instance(id, flake.prototype, rel, rotation, level, k);
+        let mut instances: Vec<Instance> = Vec::with_capacity(placed.len());
+        for &(id, rel, pick) in &placed {
+            let flake = &self.flakes[id as usize];
+            let rotation: Quat = self.fall.rotation(&flake.path, t);
+            let fade = |mut inst: Instance| {
                 inst.density_scale *= self.fade(inst.distance);
                 inst
-            })
-            .collect();
+            };
+            self.push_instances(
+                &mut instances,
+                (id, flake.prototype),
+                rel,
+                rotation,
+                pick,
+                fade,
+            );
+        }
         let first_object = self.flakes.len() as u32;
-        instances.extend(placed_objects.iter().map(|&(j, rel, rotation, level, k)| {
-            let id = first_object + j as u32;
-            self.instance(id, self.objects[j].prototype, rel, rotation, level, k)
-        }));
+        for &(j, rel, rotation, pick) in &placed_objects {
+            let id = (first_object + j as u32, self.objects[j].prototype);
+            self.push_instances(&mut instances, id, rel, rotation, pick, |inst| inst);
+        }
         let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
         let mut bvh = bvh;
         bvh.build(&bounds);
@@ -362,26 +463,66 @@ impl Scene {
         }
     }
 
-    /// The level and blow-up of prototype `p` at camera-relative `rel`, or `None` if
-    /// it is outside `[near, far]` (which also keeps every bound finite, however far
-    /// an object has moved) or outside the view. `forced` (an object's `level`)
-    /// replaces the level picked by footprint, drawn without widening.
-    fn visible_level(&self, p: u32, rel: Vec3, forced: Option<u32>) -> Option<(u32, f32)> {
+    /// Appends the instance (or, blended, the two twin instances) of `(flake,
+    /// prototype)` drawn as `pick` says, each passed through `finish` (the fade), then
+    /// weighted.
+    fn push_instances(
+        &self,
+        instances: &mut Vec<Instance>,
+        (flake, p): (u32, u32),
+        rel: Vec3,
+        rotation: Quat,
+        pick: LevelPick,
+        finish: impl Fn(Instance) -> Instance,
+    ) {
+        let first = finish(self.instance(flake, p, rel, rotation, pick.level, pick.blow_up));
+        let Some((level, w)) = pick.blend else {
+            instances.push(first);
+            return;
+        };
+        let i = instances.len() as u32;
+        let mut finer = first;
+        finer.density_scale *= 1.0 - w;
+        finer.twin = Some(i + 1);
+        let mut coarser = finish(self.instance(flake, p, rel, rotation, level, 1.0));
+        coarser.density_scale *= w;
+        coarser.twin = Some(i);
+        instances.push(finer);
+        instances.push(coarser);
+    }
+
+    /// The level(s) and blow-up of prototype `p` at camera-relative `rel`, or `None`
+    /// if it is outside `[near, far]` (which also keeps every bound finite, however
+    /// far an object has moved) or outside the view. `forced` (`texture.level` or an
+    /// object's `level`) replaces the level picked by footprint (see
+    /// [`Scene::pick_levels`]). Levels are blended for the volume renderer only.
+    fn visible_level(&self, p: u32, rel: Vec3, forced: Option<u32>) -> Option<LevelPick> {
         let cam = &self.desc.camera;
         let distance = rel.length();
         if !(distance >= cam.near && distance <= cam.far) {
             return None;
         }
         let frame = self.cache.frame(p);
-        let (level, k) = match forced {
-            Some(l) => (l.min(frame.levels() - 1), 1.0),
-            None => self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), distance),
+        let volume = self.desc.render.renderer == Renderer::Volume;
+        let pick = self.pick_levels(
+            frame.fine_voxel() * 1e-3,
+            frame.levels(),
+            distance,
+            forced,
+            volume,
+        );
+        // The bound of a level's grid, halo included, around the flake's centre (the
+        // larger of the two levels' when blended).
+        let radius_m = |level: u32| {
+            let core = frame.level_resolution(level) as f32;
+            let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
+            frame.half_extent * 1e-3 * 3f32.sqrt() * pick.blow_up * halo_scale
         };
-        // The bound of a level's grid, halo included, around the flake's centre.
-        let core = frame.level_resolution(level) as f32;
-        let halo_scale = (core + 2.0 * frame.halo(level) as f32) / core;
-        let radius_m = frame.half_extent * 1e-3 * 3f32.sqrt() * k * halo_scale;
-        self.camera.sees_sphere(rel, radius_m).then_some((level, k))
+        let mut radius = radius_m(pick.level);
+        if let Some((level, _)) = pick.blend {
+            radius = radius.max(radius_m(level));
+        }
+        self.camera.sees_sphere(rel, radius).then_some(pick)
     }
 
     /// Camera-relative position and orientation of a placed object at time `t`:
@@ -474,6 +615,7 @@ impl Scene {
             light_weights: std::sync::OnceLock::new(),
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),
+            twin: None,
         }
     }
 }

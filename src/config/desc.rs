@@ -56,7 +56,8 @@ pub struct ObjectDesc {
     /// Rotation vector rate (axis times degrees per second).
     pub spin_deg_per_s: Vec3,
     /// A level of detail to draw the object at whatever its distance (0 = finest),
-    /// instead of the one picked by its footprint.
+    /// instead of `texture.level` or the one picked by its footprint; at the
+    /// one-voxel level a sub-pixel object is still widened to a pixel.
     pub level: Option<u32>,
 }
 

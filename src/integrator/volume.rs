@@ -17,6 +17,12 @@
 //! `light.shadows`, through every other flake the shadow ray crosses, once per flake
 //! per camera ray.
 //!
+//! A flake blended between two levels (`texture.lod_blend`, see `crate::scene`) is two
+//! twin instances whose densities carry the weights; marched together they give the
+//! blended density and emission. They are one flake for the light: the march toward
+//! the light from a sample of either crosses both twins' densities (the point taken
+//! into each one's grid), and the shadow ray to the other flakes skips both.
+//!
 //! TOML read (via `config`): `[shading]`, `[light]`, `[sky]`, `[texture] step`.
 
 use glam::Vec3;
@@ -68,6 +74,8 @@ struct Active {
     /// Transmittance toward the light through the other flakes, found at the first
     /// sample of this flake on this ray (negative: not yet).
     shadow: f32,
+    /// The ray in the twin's grid space (origin, direction), for a blended flake.
+    twin: Option<(Vec3, Vec3)>,
 }
 
 /// `(1 - exp(-x)) / x`, stable at 0.
@@ -80,11 +88,12 @@ pub fn one_minus_exp_over(x: f32) -> f32 {
     }
 }
 
-/// Collects the flakes `ray` crosses within `[0, t_max]`, sorted by entry (then id).
-fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: Option<u32>, out: &mut Vec<Hit>) {
+/// Collects the flakes `ray` crosses within `[0, t_max]`, but those of `exclude`,
+/// sorted by entry (then id).
+fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: &[u32], out: &mut Vec<Hit>) {
     out.clear();
     frame.bvh.candidates(ray, t_max, |i| {
-        if Some(i) == exclude {
+        if exclude.contains(&i) {
             return;
         }
         if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter(ray, t_max) {
@@ -124,6 +133,7 @@ fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
 /// appended to `weights`.
 fn activate(
     frame: &Frame,
+    ray: &Ray,
     h: &Hit,
     weights: &mut Vec<(u32, f32)>,
     facing: &mut Vec<(u32, f32)>,
@@ -137,6 +147,10 @@ fn activate(
     }
     let first = weights.len() as u32;
     weights.extend_from_slice(facing);
+    let twin = frame.instances[h.instance as usize].twin.map(|j| {
+        let m = frame.instances[j as usize].grid_from_world;
+        (m.transform_point3(ray.origin), m.transform_vector3(ray.dir))
+    });
     Active {
         instance: h.instance,
         t_out: h.t_out,
@@ -146,6 +160,7 @@ fn activate(
         to_eye,
         weights: (first, weights.len() as u32),
         shadow: -1.0,
+        twin,
     }
 }
 
@@ -171,7 +186,7 @@ pub fn radiance(
         facing,
     } = scratch;
     weights.clear();
-    collect_hits(frame, ray, f32::INFINITY, None, hits);
+    collect_hits(frame, ray, f32::INFINITY, &[], hits);
     let cx = RayContext {
         scene,
         frame,
@@ -190,7 +205,7 @@ pub fn radiance(
         while next_hit < hits.len() && hits[next_hit].t_in <= t {
             let h = hits[next_hit];
             next_hit += 1;
-            let a = activate(frame, &h, weights, facing);
+            let a = activate(frame, ray, &h, weights, facing);
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
                 march(
@@ -317,9 +332,12 @@ fn march(
                             shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits)
                         };
                     }
-                    let lit = light.intensity
-                        * a.shadow
-                        * (-gamma * self_depth(inst, g, inst.to_light)).exp();
+                    let mut depth_to_light = self_depth(inst, g, inst.to_light);
+                    if let (Some(j), Some((o, d))) = (inst.twin, a.twin) {
+                        let twin = &frame.instances[j as usize];
+                        depth_to_light += self_depth(twin, o + d * ts, twin.to_light);
+                    }
+                    let lit = light.intensity * a.shadow * (-gamma * depth_to_light).exp();
                     texture.shade(
                         &sample,
                         inst.to_light,
@@ -343,7 +361,7 @@ fn march(
 }
 
 /// `exp(-gamma * sum rho)` from the world point `world` toward the light through every
-/// flake but `instance` (1 when `light.shadows` is off). It is evaluated once per flake
+/// flake but `instance` and its twin (1 when `light.shadows` is off). It is evaluated once per flake
 /// per camera ray, at the first sample where the ray meets the flake's density: the
 /// shadow another flake casts varies over millimetres, a pixel's footprint on the
 /// flake, not along the few voxels the ray crosses inside it.
@@ -359,7 +377,11 @@ fn shadow_transmittance(
         return 1.0;
     }
     let ray = Ray::new(world, scene.to_light);
-    collect_hits(frame, &ray, f32::INFINITY, Some(instance), shadow_hits);
+    let exclude = match frame.instances[instance as usize].twin {
+        Some(twin) => [instance, twin],
+        None => [instance, instance],
+    };
+    collect_hits(frame, &ray, f32::INFINITY, &exclude, shadow_hits);
     let mut depth = 0.0;
     for h in shadow_hits.iter() {
         let other = &frame.instances[h.instance as usize];
