@@ -296,6 +296,10 @@ fn march(
         let ts = t0 + (s as f32 + 0.5) * dt;
         let mut depth = 0.0f32;
         let mut emission = Vec3::ZERO;
+        // Depth toward the light of the twin pairs met at this sample, by the pair's
+        // lower instance id.
+        let mut pairs = [(u32::MAX, 0.0f32); 4];
+        let mut n_pairs = 0;
         for a in active.iter_mut() {
             let inst = &frame.instances[a.instance as usize];
             // Every instance of a volume frame has its texture (see Instance::texture).
@@ -332,11 +336,26 @@ fn march(
                             shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits)
                         };
                     }
-                    let mut depth_to_light = self_depth(inst, g, inst.to_light);
-                    if let (Some(j), Some((o, d))) = (inst.twin, a.twin) {
-                        let twin = &frame.instances[j as usize];
-                        depth_to_light += self_depth(twin, o + d * ts, twin.to_light);
-                    }
+                    let depth_to_light = match (inst.twin, a.twin) {
+                        // Twins: through both, the same sum for either (found once).
+                        (Some(j), Some((o, d))) => {
+                            let key = a.instance.min(j);
+                            match pairs[..n_pairs].iter().find(|p| p.0 == key) {
+                                Some(&(_, depth)) => depth,
+                                None => {
+                                    let twin = &frame.instances[j as usize];
+                                    let depth = self_depth(inst, g, inst.to_light)
+                                        + self_depth(twin, o + d * ts, twin.to_light);
+                                    if n_pairs < pairs.len() {
+                                        pairs[n_pairs] = (key, depth);
+                                        n_pairs += 1;
+                                    }
+                                    depth
+                                }
+                            }
+                        }
+                        _ => self_depth(inst, g, inst.to_light),
+                    };
                     let lit = light.intensity * a.shadow * (-gamma * depth_to_light).exp();
                     texture.shade(
                         &sample,
