@@ -160,7 +160,8 @@ fn blending_levels_removes_the_pop_at_each_switch() {
     // hard switch makes its flux jump (measured: +12, +19, +16, +29 and +4 % at the
     // switches to levels 1 to 5). With lod_blend = 1 the jump is spread over the
     // level's whole width: the largest frame-to-frame step is +8.8 % (at 0.45 to
-    // 0.59 m, where one frame spans 0.4 of a level), and the flux never drops.
+    // 0.59 m, where one frame spans 0.4 of a level), and the flux never drops by more
+    // than 0.2 % (pixel noise; asserted: 1 %).
     let speed = 5.7 / 3.9;
     let frames: Vec<u32> = (0..40).collect();
     let (hard, hard_levels) = fluxes(&[("texture", "lod_blend = 0")], speed, &frames);
