@@ -3,9 +3,12 @@
 //!
 //! - `rmse`: root mean square over every pixel and channel; `psnr = 10 log10(1 / mse)`
 //!   (peak 1), capped at [`PSNR_CAP`] dB so identical images give a finite number.
-//! - `*_flake`: the same over the pixels a flake touches: those where the reference or
-//!   the image differs from its own background (the same frame with no flake, from the
-//!   same renderer) by more than [`FLAKE_EPS`] in some channel.
+//! - `*_flake`: the image's whole squared error (every pixel) per pixel the reference's
+//!   flakes touch: those where the reference differs from its own background (the same
+//!   frame with no flake, from the same renderer) by more than [`FLAKE_EPS`] in some
+//!   channel. Normalising by the reference's flake pixels, not by the pixels either
+//!   image touches, keeps an image that smears a flake over many pixels from diluting
+//!   its error; it is the whole-image RMSE scaled by `sqrt(pixels / flake pixels)`.
 //! - `bias`: mean luminance of the image minus that of the reference, over every pixel.
 //! - `light_ratio`: the flakes' light in the image over theirs in the reference, each
 //!   summed over the image as luminance minus its background (1 = no bias; the
@@ -42,7 +45,7 @@ pub struct ImageMetrics {
     pub psnr: f64,
     pub rmse_flake: f64,
     pub psnr_flake: f64,
-    /// Pixels a flake touches (in either image).
+    /// Pixels the reference's flakes touch.
     pub flake_pixels: usize,
     pub bias: f64,
     /// Flake light of the image over the reference's (1 when the reference has none
@@ -80,28 +83,22 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
             && reference.background.len() == n,
         "images of different sizes"
     );
-    let (mut sq, mut sq_flake, mut flake_pixels) = (0.0f64, 0.0f64, 0usize);
+    let (mut sq, mut flake_pixels) = (0.0f64, 0usize);
     let mut bias = 0.0f64;
     for i in 0..n {
         let (p, r) = (image.pixels[i] * exposure, reference.pixels[i] * exposure);
         let d = p - r;
-        let e = (d * d).to_array().iter().map(|&v| v as f64).sum::<f64>();
-        sq += e;
+        sq += (d * d).to_array().iter().map(|&v| v as f64).sum::<f64>();
         bias += luminance(p) - luminance(r);
-        let touched = |a: Vec3, b: Vec3| ((a - b) * exposure).abs().max_element() > FLAKE_EPS;
-        if touched(image.pixels[i], image.background[i])
-            || touched(reference.pixels[i], reference.background[i])
-        {
-            sq_flake += e;
-            flake_pixels += 1;
-        }
+        let touched = ((reference.pixels[i] - reference.background[i]) * exposure)
+            .abs()
+            .max_element()
+            > FLAKE_EPS;
+        flake_pixels += touched as usize;
     }
     let mse = sq / (3 * n.max(1)) as f64;
-    let mse_flake = if flake_pixels > 0 {
-        sq_flake / (3 * flake_pixels) as f64
-    } else {
-        0.0
-    };
+    // No flake in the reference: the error per pixel of the image.
+    let mse_flake = sq / (3 * flake_pixels.max(1).min(n.max(1))) as f64;
     let light = flake_light(image, exposure);
     let reference_light = flake_light(reference, exposure);
     let light_ratio = if reference_light.abs() > 1e-12 {
@@ -211,10 +208,16 @@ mod tests {
         let m = compare(shot(&image, &bg), shot(&reference, &bg), 1.0);
         let mse = (3.0 * 0.04 + 3.0 * 0.01) / 12.0;
         assert!((m.rmse - f64::sqrt(mse)).abs() < 1e-6, "{m:?}");
-        let mse_flake = (3.0 * 0.04 + 3.0 * 0.01) / 6.0;
+        // All the error, per flake pixel of the reference (one).
+        let mse_flake = (3.0 * 0.04 + 3.0 * 0.01) / 3.0;
         assert!((m.rmse_flake - f64::sqrt(mse_flake)).abs() < 1e-6);
         assert!((m.psnr - 10.0 * (1.0 / mse).log10()).abs() < 1e-4);
-        assert_eq!(m.flake_pixels, 2);
+        assert_eq!(m.flake_pixels, 1);
+        // Smearing the same error over more pixels does not lower it.
+        let mut smeared = image.clone();
+        smeared[2] = Vec3::splat(0.2);
+        let m3 = compare(shot(&smeared, &bg), shot(&reference, &bg), 1.0);
+        assert!(m3.rmse_flake > m.rmse_flake);
         // Luminance of grey v is v: bias = (-0.2 + 0.1) / 4.
         assert!((m.bias + 0.025).abs() < 1e-6);
         // Light: image 0.2 + 0.1 = 0.3, reference 0.4.

@@ -69,7 +69,8 @@ fn empty_file_gives_the_defaults() {
 #[test]
 fn reference_example_matches_the_defaults() {
     let doc = include_str!("../../README.md");
-    let start = doc.find("```toml\n").map(|i| i + 8);
+    let defaults = doc.find("### Every key at its default").unwrap_or(0);
+    let start = doc[defaults..].find("```toml\n").map(|i| defaults + i + 8);
     let block = start.and_then(|s| doc[s..].find("```").map(|e| &doc[s..s + e]));
     let Some(block) = block else {
         panic!("README.md has no ```toml block");
@@ -428,7 +429,14 @@ fn every_shipped_config_loads() {
     for entry in entries.flatten() {
         let path = entry.path();
         if path.extension().is_some_and(|e| e == "toml") {
-            if let Err(e) = load(&path) {
+            // Study files (`[study]`) load as studies, with every point's scene.
+            let text = std::fs::read_to_string(&path).unwrap();
+            let result = if text.lines().any(|l| l.trim() == "[study]") {
+                super::study::load_study(&path).map(|_| ())
+            } else {
+                load(&path).map(|_| ())
+            };
+            if let Err(e) = result {
                 panic!("{e}");
             }
         }

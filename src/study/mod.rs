@@ -120,11 +120,18 @@ fn fnv(text: &str) -> String {
     format!("{h:016x}")
 }
 
+/// Bumped whenever what a study measures or how changes, so that a rerun after an
+/// upgrade measures again instead of keeping results of the old definitions.
+const MEASURE_VERSION: u32 = 2;
+
 /// The key of a run of `desc` over the study's frames and repeats.
 fn run_key(study: &StudyDesc, desc: &SceneDesc) -> String {
     fnv(&format!(
-        "{desc:?}|{:?}|{}|{}",
-        study.frames, study.repeats, study.reference_spp
+        "{MEASURE_VERSION}|{}|{desc:?}|{:?}|{}|{}",
+        env!("CARGO_PKG_VERSION"),
+        study.frames,
+        study.repeats,
+        study.reference_spp
     ))
 }
 
@@ -231,15 +238,10 @@ fn sequence_metrics(
     let pixels = films.first().map_or(1, |f| f.pixels.len()) as f64;
     let n = per.len().max(1) as f64;
     let mse = per.iter().map(|m| m.rmse * m.rmse).sum::<f64>() / n;
+    // Every frame's squared error over every frame's reference flake pixels (the
+    // per-frame definition, pooled).
     let flake_px: usize = per.iter().map(|m| m.flake_pixels).sum();
-    let mse_flake = if flake_px > 0 {
-        per.iter()
-            .map(|m| m.rmse_flake * m.rmse_flake * m.flake_pixels as f64)
-            .sum::<f64>()
-            / flake_px as f64
-    } else {
-        0.0
-    };
+    let mse_flake = mse * n * pixels / (flake_px.max(1) as f64).min(n * pixels);
     let light: f64 = per.iter().map(|m| m.light).sum();
     let reference_light: f64 = per.iter().map(|m| m.reference_light).sum();
     let light_ratio = if reference_light.abs() > 1e-12 {
@@ -247,7 +249,6 @@ fn sequence_metrics(
     } else {
         1.0
     };
-    let _ = pixels;
     let pooled = ImageMetrics {
         rmse: mse.sqrt(),
         psnr: crate::metrics::psnr(mse),
@@ -352,10 +353,16 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     shadow_modes.sort_unstable();
     shadow_modes.dedup();
     let methods = study_methods(&descs);
-    let base = descs
-        .iter()
-        .find(|d| d.render.renderer == Renderer::Volume)
-        .cloned();
+    // The LOD tables and the gamma fit start from the study's own scene (the scene
+    // file with [base], no axis applied), drawn with each method in turn.
+    let base = if methods.is_empty() {
+        None
+    } else {
+        Some(study.point_desc(&Point {
+            settings: Vec::new(),
+            geometry_spp: None,
+        })?)
+    };
     let levels = base
         .as_ref()
         .map_or(0, |b| b.texture.resolution.trailing_zeros() as u64 + 1);
@@ -370,8 +377,12 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let base_key = |what: &str| {
         base.as_ref().map_or(String::new(), |b| {
             fnv(&format!(
-                "{what}|{b:?}|{methods:?}|{:?}|{:?}|{:?}|{}",
-                study.lod_blend, study.gamma_range, study.frames, study.reference_spp
+                "{MEASURE_VERSION}|{}|{what}|{b:?}|{methods:?}|{:?}|{:?}|{:?}|{}",
+                env!("CARGO_PKG_VERSION"),
+                study.lod_blend,
+                study.gamma_range,
+                study.frames,
+                study.reference_spp
             ))
         })
     };

@@ -342,6 +342,8 @@ impl LodTables {
                     rmse_flake: c(m.rmse_flake),
                     psnr_flake: c(m.psnr_flake),
                     light_ratio: c(m.light_ratio),
+                    light: c(m.light),
+                    reference_light: c(m.reference_light),
                     ..Default::default()
                 },
                 render_ms: c(render_ms),
@@ -391,22 +393,28 @@ impl LodTables {
     }
 }
 
-/// The popping of one run: (largest |step| of the light ratio at a level switch of the
-/// unblended run, median |step| elsewhere, switches).
+/// The light step between frames `i` and `i + 1` of a run: the change of its light
+/// ratio (the flakes' light over the reference's). A flake moving away or turning
+/// changes both lights by the same factor and leaves the ratio; a level switch that
+/// pops is a spike. `None` where a ratio is not finite.
+fn light_step(a: &LodRow, b: &LodRow) -> Option<f64> {
+    let d = b.metrics.light_ratio - a.metrics.light_ratio;
+    d.is_finite().then_some(d.abs())
+}
+
+/// The popping of one run: the largest [`light_step`] at a switch of the unblended
+/// run (`switches`: steps `i` to `i + 1`), and the median step elsewhere.
 fn popping(run: &[&LodRow], switches: &[usize]) -> (f64, f64) {
-    let steps: Vec<f64> = run
-        .windows(2)
-        .map(|w| (w[1].metrics.light_ratio - w[0].metrics.light_ratio).abs())
-        .collect();
+    let steps: Vec<Option<f64>> = run.windows(2).map(|w| light_step(w[0], w[1])).collect();
     let at = switches
         .iter()
-        .filter_map(|&i| steps.get(i).copied())
+        .filter_map(|&i| steps.get(i).copied().flatten())
         .fold(0.0, f64::max);
     let elsewhere: Vec<f64> = steps
         .iter()
         .enumerate()
         .filter(|(i, _)| !switches.contains(i))
-        .map(|(_, s)| *s)
+        .filter_map(|(_, s)| *s)
         .collect();
     (at, super::median(elsewhere))
 }
@@ -514,7 +522,9 @@ fn error_plot(
 
 /// A point label without its first word (the method or `geometry`: the series says it).
 fn short_label(label: &str) -> String {
-    label.split_once(' ').map_or(String::new(), |(_, rest)| rest.to_string())
+    label
+        .split_once(' ')
+        .map_or(String::new(), |(_, rest)| rest.to_string())
 }
 
 /// Piecewise-linear interpolation in log-log of `y` at `x` on points sorted by x;
@@ -736,7 +746,7 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
         write_lod(&mut md, out, lod, &o.lod_key)?;
     }
     if let Some(rows) = &o.gamma {
-        write_gamma(&mut md, out, rows, &o.gamma_key)?;
+        write_gamma(&mut md, out, rows, &o.gamma_key, study.gamma_range)?;
     }
     write_atomically(&out.join("report.md"), md.as_bytes())
 }
@@ -945,15 +955,14 @@ fn mode_label(m: LodMode) -> String {
 
 /// The level-of-detail section: per frame the level chosen, every level's error, the
 /// light's jumps at the switches with and without blending, the cost.
-const LOD_HEADER: &str =
-    "key,tracked,method,mode,frame,distance_m,level,rmse_flake,psnr_flake,light_ratio,render_ms";
+const LOD_HEADER: &str = "key,tracked,method,mode,frame,distance_m,level,rmse_flake,psnr_flake,light_ratio,light,reference_light,render_ms";
 
 fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<()> {
     let mut csv = format!("{LOD_HEADER}\n");
     for r in &lod.rows {
         let _ = writeln!(
             csv,
-            "{key},{},{},\"{}\",{},{},{},{},{},{},{}",
+            "{key},{},{},\"{}\",{},{},{},{},{},{},{},{},{}",
             lod.tracked,
             method_name(r.method),
             mode_label(r.mode),
@@ -963,6 +972,8 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
             g(r.metrics.rmse_flake),
             g(r.metrics.psnr_flake),
             g(r.metrics.light_ratio),
+            g(r.metrics.light),
+            g(r.metrics.reference_light),
             g(r.render_ms)
         );
     }
@@ -973,7 +984,7 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
     } else {
         "the flakes in view (means)"
     };
-    let _ = writeln!(md, "Distances and levels are those of {who}. The light ratio is the flakes' light over the reference's (1 = exact); a level switch pops when the ratio jumps between two frames. `lod.csv` has every frame.\n");
+    let _ = writeln!(md, "Distances and levels are those of {who}. The light ratio is the flakes' light over the reference's (1 = exact). The light step between two frames is the change of that ratio (0 when the image's light follows the reference's as the flake moves and turns); a switch that pops is a spike at the switch. `lod.csv` has every frame.\n");
     let blends = lod.blends();
     let levels = lod.levels();
     let mut light_series = Vec::new();
@@ -991,10 +1002,13 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
         // the frames on both sides of each switch (lod.csv has them all).
         let every = hard.len().div_ceil(24).max(1);
         let shown = |j: usize| {
-            j % every == 0 || sw.iter().any(|&i| j == i || j == i + 1) || j + 1 == hard.len()
+            j.is_multiple_of(every) || sw.iter().any(|&i| j == i || j == i + 1) || j + 1 == hard.len()
         };
         if every > 1 {
-            let _ = writeln!(md, "(every {every}th frame and the frames around each switch)\n");
+            let _ = writeln!(
+                md,
+                "(every {every}th frame and the frames around each switch)\n"
+            );
         }
         let _ = writeln!(
             md,
@@ -1089,7 +1103,7 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                     .join(", ")
             }
         );
-        let _ = writeln!(md, "| lod_blend | largest light jump at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |");
+        let _ = writeln!(md, "| lod_blend | largest light step at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |");
         let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
         let base_ms = hard.iter().map(|r| r.render_ms).sum::<f64>() / hard.len().max(1) as f64;
         for (bi, &b) in blends.iter().enumerate() {
@@ -1114,6 +1128,43 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                     .collect(),
                 point_labels: Vec::new(),
             });
+        }
+        // The step at each switch, per blend value.
+        if !sw.is_empty() {
+            let _ = writeln!(
+                md,
+                "\n| switch (frames) | levels | {} |",
+                blends
+                    .iter()
+                    .map(|b| format!("step at lod_blend {b}"))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+            let _ = writeln!(md, "| --- | --- |{}", " --- |".repeat(blends.len()));
+            for &i in &sw {
+                let steps: Vec<String> = blends
+                    .iter()
+                    .map(|&b| {
+                        let run = lod.series(method, LodMode::Blend(b));
+                        match (run.get(i), run.get(i + 1)) {
+                            (Some(a), Some(c)) => {
+                                light_step(a, c).map_or("-".into(), |v| format!("{v:.4}"))
+                            }
+                            _ => "-".into(),
+                        }
+                    })
+                    .collect();
+                let _ = writeln!(
+                    md,
+                    "| {} to {} ({:.3} m) | {} to {} | {} |",
+                    hard[i].frame,
+                    hard[i + 1].frame,
+                    hard[i + 1].distance,
+                    g(hard[i].level),
+                    g(hard[i + 1].level),
+                    steps.join(" | ")
+                );
+            }
         }
         let _ = writeln!(md);
         if mi == 0 {
@@ -1174,7 +1225,13 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
 /// The gamma section and `gamma.csv`.
 const GAMMA_HEADER: &str = "key,method,level,resolution,best_gamma,best_rmse,base_gamma,base_rmse,shared_gamma,shared_rmse";
 
-fn write_gamma(md: &mut String, out: &Path, rows: &[GammaRow], key: &str) -> Result<()> {
+fn write_gamma(
+    md: &mut String,
+    out: &Path,
+    rows: &[GammaRow],
+    key: &str,
+    range: Option<(f32, f32)>,
+) -> Result<()> {
     let mut csv = format!("{GAMMA_HEADER}\n");
     for r in rows {
         let _ = writeln!(
@@ -1197,23 +1254,35 @@ fn write_gamma(md: &mut String, out: &Path, rows: &[GammaRow], key: &str) -> Res
     let _ = writeln!(md, "| method | level | resolution | best gamma | rmse at best | rmse at the scene's gamma | rmse at the shared gamma | shared costs |");
     let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut methods: Vec<Method> = Vec::new();
+    // A best gamma at an end of the range searched may lie beyond it.
+    let (lo, hi) = range.unwrap_or((0.0, f32::INFINITY));
+    let at_end = |g: f32| g <= lo * 1.02 || g >= hi / 1.02;
+    let mut ends = false;
     for r in rows {
         if !methods.contains(&r.method) {
             methods.push(r.method);
         }
+        ends |= at_end(r.best_gamma);
         let _ = writeln!(
             md,
-            "| {} | {} | {}^3 | {:.3} | {:.3e} | {:.3e} (gamma {}) | {:.3e} (gamma {:.3}) | {:+.1} % |",
+            "| {} | {} | {}^3 | {:.3}{} | {:.3e} | {:.3e} (gamma {}) | {:.3e} (gamma {:.3}) | {:+.1} % |",
             method_name(r.method),
             r.level,
             r.resolution,
             r.best_gamma,
+            if at_end(r.best_gamma) { " *" } else { "" },
             r.best_rmse,
             r.base_rmse,
             r.base_gamma,
             r.shared_rmse,
             r.shared_gamma,
             100.0 * (r.shared_rmse / r.best_rmse.max(1e-30) - 1.0)
+        );
+    }
+    if ends {
+        let _ = writeln!(
+            md,
+            "\n\\* at an end of the range searched ([{lo}, {hi}], `[gamma] range`): the best may lie beyond it."
         );
     }
     let _ = writeln!(md);
@@ -1228,7 +1297,7 @@ fn write_gamma(md: &mut String, out: &Path, rows: &[GammaRow], key: &str) -> Res
         });
         let _ = writeln!(
             md,
-            "- {}: best gammas from {lo:.3} to {hi:.3}; one gamma ({:.3}) {} every level (worst level {:+.1} % over its own best).",
+            "- {}: best gammas from {lo:.3} to {hi:.3}; one gamma ({:.3}) {} every level (worst level {:+.1} % over its own best; serving means within 5 %).",
             method_name(m),
             sel.first().map_or(0.0, |r| r.shared_gamma),
             if worst <= 0.05 { "serves" } else { "does not serve" },
@@ -1285,9 +1354,11 @@ pub fn read_lod(path: &Path, key: &str) -> Option<LodTables> {
                 rmse_flake: num(7)?,
                 psnr_flake: num(8)?,
                 light_ratio: num(9)?,
+                light: num(10)?,
+                reference_light: num(11)?,
                 ..Default::default()
             },
-            render_ms: num(10)?,
+            render_ms: num(12)?,
         });
     }
     Some(t)
