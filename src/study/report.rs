@@ -484,6 +484,16 @@ fn error_plot(
             families.push(f);
         }
     }
+    let xy: Vec<(f64, f64)> = results
+        .iter()
+        .map(|r| (x(r), r.metrics.rmse_flake))
+        .collect();
+    let on_front = pareto(&xy);
+    // Labels on the front's points and the geometry points only: a label per point
+    // of a large sweep would cover the plot.
+    let labelled = |r: &PointResult| {
+        r.renderer == Renderer::Geometry || on_front.iter().any(|&i| std::ptr::eq(&results[i], r))
+    };
     let series = families
         .iter()
         .enumerate()
@@ -498,15 +508,20 @@ fn error_plot(
                 marker: MARKERS[i % MARKERS.len()],
                 line: f == "geometry",
                 points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
-                point_labels: pts.iter().map(|r| short_label(&r.label)).collect(),
+                point_labels: pts
+                    .iter()
+                    .map(|r| {
+                        if labelled(r) {
+                            short_label(&r.label)
+                        } else {
+                            String::new()
+                        }
+                    })
+                    .collect(),
             }
         })
         .collect();
-    let xy: Vec<(f64, f64)> = results
-        .iter()
-        .map(|r| (x(r), r.metrics.rmse_flake))
-        .collect();
-    let front = pareto(&xy).into_iter().map(|i| xy[i]).collect();
+    let front = on_front.into_iter().map(|i| xy[i]).collect();
     Plot {
         title: title.into(),
         x_label: x_label.into(),
@@ -1002,7 +1017,9 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
         // the frames on both sides of each switch (lod.csv has them all).
         let every = hard.len().div_ceil(24).max(1);
         let shown = |j: usize| {
-            j.is_multiple_of(every) || sw.iter().any(|&i| j == i || j == i + 1) || j + 1 == hard.len()
+            j.is_multiple_of(every)
+                || sw.iter().any(|&i| j == i || j == i + 1)
+                || j + 1 == hard.len()
         };
         if every > 1 {
             let _ = writeln!(
