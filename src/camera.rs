@@ -64,6 +64,52 @@ impl Camera {
         (0.5 - 0.5 * dir.dot(self.up) / (z * self.tan_half)).clamp(0.0, 1.0)
     }
 
+    /// The image position (pixels, `(0, 0)` the top-left corner) of a camera-relative
+    /// point in front of the camera; the inverse of [`Camera::ray`].
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        let z = p.dot(self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let sx = p.dot(self.right) / (z * self.tan_half * self.aspect());
+        let sy = p.dot(self.up) / (z * self.tan_half);
+        Some((
+            (sx + 1.0) * 0.5 * self.width as f32,
+            (1.0 - sy) * 0.5 * self.height as f32,
+        ))
+    }
+
+    /// The pixels `(x0, y0, x1, y1)` (half-open, clamped to the image) that a
+    /// camera-relative box covers, widened by `margin` pixels; `None` if any corner
+    /// is behind the camera or the box is outside the image.
+    pub fn window(&self, b: &crate::math::Bounds, margin: u32) -> Option<(u32, u32, u32, u32)> {
+        let (mut lo, mut hi) = (
+            glam::Vec2::splat(f32::INFINITY),
+            glam::Vec2::splat(f32::NEG_INFINITY),
+        );
+        for i in 0..8 {
+            let c = Vec3::new(
+                if i & 1 == 0 { b.min.x } else { b.max.x },
+                if i & 2 == 0 { b.min.y } else { b.max.y },
+                if i & 4 == 0 { b.min.z } else { b.max.z },
+            );
+            let (x, y) = self.project(c)?;
+            lo = lo.min(glam::Vec2::new(x, y));
+            hi = hi.max(glam::Vec2::new(x, y));
+        }
+        let m = margin as f32;
+        let clamp = |v: f32, n: u32| v.clamp(0.0, n as f32) as u32;
+        let (x0, y0) = (
+            clamp((lo.x - m).floor(), self.width),
+            clamp((lo.y - m).floor(), self.height),
+        );
+        let (x1, y1) = (
+            clamp((hi.x + m).ceil(), self.width),
+            clamp((hi.y + m).ceil(), self.height),
+        );
+        (x0 < x1 && y0 < y1).then_some((x0, y0, x1, y1))
+    }
+
     /// Whether a sphere (camera-relative centre, radius) can be seen.
     pub fn sees_sphere(&self, center: Vec3, radius: f32) -> bool {
         let z = center.dot(self.forward);
@@ -82,6 +128,37 @@ impl Camera {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn project_inverts_ray() {
+        let cam = super::Camera::new(
+            &crate::config::CameraDesc {
+                position: glam::Vec3::ZERO,
+                target: glam::Vec3::new(0.3, 0.1, 1.0),
+                up: glam::Vec3::Y,
+                fov_deg: 30.0,
+                near: 0.01,
+                far: 10.0,
+            },
+            &crate::config::OutputDesc {
+                width: 64,
+                height: 48,
+                frames: 1,
+                fps: 24.0,
+                exposure: 1.0,
+                view: crate::config::ViewMode::Shaded,
+            },
+        );
+        for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
+            let r = cam.ray(x, y);
+            let (px, py) = cam.project(r.dir * 3.0).unwrap();
+            assert!(
+                (px - x).abs() < 1e-3 && (py - y).abs() < 1e-3,
+                "{x} {y} -> {px} {py}"
+            );
+        }
+        assert!(cam.project(-cam.forward).is_none());
+    }
+
     use super::*;
     use crate::config::ViewMode;
 

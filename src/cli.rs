@@ -265,12 +265,6 @@ fn study(args: StudyArgs) -> Result<()> {
             .in_file(&out_dir));
     }
     let pool = thread_pool(args.threads)?;
-    if args.fresh {
-        let csv = out_dir.join("points.csv");
-        if csv.is_file() {
-            std::fs::remove_file(&csv).map_err(|e| Error::io(&csv, &e))?;
-        }
-    }
     // Step 2: run.
     let outcome = pool.install(|| {
         crate::study::run(
@@ -278,6 +272,7 @@ fn study(args: StudyArgs) -> Result<()> {
             &crate::study::StudyOptions {
                 out_dir: out_dir.clone(),
                 progress: !args.quiet,
+                fresh: args.fresh,
             },
         )
     })?;

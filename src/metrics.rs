@@ -38,6 +38,16 @@ pub fn psnr(mse: f64) -> f64 {
     (10.0 * (1.0 / mse.max(1e-15)).log10()).min(PSNR_CAP)
 }
 
+/// `light / reference_light`, or 1 where the reference has no light (the ratio is
+/// undefined; an image with light where the reference has none shows in the RMSE).
+pub fn ratio(light: f64, reference_light: f64) -> f64 {
+    if reference_light.abs() > 1e-12 {
+        light / reference_light
+    } else {
+        1.0
+    }
+}
+
 /// One image against its reference.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ImageMetrics {
@@ -48,8 +58,7 @@ pub struct ImageMetrics {
     /// Pixels the reference's flakes touch.
     pub flake_pixels: usize,
     pub bias: f64,
-    /// Flake light of the image over the reference's (1 when the reference has none
-    /// and the image has none; the image's light over a tiny floor otherwise).
+    /// Flake light of the image over the reference's ([`ratio`]).
     pub light_ratio: f64,
     /// Flake light of the image (summed luminance above its background).
     pub light: f64,
@@ -101,13 +110,7 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
     let mse_flake = sq / (3 * flake_pixels.max(1).min(n.max(1))) as f64;
     let light = flake_light(image, exposure);
     let reference_light = flake_light(reference, exposure);
-    let light_ratio = if reference_light.abs() > 1e-12 {
-        light / reference_light
-    } else if light.abs() <= 1e-12 {
-        1.0
-    } else {
-        light / 1e-12
-    };
+    let light_ratio = ratio(light, reference_light);
     ImageMetrics {
         rmse: mse.sqrt(),
         psnr: psnr(mse),

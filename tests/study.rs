@@ -181,6 +181,16 @@ fn bad_study_files_exit_2_and_write_nothing() {
             "[study]\nscene = \"scene.toml\"\n[gamma]\nrange = [2, 1]\n",
             "gamma.range",
         ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [1, 1.0]\n",
+            "twice",
+        ),
+        // Refused only when the scene is built (dense textures over the memory limit):
+        // still before anything is written.
+        (
+            "[study]\nscene = \"scene.toml\"\n[base]\nsnow = { prototypes = 3 }\n[sweep]\nresolution = [16, 512]\n",
+            "texture.resolution",
+        ),
     ];
     for (i, (text, expect)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad{i}.toml"));
@@ -301,4 +311,46 @@ rotation_deg = [-60, 20, 0]
         "{best:?} vs {one:?}"
     );
     assert!((best.light_ratio - 1.0).abs() < 0.1, "{best:?}");
+}
+
+/// A study whose single-valued axes (here `shadows = true`, not the scene's default)
+/// also set the scene of its LOD tables and gamma fit, and whose scene reads a mesh
+/// relative to the scene file's folder, not the study's.
+#[test]
+fn single_valued_axes_set_the_base_and_paths_follow_the_scene() {
+    let dir = temp("base");
+    let scenes = dir.join("scenes");
+    std::fs::create_dir_all(&scenes).unwrap();
+    std::fs::write(
+        scenes.join("tri.obj"),
+        "v -1 -1 0\nv 1 -1 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    let scene = format!(
+        "{TINY_SCENE}[[object]]\nshape = \"obj\"\npath = \"tri.obj\"\nsize_mm = 4\nposition = [0.003, 0.0, 0.2]\n"
+    );
+    std::fs::write(scenes.join("scene.toml"), scene).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(
+        &path,
+        "[study]\nscene = \"scenes/scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"improved\"\nshadows = true\ngeometry_spp = 1\n[lod]\nblend = 1\n[gamma]\nrange = [0.5, 2]\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = study(&[
+        path.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let lod = std::fs::read_to_string(out.join("lod.csv")).unwrap();
+    // The unblended run is made even though [lod] lists only 1.
+    assert!(lod.contains("\"auto, lod_blend 0\""), "{lod}");
+    assert!(lod.contains("\"auto, lod_blend 1\""), "{lod}");
+    assert!(out.join("gamma.csv").is_file());
 }

@@ -226,7 +226,8 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         }
     }
     // The base scene itself must be valid (errors name the study file's [base]).
-    let base_desc = super::build(&base, &super::default_name(&scene_file), base_dir)
+    let scene_dir = scene_file.parent().unwrap_or(Path::new(""));
+    let base_desc = super::build(&base, &super::default_name(&scene_file), scene_dir)
         .map_err(|e| prefix(e, "base (the scene with [base] over it)"))?;
     let frames = crate::cli::parse_range(
         &frames_text,
@@ -256,6 +257,19 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
             Value::Array(items) => items.clone(),
             v => vec![v.clone()],
         };
+        if let Some(i) = (1..values.len()).find(|&i| {
+            values[..i]
+                .iter()
+                .any(|v| value_label(v) == value_label(&values[i]))
+        }) {
+            return Err(w.error(
+                axis.name,
+                format!(
+                    "lists {} twice; allowed: each value at most once",
+                    value_label(&values[i])
+                ),
+            ));
+        }
         sweep.push((*axis, values));
     }
     let geometry_spp = w
@@ -316,17 +330,23 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         lod_blend,
         gamma_range,
     };
-    // Every point must be a valid scene: checked now, before anything runs.
-    let points = study.points();
-    if points.len() > MAX_POINTS {
+    // Every point must be a valid scene: checked now, before anything runs. The count
+    // first, without making the points (a product of long axes overflows memory).
+    let count = study.point_count();
+    if count > MAX_POINTS {
         return Err(Error::key(
             "sweep",
             format!(
                 "{} points; allowed: at most {MAX_POINTS} (sweep fewer values)",
-                points.len()
+                if count == usize::MAX {
+                    "more than 2^64".to_string()
+                } else {
+                    count.to_string()
+                }
             ),
         ));
     }
+    let points = study.points();
     for p in &points {
         study.point_desc(p)?;
     }
@@ -431,6 +451,53 @@ impl StudyDesc {
             .iter()
             .find(|(n, _)| *n == name)
             .map(|(_, m)| *m)
+    }
+
+    /// How many points [`StudyDesc::points`] makes (`usize::MAX` if that overflows).
+    pub fn point_count(&self) -> usize {
+        use crate::config::Method;
+        let method_axis = self.sweep.iter().position(|(a, _)| a.name == "method");
+        let mut total: usize = 0;
+        for m in self.method_values() {
+            let method = self.method_of(m);
+            let mut n: usize = 1;
+            for (i, (axis, values)) in self.sweep.iter().enumerate() {
+                let applies = Some(i) != method_axis
+                    && match axis.applies {
+                        Applies::Volume | Applies::Both => true,
+                        Applies::Basic => method == Some(Method::Basic),
+                        Applies::Improved => method == Some(Method::Improved),
+                    };
+                if applies {
+                    n = n.saturating_mul(values.len());
+                }
+            }
+            total = total.saturating_add(n);
+        }
+        let shadows = self
+            .sweep
+            .iter()
+            .find(|(a, _)| a.name == "shadows")
+            .map_or(1, |(_, v)| v.len());
+        total.saturating_add(self.geometry_spp.len().saturating_mul(shadows))
+    }
+
+    /// The study's own scene for the level-of-detail tables and the gamma fit: the
+    /// scene file with `[base]` and every axis that has one value, or (shadows) its
+    /// first value; a texture scene.
+    pub fn base_point(&self) -> Point {
+        let settings = self
+            .sweep
+            .iter()
+            .enumerate()
+            .filter(|(_, (a, v))| v.len() == 1 || a.name == "shadows")
+            .filter(|(_, (a, _))| a.name != "method")
+            .map(|(i, _)| (i, 0))
+            .collect();
+        Point {
+            settings,
+            geometry_spp: None,
+        }
     }
 
     /// Every point, in a fixed order: per method, the product of the axes that apply
@@ -653,5 +720,24 @@ shadows = [false, true]
             study("[study]\nscene = \"scene.toml\"\n[base]\noutput = { widht = 3 }\n").unwrap_err();
         assert!(e.to_string().contains("output.widht"), "{e}");
         assert_eq!(e.exit_code(), 2);
+        let e = study("[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [1, 1.0]\n").unwrap_err();
+        assert!(e.to_string().contains("twice"), "{e}");
+        // 1e12 combinations are refused by their count, without making them.
+        let long: Vec<String> = (1..=100).map(|i| format!("{}", i as f64 * 0.01)).collect();
+        let axes = [
+            "gamma",
+            "step",
+            "lod_bias",
+            "lod_blend",
+            "merge_angle_deg",
+            "kept_fraction",
+        ];
+        let mut text =
+            "[study]\nscene = \"scene.toml\"\n[sweep]\nmethod = \"improved\"\n".to_string();
+        for a in axes {
+            text += &format!("{a} = [{}]\n", long.join(", "));
+        }
+        let e = study(&text).unwrap_err();
+        assert!(e.to_string().contains("points; allowed: at most"), "{e}");
     }
 }

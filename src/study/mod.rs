@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 use glam::Vec3;
 
 use crate::accel::FlakeBvh;
-use crate::config::study::{Point, StudyDesc};
+use crate::config::study::StudyDesc;
 use crate::config::{Method, Renderer, SceneDesc};
 use crate::error::{Error, Result};
 use crate::film::Film;
@@ -37,6 +37,8 @@ pub struct StudyOptions {
     pub out_dir: PathBuf,
     /// Show a progress bar.
     pub progress: bool,
+    /// Measure everything again, keeping nothing from a previous run.
+    pub fresh: bool,
 }
 
 /// What one point measured (one CSV row).
@@ -110,6 +112,11 @@ struct Reference {
     spp: u32,
 }
 
+/// `pixels` times `exposure`: what the PNG encodes, before sRGB.
+fn scaled(pixels: &[Vec3], exposure: f32) -> Vec<Vec3> {
+    pixels.iter().map(|p| *p * exposure).collect()
+}
+
 /// FNV-1a, 64 bits: a stable key for a point's whole setup.
 fn fnv(text: &str) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -124,11 +131,29 @@ fn fnv(text: &str) -> String {
 /// upgrade measures again instead of keeping results of the old definitions.
 const MEASURE_VERSION: u32 = 2;
 
+/// What a run's results depend on besides `desc`: the program, the thread count (the
+/// times do) and the bytes of every mesh file the scene reads (`desc` holds only
+/// their paths).
+fn setting(desc: &SceneDesc) -> String {
+    let mut meshes = String::new();
+    for o in &desc.objects {
+        if let crate::config::ObjectShape::Obj { path, .. } = &o.shape {
+            let bytes = std::fs::read(path).unwrap_or_default();
+            meshes += &fnv(&String::from_utf8_lossy(&bytes));
+        }
+    }
+    format!(
+        "{MEASURE_VERSION}|{}|{} threads|{meshes}",
+        env!("CARGO_PKG_VERSION"),
+        rayon::current_num_threads()
+    )
+}
+
 /// The key of a run of `desc` over the study's frames and repeats.
 fn run_key(study: &StudyDesc, desc: &SceneDesc) -> String {
     fnv(&format!(
-        "{MEASURE_VERSION}|{}|{desc:?}|{:?}|{}|{}",
-        env!("CARGO_PKG_VERSION"),
+        "{}|{desc:?}|{:?}|{}|{}",
+        setting(desc),
         study.frames,
         study.repeats,
         study.reference_spp
@@ -324,71 +349,75 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         .collect::<Result<_>>()?;
     let keys: Vec<String> = descs.iter().map(|d| run_key(study, d)).collect();
     let out = &opts.out_dir;
-    for sub in ["", "images", "heat"] {
-        let d = out.join(sub);
-        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, &e))?;
-    }
     let csv_path = out.join("points.csv");
-    let previous = report::read_csv(&csv_path);
+    let previous = if opts.fresh {
+        Vec::new()
+    } else {
+        report::read_csv(&csv_path)
+    };
     let exposure = descs.first().map_or(1.0, |d| d.output.exposure);
 
-    // Step 2: the references, one per shadow setting in use.
-    let start = Instant::now();
-    let mut references: BTreeMap<bool, Reference> = BTreeMap::new();
     let nframes = study.frames.len() as u64;
-    let todo: Vec<usize> = (0..points.len())
-        .filter(|&i| {
-            !previous.iter().any(|r| r.key == keys[i])
-                || !out
-                    .join("images")
-                    .join(format!("{}.png", keys[i]))
-                    .is_file()
-        })
-        .collect();
-    let mut shadow_modes: Vec<bool> = points
-        .iter()
-        .zip(&descs)
-        .map(|(_, d)| d.light.shadows)
-        .collect();
-    shadow_modes.sort_unstable();
-    shadow_modes.dedup();
+    let done_before = |i: usize| {
+        previous.iter().any(|r| r.key == keys[i])
+            && ["images", "heat"]
+                .iter()
+                .all(|d| out.join(d).join(format!("{}.png", keys[i])).is_file())
+    };
+    let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
     let methods = study_methods(&descs);
     // The LOD tables and the gamma fit start from the study's own scene (the scene
-    // file with [base], no axis applied), drawn with each method in turn.
+    // file with [base] and the single-valued axes), drawn with each method in turn.
     let base = if methods.is_empty() {
         None
     } else {
-        Some(study.point_desc(&Point {
-            settings: Vec::new(),
-            geometry_spp: None,
-        })?)
+        Some(study.point_desc(&study.base_point())?)
     };
+    let mut shadow_modes: Vec<bool> = descs.iter().map(|d| d.light.shadows).collect();
+    if let (Some(b), true) = (
+        &base,
+        study.lod_blend.is_some() || study.gamma_range.is_some(),
+    ) {
+        shadow_modes.push(b.light.shadows);
+    }
+    shadow_modes.sort_unstable();
+    shadow_modes.dedup();
     let levels = base
         .as_ref()
         .map_or(0, |b| b.texture.resolution.trailing_zeros() as u64 + 1);
     let nm = methods.len() as u64;
-    let lod_units = study
-        .lod_blend
+    let lod_blends = study.lod_blend.as_ref().map(|b| {
+        // The unblended run is always made: the switches are found on it.
+        let mut all = vec![0.0f32];
+        all.extend(b.iter().copied().filter(|&v| v != 0.0));
+        all
+    });
+    let lod_units = lod_blends
         .as_ref()
-        .map_or(0, |b| nm * (b.len() as u64 + 1) * nframes);
+        .map_or(0, |b| nm * (b.len() as u64 + levels) * nframes);
     let gamma_units = study
         .gamma_range
         .map_or(0, |_| nm * levels * (17 + levels) * nframes);
-    let base_key = |what: &str| {
+    let base_key = |what: &str, setting_of: String| {
         base.as_ref().map_or(String::new(), |b| {
             fnv(&format!(
-                "{MEASURE_VERSION}|{}|{what}|{b:?}|{methods:?}|{:?}|{:?}|{:?}|{}",
-                env!("CARGO_PKG_VERSION"),
-                study.lod_blend,
-                study.gamma_range,
+                "{}|{what}|{b:?}|{methods:?}|{setting_of}|{:?}|{}",
+                setting(b),
                 study.frames,
                 study.reference_spp
             ))
         })
     };
-    let (lod_key, gamma_key) = (base_key("lod"), base_key("gamma"));
-    let lod_cached = report::read_lod(&out.join("lod.csv"), &lod_key);
-    let gamma_cached = report::read_gamma(&out.join("gamma.csv"), &gamma_key);
+    let lod_key = base_key("lod", format!("{lod_blends:?}"));
+    let gamma_key = base_key("gamma", format!("{:?}", study.gamma_range));
+    let (lod_cached, gamma_cached) = if opts.fresh {
+        (None, None)
+    } else {
+        (
+            report::read_lod(&out.join("lod.csv"), &lod_key),
+            report::read_gamma(&out.join("gamma.csv"), &gamma_key),
+        )
+    };
     let lod_todo = study.lod_blend.is_some() && base.is_some() && lod_cached.is_none();
     let gamma_todo = study.gamma_range.is_some() && base.is_some() && gamma_cached.is_none();
     let need_references = !todo.is_empty() || lod_todo || gamma_todo;
@@ -402,25 +431,57 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         .sum::<u64>()
         + if lod_todo { lod_units } else { 0 }
         + if gamma_todo { gamma_units } else { 0 };
-    let bar = bar(total, opts.progress);
-    bar.set_prefix(study.name.clone());
     let reference_of = |shadows: bool| -> Result<SceneDesc> {
         let p = points
             .iter()
             .zip(&descs)
             .find(|(_, d)| d.light.shadows == shadows)
             .map(|(p, _)| p.clone())
-            .unwrap_or(Point {
-                settings: Vec::new(),
-                geometry_spp: None,
-            });
+            .unwrap_or_else(|| study.base_point());
         study.reference_desc(&p)
     };
     let reference_keys: Vec<(bool, String)> = shadow_modes
         .iter()
         .map(|&s| Ok((s, run_key(study, &reference_of(s)?))))
         .collect::<Result<_>>()?;
-    let mut reference_times = report::read_references(&out.join("references.csv"), &reference_keys);
+
+    // Every scene the run will build is built once now, before anything is written:
+    // the checks of Scene::new (memory, flake count, meshes) fail here, not after
+    // half the study has been saved.
+    let check = |d: &SceneDesc| {
+        Scene::new(d)
+            .map(|_| ())
+            .map_err(|e| e.in_file(&study.scene_file))
+    };
+    for &i in &todo {
+        check(&descs[i])?;
+    }
+    if need_references {
+        for &shadows in &shadow_modes {
+            check(&reference_of(shadows)?)?;
+        }
+    }
+    if let (Some(b), true) = (&base, lod_todo || gamma_todo) {
+        for &m in &methods {
+            let mut d = b.clone();
+            d.texture.method = m;
+            d.texture.methods = vec![m];
+            check(&d)?;
+        }
+    }
+    for sub in ["", "images", "heat"] {
+        let d = out.join(sub);
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, &e))?;
+    }
+    let bar = bar(total, opts.progress);
+    bar.set_prefix(study.name.clone());
+    let start = Instant::now();
+    let mut references: BTreeMap<bool, Reference> = BTreeMap::new();
+    let mut reference_times = if opts.fresh {
+        Vec::new()
+    } else {
+        report::read_references(&out.join("references.csv"), &reference_keys)
+    };
     for &shadows in shadow_modes.iter().filter(|_| need_references) {
         bar.set_message(format!("reference ({} spp)", study.reference_spp));
         let desc = reference_of(shadows)?;
@@ -481,9 +542,15 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
 
     // Step 3: every point not measured before.
     let start = Instant::now();
-    let mut results: Vec<Option<PointResult>> = keys
-        .iter()
-        .map(|k| previous.iter().find(|r| &r.key == k).cloned())
+    // Kept rows take the labels of this run (an axis may have gained values).
+    let mut results: Vec<Option<PointResult>> = (0..points.len())
+        .map(|i| {
+            let kept = previous.iter().find(|r| r.key == keys[i]).cloned();
+            kept.filter(|_| done_before(i)).map(|mut r| {
+                r.label = study.label(&points[i]);
+                r
+            })
+        })
         .collect();
     let mut measured = 0;
     for &i in &todo {
@@ -501,7 +568,13 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 .iter()
                 .map(|r| r.time)
                 .sum::<Duration>()
-                + voxelization),
+                + voxelization
+                + scene
+                    .cache
+                    .direction_records()
+                    .iter()
+                    .map(|d| d.2)
+                    .sum::<Duration>()),
             Renderer::Geometry => ms(warm.textures),
         };
         let mut prepare = Vec::new();
@@ -529,8 +602,8 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         )?;
         plot::write_png(
             &plot::heat_map(
-                &reference.films[0].pixels,
-                &first.pixels,
+                &scaled(&reference.films[0].pixels, exposure),
+                &scaled(&first.pixels, exposure),
                 first.width,
                 first.height,
                 heat_max,
@@ -568,7 +641,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
 
     // Step 4: the level-of-detail tables and the gamma fit.
     let start = Instant::now();
-    let lod = match (&study.lod_blend, &base) {
+    let lod = match (&lod_blends, &base) {
         _ if lod_cached.is_some() => lod_cached,
         (Some(blends), Some(base)) => Some(lod_tables(
             study,
@@ -639,6 +712,7 @@ fn per_frame(
     desc: &SceneDesc,
     references: &BTreeMap<bool, Reference>,
     exposure: f32,
+    tracked: Option<u32>,
 ) -> Result<PerFrame> {
     let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
     // Warm: textures built outside the timed run.
@@ -655,7 +729,7 @@ fn per_frame(
         let film = render_frame(&scene, &frame, integrator);
         let render_ms = ms(t.elapsed());
         let bg = background(&scene, k, integrator);
-        let m = compare(
+        let mut m = compare(
             Shot {
                 pixels: &film.pixels,
                 background: &bg.pixels,
@@ -666,6 +740,34 @@ fn per_frame(
             },
             exposure,
         );
+        // The tracked flake's own light: in the pixels its bound covers (with a
+        // pixel's margin), so the other flakes' switches do not swamp its own.
+        if let Some(id) = tracked {
+            let window = frame
+                .instances
+                .iter()
+                .filter(|i| i.flake == id)
+                .filter_map(|i| scene.camera.window(&i.bounds, 1))
+                .reduce(|a, b| (a.0.min(b.0), a.1.min(b.1), a.2.max(b.2), a.3.max(b.3)));
+            let light_in = |p: &[Vec3], b: &[Vec3]| -> f64 {
+                let Some((x0, y0, x1, y1)) = window else {
+                    return 0.0;
+                };
+                let w = film.width as usize;
+                let mut sum = 0.0;
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let k = y as usize * w + x as usize;
+                        sum += crate::metrics::luminance((p[k] - b[k]) * exposure);
+                    }
+                }
+                sum
+            };
+            m.light = light_in(&film.pixels, &bg.pixels);
+            m.reference_light =
+                light_in(&reference.films[j].pixels, &reference.backgrounds[j].pixels);
+            m.light_ratio = crate::metrics::ratio(m.light, m.reference_light);
+        }
         rows.push((m, render_ms));
         levels.push(
             frame
@@ -710,7 +812,7 @@ fn lod_tables(
                 crate::config::method_name(method)
             ));
             desc.texture.lod_blend = b;
-            let (rows, lv) = per_frame(study, &desc, references, exposure)?;
+            let (rows, lv) = per_frame(study, &desc, references, exposure, tracked)?;
             bar.inc(nframes);
             tables.push(method, report::LodMode::Blend(b), study, rows, lv, tracked);
         }
@@ -721,10 +823,10 @@ fn lod_tables(
                 crate::config::method_name(method)
             ));
             desc.texture.level = Some(l);
-            let (rows, lv) = per_frame(study, &desc, references, exposure)?;
+            let (rows, lv) = per_frame(study, &desc, references, exposure, tracked)?;
             tables.push(method, report::LodMode::Level(l), study, rows, lv, tracked);
+            bar.inc(nframes);
         }
-        bar.inc(nframes);
     }
     Ok(tables)
 }

@@ -463,8 +463,9 @@ const MARKERS: &[Marker] = &[
 ];
 
 /// The series name of a point: its method, or `geometry`.
-fn family(r: &PointResult) -> String {
+fn family(r: &PointResult, split_shadows: bool) -> String {
     match r.renderer {
+        Renderer::Geometry if split_shadows => format!("geometry, shadows {}", shadows_of(r)),
         Renderer::Geometry => "geometry".into(),
         Renderer::Volume => method_name(r.method).into(),
     }
@@ -477,6 +478,8 @@ fn error_plot(
     title: &str,
     x_label: &str,
 ) -> Plot {
+    let split = shadow_values(results).len() > 1;
+    let family = |r: &PointResult| family(r, split);
     let mut families: Vec<String> = Vec::new();
     for r in results {
         let f = family(r);
@@ -499,14 +502,14 @@ fn error_plot(
         .enumerate()
         .map(|(i, f)| {
             let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
-            if f == "geometry" {
+            if f.starts_with("geometry") {
                 pts.sort_by_key(|r| r.spp);
             }
             Series {
                 label: f.clone(),
                 colour: COLOURS[i % COLOURS.len()],
                 marker: MARKERS[i % MARKERS.len()],
-                line: f == "geometry",
+                line: f.starts_with("geometry"),
                 points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
                 point_labels: pts
                     .iter()
@@ -755,7 +758,7 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
         );
     }
 
-    write_geometry_comparison(&mut md, results, &front);
+    write_geometry_comparison(&mut md, results);
     write_marginals(&mut md, study, results);
     if let Some(lod) = &o.lod {
         write_lod(&mut md, out, lod, &o.lod_key)?;
@@ -767,7 +770,52 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
 }
 
 /// Textures against supersampled geometry at equal error and at equal time.
-fn write_geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]) {
+fn write_geometry_comparison(md: &mut String, results: &[PointResult]) {
+    // Points with shadows are compared with geometry with shadows, and without with
+    // without: one section per shadow setting in the study.
+    let groups = shadow_values(results);
+    for g in &groups {
+        let subset: Vec<PointResult> = results
+            .iter()
+            .filter(|r| &shadows_of(r) == g)
+            .cloned()
+            .collect();
+        let xy: Vec<(f64, f64)> = subset
+            .iter()
+            .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
+            .collect();
+        let title = if groups.len() > 1 {
+            format!(" (shadows {g})")
+        } else {
+            String::new()
+        };
+        geometry_comparison(md, &subset, &pareto(&xy), &title);
+    }
+}
+
+/// The `shadows` value of a point as the CSV writes it.
+fn shadows_of(r: &PointResult) -> String {
+    let i = AXES
+        .iter()
+        .filter(|a| a.name != "method")
+        .position(|a| a.name == "shadows")
+        .unwrap_or(0);
+    r.axes.get(i).cloned().unwrap_or_default()
+}
+
+/// The distinct `shadows` values of the points, in first-seen order.
+fn shadow_values(results: &[PointResult]) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for r in results {
+        let s = shadows_of(r);
+        if !v.contains(&s) {
+            v.push(s);
+        }
+    }
+    v
+}
+
+fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize], title: &str) {
     let mut geo: Vec<&PointResult> = results
         .iter()
         .filter(|r| r.renderer == Renderer::Geometry)
@@ -776,7 +824,7 @@ fn write_geometry_comparison(md: &mut String, results: &[PointResult], front: &[
         return;
     }
     geo.sort_by_key(|r| r.spp);
-    let _ = writeln!(md, "\n## Textures against supersampled geometry\n");
+    let _ = writeln!(md, "\n## Textures against supersampled geometry{title}\n");
     let _ = writeln!(
         md,
         "The geometry points (renderer `geometry`, supersampled): {}.\n",
@@ -1006,11 +1054,14 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
     let mut level_series = Vec::new();
     for (mi, &method) in lod.methods().iter().enumerate() {
         let name = method_name(method);
-        let hard = lod.series(
-            method,
-            LodMode::Blend(blends.first().copied().unwrap_or(0.0)),
-        );
-        let sw = switches(&hard);
+        let hard = lod.series(method, LodMode::Blend(0.0));
+        // Switches are those of the tracked flake; a field's mean level changes
+        // almost every frame and names no switch.
+        let sw = if lod.tracked {
+            switches(&hard)
+        } else {
+            Vec::new()
+        };
         let _ = writeln!(md, "### {name}\n");
         // Per frame: the chosen level, its error, the best level's error.
         // Shown: every frame of a short run; of a long one every `every`-th frame and
@@ -1111,7 +1162,9 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
         let _ = writeln!(
             md,
             "Switches of the unblended run after frame(s): {}.\n",
-            if sw.is_empty() {
+            if !lod.tracked {
+                "not named (no tracked flake: add an `[[object]]` to follow one)".into()
+            } else if sw.is_empty() {
                 "none".into()
             } else {
                 sw.iter()
@@ -1120,12 +1173,32 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                     .join(", ")
             }
         );
-        let _ = writeln!(md, "| lod_blend | largest light step at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |");
+        let _ = writeln!(
+            md,
+            "{}",
+            if lod.tracked {
+                "| lod_blend | largest light step at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |"
+            } else {
+                "| lod_blend | largest light step | median light step | mean rmse | time per frame | cost vs no blending |"
+            }
+        );
         let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
         let base_ms = hard.iter().map(|r| r.render_ms).sum::<f64>() / hard.len().max(1) as f64;
         for (bi, &b) in blends.iter().enumerate() {
             let run = lod.series(method, LodMode::Blend(b));
-            let (at, elsewhere) = popping(&run, &sw);
+            let (at, elsewhere) = if lod.tracked {
+                popping(&run, &sw)
+            } else {
+                // No tracked flake: the largest step of any frame, and the median.
+                let steps: Vec<f64> = run
+                    .windows(2)
+                    .filter_map(|w| light_step(w[0], w[1]))
+                    .collect();
+                (
+                    steps.iter().copied().fold(0.0, f64::max),
+                    super::median(steps),
+                )
+            };
             let t = run.iter().map(|r| r.render_ms).sum::<f64>() / run.len().max(1) as f64;
             let e = run.iter().map(|r| r.metrics.rmse_flake).sum::<f64>() / run.len().max(1) as f64;
             let _ = writeln!(
