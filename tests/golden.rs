@@ -1,0 +1,107 @@
+//! Golden images: the PNG bytes of a few small scenes, checked against checksums
+//! recorded here, rendered by separate processes on 1, 2 and 8 threads (on any number
+//! of cores) and for a frame alone or within a range.
+//!
+//! The checksums change only when the images do. After a deliberate change of the
+//! images, run `SNOWFALL_GOLDEN_PRINT=1 cargo test --release --test golden -- --nocapture`,
+//! look at the new images, and paste the printed table over `GOLDEN`, saying why in the
+//! commit.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// (name, config edits of `common::SMALL`, FNV-1a 64 of frame_0003.png).
+const GOLDEN: &[(&str, &[(&str, &str)], u64)] = &[
+    ("isotropic", &[], 0xcc2014b209852bb0),
+    (
+        "improved",
+        &[("texture", "method = \"improved\"")],
+        0xd529c740dadbd566,
+    ),
+    (
+        "basic",
+        &[("texture", "method = \"basic\"\norientations = 24")],
+        0x8ff9f57bdd1670b1,
+    ),
+    (
+        "shadows",
+        &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
+        0x304cc5a05a5726e3,
+    ),
+    (
+        "geometry",
+        &[("render", "renderer = \"geometry\"\nspp = 4")],
+        0xa03359c15203faed,
+    ),
+    (
+        "blend",
+        &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],
+        0x3890ce7ae5833602,
+    ),
+];
+
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+fn render(config: &Path, out: &Path, frames: &str, threads: &str) {
+    let run = Command::new(env!("CARGO_BIN_EXE_snowfall"))
+        .arg("render")
+        .arg(config)
+        .args(["--out"])
+        .arg(out)
+        .args(["--frames", frames, "--threads", threads, "--quiet"])
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
+#[test]
+fn golden_images_on_any_thread_count_and_frame_subset() {
+    let dir = common::temp_dir("snowfall-golden", "all");
+    let print = std::env::var_os("SNOWFALL_GOLDEN_PRINT").is_some();
+    let mut table = String::new();
+    let mut wrong = Vec::new();
+    for (name, edits, golden) in GOLDEN {
+        let config: PathBuf = dir.join(format!("{name}.toml"));
+        std::fs::write(&config, common::edit(common::SMALL, edits)).unwrap();
+        let mut sums = Vec::new();
+        for (frames, threads) in [("3", "1"), ("2..5", "2"), ("3..4", "8")] {
+            let out = dir.join(format!("{name}-{threads}"));
+            render(&config, &out, frames, threads);
+            let bytes = std::fs::read(out.join("frame_0003.png")).unwrap();
+            sums.push(fnv(&bytes));
+        }
+        assert!(
+            sums.iter().all(|s| *s == sums[0]),
+            "{name}: frame 3 differs between runs on 1, 2 and 8 threads: {sums:x?}"
+        );
+        table += &format!("{name}: 0x{:016x}\n", sums[0]);
+        if sums[0] != *golden {
+            wrong.push(format!(
+                "{name}: 0x{:016x} (recorded 0x{golden:016x})",
+                sums[0]
+            ));
+        }
+    }
+    if print {
+        eprintln!("{table}");
+        return;
+    }
+    assert!(
+        wrong.is_empty(),
+        "golden images changed (see the top of tests/golden.rs):\n{}",
+        wrong.join("\n")
+    );
+}
