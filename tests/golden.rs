@@ -12,8 +12,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// (name, config edits of `common::SMALL`, FNV-1a 64 of frame_0003.png).
-const GOLDEN: &[(&str, &[(&str, &str)], u64)] = &[
+/// One golden scene: its name, its edits of `common::SMALL` (section, keys), and the
+/// FNV-1a 64 checksum of its frame_0003.png.
+type Golden = (&'static str, &'static [(&'static str, &'static str)], u64);
+
+const GOLDEN: &[Golden] = &[
     ("isotropic", &[], 0xcc2014b209852bb0),
     (
         "improved",
