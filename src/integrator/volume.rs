@@ -415,6 +415,47 @@ fn shadow_transmittance(
     (-gamma * depth).exp()
 }
 
+/// The transmittance `exp(-gamma sum rho)` from the camera along `ray` to parameter
+/// `t` through every flake of `frame`: each flake's density sampled at the middle of
+/// one-voxel steps from its entry (the steps do not depend on `t`; the last one
+/// counts the part before `t`), so it is non-increasing in `t` by construction. For
+/// the property tests and tools; the renderer's march composites as it goes.
+pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 {
+    let gamma = scene.desc.shading.gamma;
+    let mut hits = Vec::new();
+    collect_hits(frame, ray, f32::INFINITY, &[], &mut hits);
+    let mut weights = Vec::new();
+    let mut depth = 0.0f32;
+    for h in &hits {
+        let inst = &frame.instances[h.instance as usize];
+        let Some(texture) = &inst.texture else {
+            continue;
+        };
+        let d = h.grid.dir;
+        let speed = d.length();
+        let dir = d / speed;
+        texture.facing(-dir, &mut weights);
+        let total = (h.t_out - h.t_in) * speed;
+        let limit = ((t.min(h.t_out) - h.t_in) * speed).min(total);
+        let start = h.grid.at(h.t_in);
+        let steps = (total.ceil() as u32).clamp(1, 4096);
+        for k in 0..steps {
+            let part = (limit - k as f32).clamp(0.0, 1.0);
+            if part <= 0.0 {
+                break;
+            }
+            let p = start + dir * (k as f32 + 0.5);
+            if texture.maybe_occupied(p) {
+                depth += texture.density(p, -dir, &weights)
+                    * part
+                    * inst.fine_per_voxel
+                    * inst.density_scale;
+            }
+        }
+    }
+    (-gamma * depth).exp()
+}
+
 /// Summed `rho * length` (finest-voxel edges) from `g` to the grid's exit along `dir`.
 fn self_depth(inst: &Instance, g: Vec3, dir: Vec3) -> f32 {
     let n = inst.n as f32;
