@@ -48,8 +48,10 @@ use crate::flake::{generate_prototypes, Prototype};
 use crate::math::{rng, Bounds, Ray, Stream};
 use crate::texture::{GridFrame, Texture};
 
-/// Most bytes the finest textures of all prototypes may take together.
-pub const MAX_TEXTURE_BYTES: u64 = 8 << 30;
+/// A budget in bytes as the messages print it (`8192 MiB (8.0 GiB)`).
+fn budget_text(bytes: u64) -> String {
+    format!("{} MiB ({:.1} GiB)", bytes >> 20, bytes as f64 / GIB)
+}
 const GIB: f64 = (1u64 << 30) as f64;
 
 /// One falling flake: which prototype it instances and how it falls.
@@ -686,7 +688,7 @@ pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
 
 /// For the isotropic method, refuses a resolution whose dense finest levels of every
 /// prototype (snow and placed meshes), should all be needed, would exceed
-/// [`MAX_TEXTURE_BYTES`].
+/// the texture memory budget (`texture.memory_budget`).
 pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
     let n = desc.texture.resolution as f64;
     let finest = n.powi(3) * crate::texture::isotropic::BYTES_PER_VOXEL as f64;
@@ -696,15 +698,16 @@ pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
         .filter(|o| !matches!(o.shape, ObjectShape::Flake { .. }))
         .count();
     let worst = finest * (desc.snow.prototypes as usize + meshes) as f64;
-    if desc.texture.method == Method::Isotropic && worst > MAX_TEXTURE_BYTES as f64 {
+    let budget = desc.texture.memory_budget;
+    if desc.texture.method == Method::Isotropic && worst > budget as f64 {
         return Err(Error::key(
         "texture.resolution",
         format!(
-            "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most {:.0} GiB (lower texture.resolution or snow.prototypes)",
+            "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution or snow.prototypes)",
             desc.texture.resolution,
             desc.snow.prototypes as usize + meshes,
             worst / GIB,
-            MAX_TEXTURE_BYTES as f64 / GIB
+            budget_text(budget)
         ),
         ));
     }
@@ -712,7 +715,7 @@ pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
 }
 
 /// For the anisotropic methods (`texture.method`), refuses textures whose levels
-/// could together exceed [`MAX_TEXTURE_BYTES`] (see [`sparse_bytes_bound`]), before
+/// could together exceed the texture memory budget (`texture.memory_budget`) (see [`sparse_bytes_bound`]), before
 /// any is built. The isotropic method is checked from the resolution alone, by
 /// [`Scene::new`].
 pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> Result<()> {
@@ -723,7 +726,7 @@ pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> R
         .par_iter()
         .map(|p| sparse_bytes_bound(p, texture))
         .sum();
-    if worst <= MAX_TEXTURE_BYTES {
+    if worst <= texture.memory_budget {
         return Ok(());
     }
     let key = if texture.method == Method::Basic {
@@ -734,11 +737,11 @@ pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> R
     Err(Error::key(
         key,
         format!(
-            "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most {:.0} GiB (lower texture.resolution, texture.orientations or snow.prototypes)",
+            "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution, texture.orientations or snow.prototypes)",
             prototypes.len(),
             crate::config::method_name(texture.method),
             worst as f64 / GIB,
-            MAX_TEXTURE_BYTES as f64 / GIB
+            budget_text(texture.memory_budget)
         ),
     ))
 }

@@ -296,6 +296,10 @@ pub struct TextureDesc {
     /// a flake is drawn as a blend of both (0: hard switches; 1: always blending the
     /// two nearest levels).
     pub lod_blend: f32,
+    /// Most bytes the texture cache may need (`texture.memory_budget_mib`, or
+    /// `--memory-budget`): a scene whose textures could exceed it is refused before
+    /// any is built.
+    pub memory_budget: u64,
 }
 
 impl ReductionDesc {

@@ -82,6 +82,12 @@ pub const RENDERERS: &[(&str, Renderer)] = &[
     ("geometry", Renderer::Geometry),
 ];
 
+/// Default texture memory budget, MiB (`texture.memory_budget_mib`).
+pub const DEFAULT_MEMORY_BUDGET_MIB: i64 = 8192;
+
+/// Largest texture memory budget accepted, MiB (1 TiB).
+pub const MAX_MEMORY_BUDGET_MIB: i64 = 1 << 20;
+
 /// Most samples per pixel the geometry renderer takes (`render.spp`, `--spp`).
 pub const MAX_SPP: u32 = 4096;
 
@@ -423,6 +429,12 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
             None
         },
         lod_blend: s.get("lod_blend", 0.0, &Float::closed(0.0, 1.0).unit("levels"))?,
+        memory_budget: s.get(
+            "memory_budget_mib",
+            DEFAULT_MEMORY_BUDGET_MIB,
+            &Int::range(1, MAX_MEMORY_BUDGET_MIB),
+        )? as u64
+            * (1 << 20),
     };
     s.finish()?;
 

@@ -445,6 +445,7 @@ pub(crate) mod tests {
             step: 0.5,
             level: None,
             lod_blend: 0.0,
+            memory_budget: 8 << 30,
         }
     }
 

@@ -1,0 +1,56 @@
+//! The texture memory budget (`texture.memory_budget_mib`): a scene whose textures
+//! could exceed it is refused when the scene is built, before any texture exists,
+//! with a message naming the key; within it the scene builds and renders.
+
+mod common;
+
+use snowfall::config;
+use snowfall::scene::Scene;
+
+fn scene_error(edits: &[(&str, &str)]) -> Option<snowfall::error::Error> {
+    Scene::new(&common::small_with(edits)).err()
+}
+
+#[test]
+fn a_budget_too_small_for_the_resolution_is_refused_before_any_texture() {
+    // 32^3 dense at 29 bytes per voxel is 0.9 MiB per prototype, 3 prototypes.
+    let e = scene_error(&[("texture", "memory_budget_mib = 2")]).expect("refused");
+    let m = e.to_string();
+    assert_eq!(e.exit_code(), 2);
+    assert!(
+        m.contains("texture.resolution") && m.contains("2 MiB"),
+        "{m}"
+    );
+    assert!(scene_error(&[("texture", "memory_budget_mib = 3")]).is_none());
+    // The anisotropic methods are bounded by their counted cut: 1 MiB is too little
+    // for the improved type at 128^3, the default is not.
+    let e = scene_error(&[(
+        "texture",
+        "method = \"improved\"\nresolution = 128\nmemory_budget_mib = 1",
+    )])
+    .expect("refused");
+    assert!(e.to_string().contains("texture memory budget"), "{e}");
+    assert!(scene_error(&[("texture", "method = \"improved\"\nresolution = 128")]).is_none());
+    // The geometry renderer builds no texture and needs no budget.
+    assert!(scene_error(&[
+        ("texture", "memory_budget_mib = 1"),
+        ("render", "renderer = \"geometry\""),
+    ])
+    .is_none());
+}
+
+#[test]
+fn the_budget_key_is_checked() {
+    for bad in ["0", "-5", "2000000", "\"lots\"", "1.5"] {
+        let text = common::edit(
+            common::SMALL,
+            &[("texture", &format!("memory_budget_mib = {bad}"))],
+        );
+        let e = config::parse(&text, std::path::Path::new("b.toml")).unwrap_err();
+        assert!(
+            e.to_string().contains("texture.memory_budget_mib"),
+            "{bad}: {e}"
+        );
+        assert_eq!(e.exit_code(), 2);
+    }
+}
