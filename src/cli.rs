@@ -1,9 +1,10 @@
 //! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]
-//! [--renderer volume|geometry] [--spp N]`
+//! [--renderer volume|geometry] [--spp N] [--resume] [--force]`
 //! and `snowfall inspect CONFIG [--orientations N,N,...] [--levels A..B] [--write DIR]`.
 //!
 //! Everything a user passes is checked before anything is written: a bad config or
-//! flag is an input error (exit code 2) and leaves no file behind.
+//! flag is an input error (exit code 2) and leaves no file behind; so is an output
+//! folder holding another scene's frames without `--force` (see [`crate::output`]).
 
 use std::io::Write;
 use std::ops::Range;
@@ -106,6 +107,16 @@ pub struct RenderArgs {
     /// Samples per pixel of the geometry renderer, 1 to 4096. Overrides `[render] spp`.
     #[arg(long, value_name = "N")]
     pub spp: Option<String>,
+    /// Skip frames already in the folder that are complete: each is decoded as a PNG
+    /// of the scene's size, and the folder's .snowfall-scene marker must be this
+    /// scene's. A truncated or corrupt frame is rendered again.
+    #[arg(long)]
+    pub resume: bool,
+    /// Render into a folder that holds another scene's frames (a .snowfall-scene
+    /// marker of another scene, or frame_*.png files and no marker). Deletes nothing;
+    /// the marker is rewritten for this scene.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Most worker threads `--threads` accepts (each thread has its own stack).
@@ -329,6 +340,7 @@ fn render(args: RenderArgs) -> Result<()> {
             .in_file(&out_dir));
     }
     let pool = thread_pool(args.threads)?;
+    let plan = crate::output::plan(&out_dir, &desc, args.resume, args.force)?;
 
     // Step 2: build the scene and render, once per method the config names.
     // Every method's scene is built (and checked) before the first frame is written.
@@ -341,7 +353,13 @@ fn render(args: RenderArgs) -> Result<()> {
             let scene = Scene::new(&desc).map_err(|e| e.in_file(&args.config))?;
             scenes.push((scene, scene_start.elapsed()));
         }
-        for (scene, setup) in scenes {
+        // Step 3: claim the folder and clear what a killed run left, then render.
+        std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, &e))?;
+        let stale = crate::output::remove_stale_temps(&out_dir)?;
+        plan.marker.write(&out_dir)?;
+        let resume = args.resume.then_some(&plan);
+        let mut written = Vec::new();
+        for (i, (scene, setup)) in scenes.into_iter().enumerate() {
             let scene_start = Instant::now() - setup;
             let label = if desc.texture.methods.len() > 1 {
                 format!(
@@ -373,15 +391,28 @@ fn render(args: RenderArgs) -> Result<()> {
                     frames: frames.clone(),
                     out_dir: &out_dir,
                     progress: &progress,
+                    resume,
                 },
             );
             bar.finish_and_clear();
             let mut summary = result?;
+            if i == 0 {
+                summary.stale_removed = stale;
+            }
+            written.append(&mut summary.written);
             summary.setup = setup;
             summary.total = scene_start.elapsed();
             if !args.quiet {
                 eprintln!("{}", summary.report(&label));
             }
+        }
+        // Step 4: the frames this run wrote are this scene's now.
+        let mut marker = plan.marker.clone();
+        for f in &written {
+            marker.untrusted.remove(f);
+        }
+        if marker != plan.marker {
+            marker.write(&out_dir)?;
         }
         if !args.quiet && desc.texture.methods.len() > 1 {
             eprintln!(

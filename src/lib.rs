@@ -16,6 +16,7 @@ pub mod inspect;
 pub mod integrator;
 pub mod math;
 pub mod metrics;
+pub mod output;
 pub mod render;
 pub mod scene;
 pub mod study;

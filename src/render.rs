@@ -36,6 +36,19 @@ pub struct RunSummary {
     /// Camera rays traced (pixels times samples per pixel, over all frames; shadow
     /// rays not counted).
     pub camera_rays: u64,
+    /// Whether this run was a `--resume`.
+    pub resumed: bool,
+    /// `--resume`: frames found complete and skipped.
+    pub skipped: Vec<u32>,
+    /// `--resume`: frames on disk that failed the check (truncated, corrupt, or left
+    /// by another scene) and were rendered again.
+    pub rerendered: Vec<u32>,
+    /// `--resume`: time spent verifying the frames on disk.
+    pub verifying: Duration,
+    /// Temporary files of a killed run removed before the first frame.
+    pub stale_removed: usize,
+    /// The file names this run wrote.
+    pub written: Vec<String>,
 }
 
 /// The file name of frame `k` in a shot of `frames` frames.
@@ -118,6 +131,9 @@ pub struct SequenceOptions<'a> {
     pub out_dir: &'a Path,
     /// Called after each frame with (frames done, frames total).
     pub progress: &'a dyn Fn(u64, u64),
+    /// `--resume`: frames already on disk that this plan trusts and that verify as
+    /// complete ([`crate::output::frame_is_complete`]) are skipped.
+    pub resume: Option<&'a crate::output::OutputPlan>,
 }
 
 /// Renders `frames` of `scene` into `out_dir` (created if missing).
@@ -128,20 +144,40 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     let mut summary = RunSummary {
         flakes_total: scene.flakes.len(),
         out_dir: opts.out_dir.to_path_buf(),
+        resumed: opts.resume.is_some(),
         ..Default::default()
     };
     let mut bvh = FlakeBvh::new();
     let total = opts.frames.len() as u64;
     for (done, k) in opts.frames.clone().enumerate() {
+        let file = scene_frame_file_name(scene, k);
+        let path = opts.out_dir.join(&file);
+        if let Some(plan) = opts.resume {
+            // Step: a verified frame is kept; one that fails the check is redone.
+            let t = Instant::now();
+            let exists = path.exists();
+            let (w, h) = (scene.camera.width, scene.camera.height);
+            let complete =
+                exists && plan.trusts(&file) && crate::output::frame_is_complete(&path, w, h);
+            summary.verifying += t.elapsed();
+            if complete {
+                summary.skipped.push(k);
+                (opts.progress)(done as u64 + 1, total);
+                continue;
+            }
+            if exists {
+                summary.rerendered.push(k);
+            }
+        }
         let frame = scene.prepare(k, bvh, &mut summary.prepare);
         let t = Instant::now();
         let film = render_frame(scene, &frame, integrator);
         summary.rendering += t.elapsed();
         let t = Instant::now();
-        let path = opts.out_dir.join(scene_frame_file_name(scene, k));
         film.write_png(&path, scene.desc.output.exposure)?;
         summary.writing += t.elapsed();
         summary.frames.push(k);
+        summary.written.push(file);
         summary.camera_rays += scene.camera.width as u64
             * scene.camera.height as u64
             * integrator.samples_per_pixel() as u64;
@@ -155,6 +191,22 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     Ok(summary)
 }
 
+/// Sorted frame indices as ranges: `0..3, 5..6`; `none` if empty.
+fn frame_ranges(frames: &[u32]) -> String {
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for &k in frames {
+        match runs.last_mut() {
+            Some((_, end)) if *end == k => *end = k + 1,
+            _ => runs.push((k, k + 1)),
+        }
+    }
+    if runs.is_empty() {
+        return "none".into();
+    }
+    let parts: Vec<String> = runs.iter().map(|(a, b)| format!("{a}..{b}")).collect();
+    parts.join(", ")
+}
+
 fn secs(d: Duration) -> String {
     format!("{:.2} s", d.as_secs_f64())
 }
@@ -164,10 +216,7 @@ impl RunSummary {
     pub fn report(&self, scene_name: &str) -> String {
         let mut s = String::new();
         let n = self.frames.len().max(1);
-        let range = match (self.frames.first(), self.frames.last()) {
-            (Some(a), Some(b)) => format!("{}..{}", a, b + 1),
-            _ => "none".into(),
-        };
+        let range = frame_ranges(&self.frames);
         s += &format!(
             "rendered {} frame(s) {} of '{}' into {} in {}\n",
             self.frames.len(),
@@ -181,6 +230,20 @@ impl RunSummary {
             self.in_view.iter().max().copied().unwrap_or(0),
         );
         let mean = self.in_view.iter().sum::<usize>() as f64 / n as f64;
+        if self.resumed {
+            s += &format!(
+                "resume: skipped {} complete frame(s), re-rendered {} (truncated, corrupt or another scene's); verified in {:.1} ms\n",
+                self.skipped.len(),
+                self.rerendered.len(),
+                self.verifying.as_secs_f64() * 1e3
+            );
+        }
+        if self.stale_removed > 0 {
+            s += &format!(
+                "removed {} stale temporary file(s) of an interrupted run\n",
+                self.stale_removed
+            );
+        }
         s += &format!(
             "flakes: {} simulated; in view per frame min {} / mean {:.0} / max {}\n",
             self.flakes_total, min, mean, max
@@ -247,5 +310,12 @@ mod tests {
         assert_eq!(frame_file_name(7, 48), "frame_0007.png");
         assert_eq!(frame_file_name(12345, 20000), "frame_12345.png");
         assert_eq!(frame_file_name(0, 1), "frame_0000.png");
+    }
+
+    #[test]
+    fn frame_ranges_are_compact() {
+        assert_eq!(frame_ranges(&[]), "none");
+        assert_eq!(frame_ranges(&[1, 2, 3]), "1..4");
+        assert_eq!(frame_ranges(&[1, 3, 4, 5]), "1..2, 3..6");
     }
 }

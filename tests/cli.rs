@@ -64,7 +64,12 @@ fn renders_a_sequence_with_a_summary() {
     assert!(run.status.success());
     assert_eq!(
         files(&out),
-        ["frame_0001.png", "frame_0002.png", "frame_0003.png"]
+        [
+            ".snowfall-scene",
+            "frame_0001.png",
+            "frame_0002.png",
+            "frame_0003.png"
+        ]
     );
     let stderr = String::from_utf8_lossy(&run.stderr);
     for part in [
@@ -128,7 +133,7 @@ fn several_methods_give_one_image_each_the_same_bytes_on_any_thread_count() {
     let (one, two) = (dir.join("one"), dir.join("two"));
     render(&config, &one, &["--frames", "1..3", "--threads", "1"]);
     render(&config, &two, &["--frames", "2..3", "--threads", "2"]);
-    let mut expect = Vec::new();
+    let mut expect = vec![".snowfall-scene".to_string()];
     for k in 1..3 {
         for m in ["basic", "improved", "isotropic"] {
             expect.push(format!("frame_{k:04}_{m}.png"));

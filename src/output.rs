@@ -1,0 +1,330 @@
+//! Safe output: which scene a frame folder belongs to, which of its frames can be
+//! trusted, and the clean-up of temporary files a killed run left behind.
+//!
+//! A render writes `DIR/.snowfall-scene` (atomically, like every frame) before its first
+//! frame:
+//!
+//! ```text
+//! snowfall scene marker 1
+//! name = small
+//! hash = 3f9a0c5be1d27e44
+//! pattern = frame_NNNN.png
+//! untrusted =
+//! ```
+//!
+//! `hash` is FNV-1a of the validated scene description with the fields that do not
+//! change the images left out (the scene's name; a mesh file's path is replaced by a
+//! hash of its bytes), so it changes whenever the frames would. `--frames`,
+//! `--threads` and `--quiet` are not part of the description; `output.frames` is, since
+//! the file names depend on it. `untrusted` lists the frame files that were in the
+//! folder when `--force` took it over from another scene and that no run of this
+//! scene has rewritten since: `--resume` never skips them.
+//!
+//! A folder is refused (input error naming `--out`) when it holds another scene's
+//! frames: a marker with another hash, or `frame_*.png` files and no marker. `--force`
+//! renders anyway; it deletes nothing.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use crate::config::{ObjectShape, SceneDesc};
+use crate::error::{Error, Result};
+use crate::film::write_atomically;
+
+/// The marker's file name inside the output folder.
+pub const MARKER: &str = ".snowfall-scene";
+
+/// The marker's first line (format version 1).
+const MARKER_HEADER: &str = "snowfall scene marker 1";
+
+/// FNV-1a, 64 bits.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// The hash of everything in `desc` that changes the frames or their names (with
+/// `--renderer` and `--spp` already applied): the description without its name, each
+/// mesh file by its bytes instead of its path.
+pub fn scene_hash(desc: &SceneDesc) -> u64 {
+    let mut d = desc.clone();
+    d.name.clear();
+    for o in &mut d.objects {
+        if let ObjectShape::Obj { path, .. } = &mut o.shape {
+            let bytes = std::fs::read(&*path).unwrap_or_default();
+            *path = PathBuf::from(format!("{:016x}", fnv1a(&bytes)));
+        }
+    }
+    fnv1a(format!("{d:?}").as_bytes())
+}
+
+/// The file-name pattern of `desc`'s frames, for the marker (`frame_NNNN.png`,
+/// `frame_NNNN_<method>.png` for several methods).
+pub fn name_pattern(desc: &SceneDesc) -> String {
+    let sample = crate::render::frame_file_name(0, desc.output.frames);
+    let digits = sample.trim_start_matches("frame_").trim_end_matches(".png");
+    let n = "N".repeat(digits.len());
+    if desc.texture.methods.len() > 1 {
+        format!("frame_{n}_<method>.png")
+    } else {
+        format!("frame_{n}.png")
+    }
+}
+
+/// A marker as read from a folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Marker {
+    pub name: String,
+    pub hash: u64,
+    pub pattern: String,
+    /// Frame files `--resume` must not trust (see the module docs).
+    pub untrusted: BTreeSet<String>,
+}
+
+impl Marker {
+    /// The marker of `desc`, trusting every frame.
+    pub fn of(desc: &SceneDesc) -> Marker {
+        Marker {
+            name: desc.name.clone(),
+            hash: scene_hash(desc),
+            pattern: name_pattern(desc),
+            untrusted: BTreeSet::new(),
+        }
+    }
+
+    /// The marker file's text.
+    pub fn to_text(&self) -> String {
+        let untrusted: Vec<&str> = self.untrusted.iter().map(|s| s.as_str()).collect();
+        format!(
+            "{MARKER_HEADER}\nname = {}\nhash = {:016x}\npattern = {}\nuntrusted = {}\n",
+            self.name,
+            self.hash,
+            self.pattern,
+            untrusted.join(" ")
+        )
+    }
+
+    /// Parses a marker file's text; `None` if it is not one.
+    pub fn parse(text: &str) -> Option<Marker> {
+        let mut lines = text.lines();
+        if lines.next()? != MARKER_HEADER {
+            return None;
+        }
+        let (mut name, mut hash, mut pattern, mut untrusted) = (None, None, None, None);
+        for line in lines {
+            let (key, value) = line
+                .split_once(" = ")
+                .unwrap_or((line.trim_end_matches(" ="), ""));
+            match key {
+                "name" => name = Some(value.to_string()),
+                "hash" => hash = u64::from_str_radix(value, 16).ok(),
+                "pattern" => pattern = Some(value.to_string()),
+                "untrusted" => {
+                    untrusted = Some(value.split_whitespace().map(String::from).collect())
+                }
+                _ => return None,
+            }
+        }
+        Some(Marker {
+            name: name?,
+            hash: hash?,
+            pattern: pattern?,
+            untrusted: untrusted?,
+        })
+    }
+
+    /// Writes the marker into `dir` atomically.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        write_atomically(&dir.join(MARKER), self.to_text().as_bytes())
+    }
+}
+
+/// What a folder holds before a run, as far as safe output cares.
+#[derive(Debug, Clone, Default)]
+pub struct FolderState {
+    /// The marker, if the folder has a readable one.
+    pub marker: Option<Marker>,
+    /// A marker file exists but is not readable as one.
+    pub bad_marker: bool,
+    /// `frame_*.png` files in the folder.
+    pub frames: BTreeSet<String>,
+}
+
+/// Reads what `dir` holds (nothing if it does not exist).
+pub fn read_folder(dir: &Path) -> Result<FolderState> {
+    let mut state = FolderState::default();
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(state),
+        Err(e) => return Err(Error::io(dir, &e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(dir, &e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with("frame_") && name.ends_with(".png") {
+            state.frames.insert(name);
+        }
+    }
+    match std::fs::read(dir.join(MARKER)) {
+        Ok(bytes) => match Marker::parse(&String::from_utf8_lossy(&bytes)) {
+            Some(m) => state.marker = Some(m),
+            None => state.bad_marker = true,
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(Error::io(&dir.join(MARKER), &e)),
+    }
+    Ok(state)
+}
+
+/// How a run may use its output folder, decided before anything is written.
+#[derive(Debug, Clone)]
+pub struct OutputPlan {
+    pub dir: PathBuf,
+    /// The marker this run writes (before its first frame and again at the end).
+    pub marker: Marker,
+    /// Whether frames already in the folder may be skipped when verified (`--resume`
+    /// and the folder's marker is this scene's).
+    pub trust_existing: bool,
+}
+
+impl OutputPlan {
+    /// Whether `file` (a frame file name) may be skipped by `--resume` once verified.
+    pub fn trusts(&self, file: &str) -> bool {
+        self.trust_existing && !self.marker.untrusted.contains(file)
+    }
+}
+
+/// Checks that a run of `desc` may write into `dir`: refuses (input error naming
+/// `--out`) a folder holding another scene's frames unless `force`. Writes nothing.
+pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<OutputPlan> {
+    let state = read_folder(dir)?;
+    let mut marker = Marker::of(desc);
+    let foreign = match (&state.marker, state.bad_marker) {
+        (Some(m), _) if m.hash == marker.hash => None,
+        (Some(m), _) => Some(format!(
+            "holds frames of another scene ('{}', scene hash {:016x}; this scene '{}' is {:016x})",
+            m.name, m.hash, marker.name, marker.hash
+        )),
+        (None, true) => Some(format!("has a {MARKER} file that is not a scene marker")),
+        (None, false) if !state.frames.is_empty() => Some(format!(
+            "holds {} frame_*.png file(s) and no {MARKER} marker saying which scene made them",
+            state.frames.len()
+        )),
+        (None, false) => None,
+    };
+    match foreign {
+        Some(why) if !force => Err(Error::input(format!(
+            "{} {why}; allowed: an empty or new folder, or one holding this scene's frames; --force renders into it anyway (deleting nothing)",
+            dir.display()
+        ))
+        .at("--out")),
+        Some(_) => {
+            // Taken over: every frame file present now belongs to another scene until
+            // this scene rewrites it.
+            marker.untrusted = state.frames;
+            Ok(OutputPlan {
+                dir: dir.to_path_buf(),
+                marker,
+                trust_existing: false,
+            })
+        }
+        None => {
+            if let Some(m) = state.marker {
+                marker.untrusted = m.untrusted;
+            }
+            Ok(OutputPlan {
+                dir: dir.to_path_buf(),
+                marker,
+                trust_existing: resume,
+            })
+        }
+    }
+}
+
+/// Whether `name` is one of this program's temporary files: `.frame_*.png.partial`
+/// or the marker's `..snowfall-scene.partial` (see [`write_atomically`]).
+pub fn is_own_temp(name: &str) -> bool {
+    (name.starts_with(".frame_") && name.ends_with(".png.partial"))
+        || name == format!(".{MARKER}.partial")
+}
+
+/// Removes the temporary files a killed run left in `dir`; returns how many.
+pub fn remove_stale_temps(dir: &Path) -> Result<usize> {
+    let mut removed = 0;
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(Error::io(dir, &e)),
+    };
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io(dir, &e))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if is_own_temp(&name) && entry.file_type().is_ok_and(|t| t.is_file()) {
+            std::fs::remove_file(entry.path()).map_err(|e| Error::io(&entry.path(), &e))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// The last 12 bytes of every complete PNG: the empty IEND chunk and its CRC.
+const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82];
+
+/// Whether `path` is a complete frame: it ends with IEND and decodes fully (chunk
+/// CRCs checked) as an 8-bit RGB PNG of `width` x `height`.
+pub fn frame_is_complete(path: &Path, width: u32, height: u32) -> bool {
+    use image::ImageDecoder;
+    let Ok(bytes) = std::fs::read(path) else {
+        return false;
+    };
+    if !bytes.ends_with(&IEND) {
+        return false;
+    }
+    let Ok(decoder) = image::codecs::png::PngDecoder::new(std::io::Cursor::new(&bytes)) else {
+        return false;
+    };
+    if decoder.dimensions() != (width, height) || decoder.color_type() != image::ColorType::Rgb8 {
+        return false;
+    }
+    let mut buf = vec![0u8; decoder.total_bytes() as usize];
+    decoder.read_image(&mut buf).is_ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn marker_text_roundtrips() {
+        let mut m = Marker {
+            name: "small".into(),
+            hash: 0x0123_4567_89ab_cdef,
+            pattern: "frame_NNNN.png".into(),
+            untrusted: BTreeSet::new(),
+        };
+        assert_eq!(Marker::parse(&m.to_text()), Some(m.clone()));
+        m.untrusted.insert("frame_0003.png".into());
+        m.untrusted.insert("frame_0004.png".into());
+        assert_eq!(Marker::parse(&m.to_text()), Some(m));
+        assert_eq!(Marker::parse("something else"), None);
+    }
+
+    #[test]
+    fn only_our_own_temporary_names_count_as_stale() {
+        assert!(is_own_temp(".frame_0003.png.partial"));
+        assert!(is_own_temp(".frame_0003_basic.png.partial"));
+        assert!(is_own_temp("..snowfall-scene.partial"));
+        for other in [
+            "frame_0003.png",
+            ".frame_0003.png",
+            "notes.partial",
+            ".other.png.partial",
+        ] {
+            assert!(!is_own_temp(other), "{other}");
+        }
+    }
+}
