@@ -76,6 +76,11 @@ pub struct InspectArgs {
     /// not including B; `A..`, `..B`, or `K` for level K alone. Default: all.
     #[arg(long, value_name = "A..B")]
     pub levels: Option<String>,
+    /// Texture memory budget in MiB (1 to 1048576), checked for every method and
+    /// orientation count before anything is built. Overrides
+    /// `texture.memory_budget_mib`.
+    #[arg(long, value_name = "MIB")]
+    pub memory_budget: Option<String>,
     /// Write every texture as DIR/p<proto>_<method>_l<level>[_o<orientations>].snowtex
     /// and every polygon model as DIR/p<proto>.obj (and .mtl when coloured).
     #[arg(long, value_name = "DIR")]
@@ -117,6 +122,31 @@ pub struct RenderArgs {
     /// the marker is rewritten for this scene.
     #[arg(long)]
     pub force: bool,
+    /// Texture memory budget in MiB (1 to 1048576): a scene whose textures could
+    /// need more is refused before any is built. Overrides `texture.memory_budget_mib`.
+    #[arg(long, value_name = "MIB")]
+    pub memory_budget: Option<String>,
+}
+
+/// Applies `--memory-budget` to `desc`; a bad value is an input error naming the flag.
+pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> Result<()> {
+    let Some(text) = mib else {
+        return Ok(());
+    };
+    let n = text
+        .trim()
+        .parse::<i64>()
+        .ok()
+        .filter(|n| (1..=config::MAX_MEMORY_BUDGET_MIB).contains(n))
+        .ok_or_else(|| {
+            Error::input(format!(
+                "'{text}'; allowed: a whole number of MiB from 1 to {}",
+                config::MAX_MEMORY_BUDGET_MIB
+            ))
+            .at("--memory-budget")
+        })?;
+    desc.texture.memory_budget = (n as u64) << 20;
+    Ok(())
 }
 
 /// Most worker threads `--threads` accepts (each thread has its own stack).
@@ -295,7 +325,8 @@ fn study(args: StudyArgs) -> Result<()> {
 
 fn inspect(args: InspectArgs) -> Result<()> {
     // Step 1: check everything the user gave before anything is built or written.
-    let desc = config::load(&args.config)?;
+    let mut desc = config::load(&args.config)?;
+    apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let levels = desc.texture.resolution.trailing_zeros() + 1;
     let options = InspectOptions {
         orientations: args
@@ -326,6 +357,7 @@ fn render(args: RenderArgs) -> Result<()> {
     // Step 1: check everything the user gave before anything is written.
     let mut desc = config::load(&args.config)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
+    apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let frames = match &args.frames {
         Some(f) => parse_frames(f, desc.output.frames)?,
         None => 0..desc.output.frames,

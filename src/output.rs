@@ -48,11 +48,13 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 /// The hash of everything in `desc` that changes the frames or their names (with
-/// `--renderer` and `--spp` already applied): the description without its name, each
-/// mesh file by its bytes instead of its path.
+/// `--renderer` and `--spp` already applied): the description without its name and
+/// its texture memory budget (neither changes an image), each mesh file by its bytes
+/// instead of its path.
 pub fn scene_hash(desc: &SceneDesc) -> u64 {
     let mut d = desc.clone();
     d.name.clear();
+    d.texture.memory_budget = 0;
     for o in &mut d.objects {
         if let ObjectShape::Obj { path, .. } = &mut o.shape {
             let bytes = std::fs::read(&*path).unwrap_or_default();

@@ -54,3 +54,39 @@ fn the_budget_key_is_checked() {
         assert_eq!(e.exit_code(), 2);
     }
 }
+
+#[test]
+fn the_memory_budget_flag_overrides_the_key_and_is_checked() {
+    let dir = common::temp_dir("snowfall-budget", "flag");
+    let config = dir.join("scene.toml");
+    std::fs::write(&config, common::SMALL).unwrap();
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_snowfall"))
+            .arg("render")
+            .arg(&config)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .args(["--frames", "0", "--quiet"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let small = run(&["--memory-budget", "2"]);
+    assert_eq!(small.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&small.stderr);
+    assert!(
+        err.contains("texture.resolution") && err.contains("2 MiB"),
+        "{err}"
+    );
+    assert!(!dir.join("out").exists(), "output written");
+    for bad in ["0", "x", "2000000"] {
+        let r = run(&["--memory-budget", bad]);
+        assert_eq!(r.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&r.stderr).contains("--memory-budget"));
+    }
+    assert!(run(&["--memory-budget", "64"]).status.success());
+    // The budget changes no image: a resume with another budget keeps the frames.
+    assert!(run(&["--memory-budget", "128", "--resume"])
+        .status
+        .success());
+}
