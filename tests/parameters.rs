@@ -102,12 +102,11 @@ fn light_along_the_view_and_against_it() {
             assert_finite(&render(&edits), &format!("{method}, light {dir}"));
             assert!(excess(&edits).is_finite());
         }
-        for renderer in ["geometry"] {
-            let r = format!("renderer = \"{renderer}\"");
-            let l = "direction = [0.0, 0.0, 1.0]".to_string();
-            let edits = [("render", r.as_str()), ("light", l.as_str())];
-            assert_finite(&render(&edits), "geometry, light along the view");
-        }
+        let edits = [
+            ("render", "renderer = \"geometry\""),
+            ("light", "direction = [0.0, 0.0, 1.0]"),
+        ];
+        assert_finite(&render(&edits), "geometry, light along the view");
     }
 }
 
