@@ -160,3 +160,62 @@ fn degenerate_meshes_render_and_a_nan_is_an_error() {
     assert!(m.contains("bad.obj") && m.contains("line 3"), "{m}");
     assert_eq!(e.exit_code(), 2);
 }
+
+/// A block of 3 x 33 square plates stacked along each axis fills every voxel of its
+/// grid to the isotropic method's saturation (density 1): at gamma 0, 1 and 1e6 every pixel stays finite and
+/// the block stays bounded by the light it can send.
+#[test]
+fn saturated_voxels_stay_finite() {
+    let dir = common::temp_dir("snowfall-parameters", "saturated");
+    let mut obj = String::new();
+    let mut b = 1;
+    for axis in 0..3 {
+        for k in 0..33 {
+            let c = -1.0 + 2.0 * k as f32 / 32.0;
+            for (u, v) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let p = match axis {
+                    0 => [c, u, v],
+                    1 => [u, c, v],
+                    _ => [u, v, c],
+                };
+                obj += &format!("v {} {} {}\n", p[0], p[1], p[2]);
+            }
+            obj += &format!("f {} {} {} {}\n", b, b + 1, b + 2, b + 3);
+            b += 4;
+        }
+    }
+    std::fs::write(dir.join("block.obj"), obj).unwrap();
+    let scene = format!(
+        "{ONE}[[object]]\nshape = \"obj\"\npath = \"block.obj\"\nsize_mm = 6\nposition = [0.0, 0.0, 0.3]\n"
+    );
+    std::fs::write(dir.join("scene.toml"), &scene).unwrap();
+    for gamma in [0.0f32, 1.0, 1e6] {
+        for method in ["isotropic", "improved"] {
+            let mut desc = config::load(&dir.join("scene.toml")).unwrap();
+            desc.shading.gamma = gamma;
+            desc.texture.resolution = 16;
+            desc.texture.method = config::METHODS
+                .iter()
+                .find(|(n, _)| *n == method)
+                .unwrap()
+                .1;
+            let scene = Scene::new(&desc).unwrap();
+            if method == "isotropic" {
+                let t = scene.cache.get(1, 0);
+                assert!(
+                    t.peak_density() >= 0.99,
+                    "peak {} (not saturated)",
+                    t.peak_density()
+                );
+            }
+            let film = render_one(&scene, 0);
+            assert_finite(&film, &format!("{method}, gamma {gamma}"));
+            let max = film
+                .pixels
+                .iter()
+                .map(|p| p.max_element())
+                .fold(0.0, f32::max);
+            assert!(max < 100.0, "{method}, gamma {gamma}: {max}");
+        }
+    }
+}
