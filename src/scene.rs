@@ -624,6 +624,16 @@ impl Scene {
 /// their bounding box is `size_mm`, centred on it, and checked.
 pub fn mesh_prototype(path: &std::path::Path, size_mm: f32) -> Result<Prototype> {
     let model = crate::flake::obj::load_obj(path)?;
+    mesh_prototype_from_model(model, path, size_mm)
+}
+
+/// [`mesh_prototype`] for a model already read (`path` names it in messages), so a
+/// test or fuzz target can build a prototype from OBJ text without a file.
+pub fn mesh_prototype_from_model(
+    model: crate::flake::obj::ObjModel,
+    path: &std::path::Path,
+    size_mm: f32,
+) -> Result<Prototype> {
     let materials = crate::flake::Materials {
         list: model
             .materials
