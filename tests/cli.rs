@@ -316,3 +316,48 @@ fn textures_too_large_for_memory_are_refused_before_anything_is_written() {
         &["scene.toml", "texture.orientations", "GiB"],
     );
 }
+
+/// Broken meshes named by `[[object]] shape = "obj"`, through the binary: exit 2, one
+/// line naming the mesh file and its line, and nothing written.
+#[test]
+fn broken_meshes_exit_2_name_the_line_and_write_nothing() {
+    let cases: &[(&[u8], &[&str])] = &[
+        (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", &["line 4"]),
+        (b"v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n", &["line 2"]),
+        (b"v 0 0 0\nv 1 0 0\nv 0 NaN 0\nf 1 2 3\n", &["line 3"]),
+        (b"v 0 0 0\nv 1 0 0\nf 1 2\n", &["line 3"]),
+        (b"", &["mesh.obj"]),
+        (
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl nowhere\nf 1 2 3\n",
+            &["line 4"],
+        ),
+        (b"\xff\xfe\x00garbage\x01\x02\n", &["mesh.obj"]),
+    ];
+    for (i, (obj, expect)) in cases.iter().enumerate() {
+        let dir = temp(&format!("mesh-{i}"));
+        std::fs::write(dir.join("mesh.obj"), obj).unwrap();
+        let config = write_config(
+            &dir,
+            &format!(
+                "{}[[object]]\nshape = \"obj\"\npath = \"mesh.obj\"\n",
+                common::SMALL
+            ),
+        );
+        let out = dir.join("out");
+        let run = bin()
+            .arg("render")
+            .arg(&config)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "case {i}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "case {i}: {stderr}");
+        assert!(stderr.contains("mesh.obj"), "case {i}: {stderr}");
+        for e in *expect {
+            assert!(stderr.contains(e), "case {i}: lacks '{e}': {stderr}");
+        }
+        assert!(!out.exists(), "case {i}: output written");
+    }
+}
