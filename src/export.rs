@@ -316,19 +316,7 @@ impl MaterialTable {
             ..Material::SNOW
         };
         let mut list = vec![("snow".to_string(), snow)];
-        let key = |m: &Material| {
-            [
-                m.front.x,
-                m.front.y,
-                m.front.z,
-                m.back.x,
-                m.back.y,
-                m.back.z,
-                m.specular,
-                m.phong_exponent,
-            ]
-            .map(f32::to_bits)
-        };
+        let key = |m: &Material| material_numbers(m).map(f32::to_bits);
         let mut seen: std::collections::HashMap<[u32; 8], u32> = Default::default();
         let of_proto = scene
             .prototypes
@@ -602,16 +590,7 @@ fn ply(
             let m = &materials.list[p.material[i] as usize].1;
             let mut tail = Vec::with_capacity(47);
             tail.extend([u8c(m.front.x), u8c(m.front.y), u8c(m.front.z)]);
-            for c in [
-                m.front.x,
-                m.front.y,
-                m.front.z,
-                m.back.x,
-                m.back.y,
-                m.back.z,
-                m.specular,
-                m.phong_exponent,
-            ] {
+            for c in material_numbers(m) {
                 tail.extend_from_slice(&c.to_le_bytes());
             }
             tail.extend_from_slice(&inst.flake.to_le_bytes());
@@ -803,6 +782,21 @@ impl SceneJson {
             },
         }
     }
+}
+
+/// A material's numbers in the order the PLY faces store them (and the MTL table is
+/// deduplicated by): front RGB, back RGB, specular, Phong exponent.
+fn material_numbers(m: &Material) -> [f32; 8] {
+    [
+        m.front.x,
+        m.front.y,
+        m.front.z,
+        m.back.x,
+        m.back.y,
+        m.back.z,
+        m.specular,
+        m.phong_exponent,
+    ]
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@ pub mod export;
 pub mod fall;
 pub mod film;
 pub mod flake;
+pub mod fuzzing;
 pub mod inspect;
 pub mod integrator;
 pub mod math;

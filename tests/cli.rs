@@ -38,17 +38,6 @@ fn render(config: &Path, out: &Path, extra: &[&str]) -> Output {
     out
 }
 
-fn files(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    names.sort();
-    names
-}
-
 #[test]
 fn renders_a_sequence_with_a_summary() {
     let dir = temp("sequence");
@@ -63,7 +52,7 @@ fn renders_a_sequence_with_a_summary() {
         .unwrap();
     assert!(run.status.success());
     assert_eq!(
-        files(&out),
+        common::files(&out),
         [
             ".snowfall-scene",
             "frame_0001.png",
@@ -139,7 +128,7 @@ fn several_methods_give_one_image_each_the_same_bytes_on_any_thread_count() {
             expect.push(format!("frame_{k:04}_{m}.png"));
         }
     }
-    assert_eq!(files(&one), expect);
+    assert_eq!(common::files(&one), expect);
     for m in ["isotropic", "basic", "improved"] {
         let name = format!("frame_0002_{m}.png");
         let a = std::fs::read(one.join(&name)).unwrap();
@@ -179,12 +168,17 @@ fn assert_rejected(config_text: Option<&str>, extra: &[&str], expect: &[&str]) {
         Some(t) => write_config(&dir, t),
         None => dir.join("missing.toml"),
     };
-    let out = dir.join("out");
+    assert_refused(&config, &dir.join("out"), extra, expect);
+}
+
+/// `render config --out out extra` exits with 2, prints one line holding every
+/// `expect`, and writes nothing.
+fn assert_refused(config: &Path, out: &Path, extra: &[&str], expect: &[&str]) {
     let run = bin()
         .arg("render")
-        .arg(&config)
+        .arg(config)
         .arg("--out")
-        .arg(&out)
+        .arg(out)
         .args(extra)
         .output()
         .unwrap();
@@ -343,21 +337,8 @@ fn broken_meshes_exit_2_name_the_line_and_write_nothing() {
                 common::SMALL
             ),
         );
-        let out = dir.join("out");
-        let run = bin()
-            .arg("render")
-            .arg(&config)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&run.stderr);
-        assert_eq!(run.status.code(), Some(2), "case {i}: {stderr}");
-        assert_eq!(stderr.trim().lines().count(), 1, "case {i}: {stderr}");
-        assert!(stderr.contains("mesh.obj"), "case {i}: {stderr}");
-        for e in *expect {
-            assert!(stderr.contains(e), "case {i}: lacks '{e}': {stderr}");
-        }
-        assert!(!out.exists(), "case {i}: output written");
+        let mut expect = expect.to_vec();
+        expect.push("mesh.obj");
+        assert_refused(&config, &dir.join("out"), &[], &expect);
     }
 }

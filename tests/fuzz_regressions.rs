@@ -4,38 +4,17 @@
 //! message (or an `Ok`), never a panic. The seed corpus in `fuzz/seeds/` is checked
 //! to be valid too, so the fuzzer starts from inputs that reach deep.
 
-use snowfall::config;
-use snowfall::flake::obj::{parse_obj, ObjModel};
-use snowfall::scene::{check_dense_memory, mesh_prototype_from_model};
+use snowfall::fuzzing::{config_input, obj_input};
 use std::path::Path;
 
 /// What the `config` fuzz target does with `bytes`.
-fn config_target(bytes: &[u8]) -> snowfall::error::Result<config::SceneDesc> {
-    let text = String::from_utf8_lossy(bytes);
-    let desc = config::parse(&text, Path::new("fuzz.toml"))?;
-    check_dense_memory(&desc)?;
-    Ok(desc)
+fn config_target(bytes: &[u8]) -> snowfall::error::Result<()> {
+    config_input(bytes).map(|_| ())
 }
 
-/// What the `obj` fuzz target does with `bytes`: OBJ text, then after a NUL the text
-/// of every MTL library it names.
+/// What the `obj` fuzz target does with `bytes`, at every size it may pick.
 fn obj_target(bytes: &[u8]) -> snowfall::error::Result<()> {
-    let (obj, mtl) = match bytes.iter().position(|&b| b == 0) {
-        Some(i) => (&bytes[..i], Some(&bytes[i + 1..])),
-        None => (bytes, None),
-    };
-    let obj = String::from_utf8_lossy(obj);
-    let mtl = mtl.map(String::from_utf8_lossy);
-    let path = Path::new("fuzz.obj");
-    let mut lib = |name: &str| match &mtl {
-        Some(text) => Ok(text.to_string()),
-        None => Err(format!("{name}: no such file")),
-    };
-    let model: ObjModel = parse_obj(&obj, path, &mut lib)?;
-    for size_mm in [5.0, 1e-3, 1e4] {
-        mesh_prototype_from_model(model.clone(), path, size_mm)?;
-    }
-    Ok(())
+    obj_input(bytes, &[5.0, 1e-3, 1e4]).map(|_| ())
 }
 
 fn seeds(target: &str) -> Vec<(String, Vec<u8>)> {

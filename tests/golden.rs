@@ -45,15 +45,6 @@ const GOLDEN: &[Golden] = &[
     ),
 ];
 
-fn fnv(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
 fn render(config: &Path, out: &Path, frames: &str, threads: &str) {
     let run = Command::new(env!("CARGO_BIN_EXE_snowfall"))
         .arg("render")
@@ -84,7 +75,7 @@ fn golden_images_on_any_thread_count_and_frame_subset() {
             let out = dir.join(format!("{name}-{threads}"));
             render(&config, &out, frames, threads);
             let bytes = std::fs::read(out.join("frame_0003.png")).unwrap();
-            sums.push(fnv(&bytes));
+            sums.push(snowfall::output::fnv1a(&bytes));
         }
         assert!(
             sums.iter().all(|s| *s == sums[0]),

@@ -43,21 +43,9 @@ fn render(config: &Path, out: &Path, extra: &[&str]) -> String {
     stderr
 }
 
-/// Every file name in `dir`, sorted (hidden ones included).
-fn files(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-                .collect()
-        })
-        .unwrap_or_default();
-    names.sort();
-    names
-}
-
 /// Every file of `dir` with its bytes.
 fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    files(dir)
+    common::files(dir)
         .into_iter()
         .map(|n| {
             let bytes = std::fs::read(dir.join(&n)).unwrap();
@@ -124,7 +112,7 @@ fn another_scenes_folder_is_refused_and_nothing_is_written() {
     let o = run(&a, &bare, &["--quiet"]);
     assert_refused(&o, &bare);
     assert!(String::from_utf8_lossy(&o.stderr).contains("no .snowfall-scene marker"));
-    assert_eq!(files(&bare), ["frame_0000.png"]);
+    assert_eq!(common::files(&bare), ["frame_0000.png"]);
     // Another frame count is another scene: the file names depend on it.
     let longer = write_config(
         &dir,
@@ -138,7 +126,7 @@ fn another_scenes_folder_is_refused_and_nothing_is_written() {
     std::fs::write(empty.join("notes.txt"), "mine").unwrap();
     render(&a, &empty, &["--frames", "0", "--quiet"]);
     assert_eq!(
-        files(&empty),
+        common::files(&empty),
         [".snowfall-scene", "frame_0000.png", "notes.txt"]
     );
 }
@@ -259,7 +247,7 @@ fn stale_temporary_files_of_a_killed_run_are_removed_and_no_others() {
         "{summary}"
     );
     assert_eq!(
-        files(&out),
+        common::files(&out),
         [
             ".notes.txt.partial",
             ".snowfall-scene",
@@ -338,9 +326,9 @@ fn a_killed_run_leaves_only_complete_frames_and_resume_finishes_it_byte_for_byte
         "the final set equals a clean run"
     );
     assert!(
-        !files(&out).iter().any(|n| n.ends_with(".partial")),
+        !common::files(&out).iter().any(|n| n.ends_with(".partial")),
         "{:?}",
-        files(&out)
+        common::files(&out)
     );
 }
 

@@ -117,14 +117,9 @@ fn scaled(pixels: &[Vec3], exposure: f32) -> Vec<Vec3> {
     pixels.iter().map(|p| *p * exposure).collect()
 }
 
-/// FNV-1a, 64 bits: a stable key for a point's whole setup.
+/// A stable key for a point's whole setup: [`crate::output::fnv1a`] in hex.
 fn fnv(text: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in text.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", crate::output::fnv1a(text.as_bytes()))
 }
 
 /// Bumped whenever what a study measures or how changes, so that a rerun after an

@@ -545,6 +545,13 @@ fn short_label(label: &str) -> String {
         .map_or(String::new(), |(_, rest)| rest.to_string())
 }
 
+/// A markdown table's header row and its separator.
+fn table_head<S: AsRef<str>>(md: &mut String, columns: &[S]) {
+    let names: Vec<&str> = columns.iter().map(|c| c.as_ref()).collect();
+    let _ = writeln!(md, "| {} |", names.join(" | "));
+    let _ = writeln!(md, "|{}", " --- |".repeat(names.len()));
+}
+
 /// Piecewise-linear interpolation in log-log of `y` at `x` on points sorted by x;
 /// `None` outside their range.
 fn interpolate(curve: &[(f64, f64)], x: f64) -> Option<f64> {
@@ -693,13 +700,19 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
             .total_cmp(&results[b].metrics.rmse_flake)
     });
     let _ = writeln!(md, "## Every point, most accurate first\n");
-    let _ = writeln!(
-        md,
-        "| point | rmse (flake px) | PSNR (flake px) | bias | light ratio | time per frame | build | bytes | on the time front |"
-    );
-    let _ = writeln!(
-        md,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    table_head(
+        &mut md,
+        &[
+            "point",
+            "rmse (flake px)",
+            "PSNR (flake px)",
+            "bias",
+            "light ratio",
+            "time per frame",
+            "build",
+            "bytes",
+            "on the time front",
+        ],
     );
     for &i in &order {
         let r = &results[i];
@@ -857,8 +870,18 @@ fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]
     if textures.is_empty() {
         let _ = writeln!(md, "No texture point is on the time front: supersampled geometry is faster at every error measured.\n");
     } else {
-        let _ = writeln!(md, "| texture point (time front) | rmse | time | geometry time at equal error | speed-up | geometry error at equal time | error ratio (geometry / texture) |");
-        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- |");
+        table_head(
+            md,
+            &[
+                "texture point (time front)",
+                "rmse",
+                "time",
+                "geometry time at equal error",
+                "speed-up",
+                "geometry error at equal time",
+                "error ratio (geometry / texture)",
+            ],
+        );
         let best_geo = geo
             .iter()
             .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
@@ -975,11 +998,17 @@ fn write_marginals(md: &mut String, study: &StudyDesc, results: &[PointResult]) 
             continue;
         }
         let _ = writeln!(md, "### `{name}`\n");
-        let _ = writeln!(
+        table_head(
             md,
-            "| value | points | median rmse | median time per frame | median bytes | per ms |"
+            &[
+                "value",
+                "points",
+                "median rmse",
+                "median time per frame",
+                "median bytes",
+                "per ms",
+            ],
         );
-        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
         let mut prev: Option<(f64, f64)> = None;
         for v in values {
             let sel: Vec<&PointResult> = results
@@ -1078,20 +1107,18 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                 "(every {every}th frame and the frames around each switch)\n"
             );
         }
-        let _ = writeln!(
-            md,
-            "| frame | distance | level chosen | rmse chosen | best level | rmse best | {} |",
-            levels
-                .iter()
-                .map(|l| format!("rmse level {l}"))
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
-        let _ = writeln!(
-            md,
-            "| --- | --- | --- | --- | --- | --- |{}",
-            " --- |".repeat(levels.len())
-        );
+        let mut columns: Vec<String> = [
+            "frame",
+            "distance",
+            "level chosen",
+            "rmse chosen",
+            "best level",
+            "rmse best",
+        ]
+        .map(String::from)
+        .into();
+        columns.extend(levels.iter().map(|l| format!("rmse level {l}")));
+        table_head(md, &columns);
         let mut agree = 0;
         let mut excess = Vec::new();
         for (j, h) in hard.iter().enumerate() {
@@ -1173,16 +1200,25 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                     .join(", ")
             }
         );
-        let _ = writeln!(
+        let (largest, median) = if lod.tracked {
+            (
+                "largest light step at a switch",
+                "median light step elsewhere",
+            )
+        } else {
+            ("largest light step", "median light step")
+        };
+        table_head(
             md,
-            "{}",
-            if lod.tracked {
-                "| lod_blend | largest light step at a switch | median light step elsewhere | mean rmse | time per frame | cost vs no blending |"
-            } else {
-                "| lod_blend | largest light step | median light step | mean rmse | time per frame | cost vs no blending |"
-            }
+            &[
+                "lod_blend",
+                largest,
+                median,
+                "mean rmse",
+                "time per frame",
+                "cost vs no blending",
+            ],
         );
-        let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- |");
         let base_ms = hard.iter().map(|r| r.render_ms).sum::<f64>() / hard.len().max(1) as f64;
         for (bi, &b) in blends.iter().enumerate() {
             let run = lod.series(method, LodMode::Blend(b));
@@ -1221,16 +1257,10 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
         }
         // The step at each switch, per blend value.
         if !sw.is_empty() {
-            let _ = writeln!(
-                md,
-                "\n| switch (frames) | levels | {} |",
-                blends
-                    .iter()
-                    .map(|b| format!("step at lod_blend {b}"))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
-            );
-            let _ = writeln!(md, "| --- | --- |{}", " --- |".repeat(blends.len()));
+            let mut columns = vec!["switch (frames)".to_string(), "levels".to_string()];
+            columns.extend(blends.iter().map(|b| format!("step at lod_blend {b}")));
+            let _ = writeln!(md);
+            table_head(md, &columns);
             for &i in &sw {
                 let steps: Vec<String> = blends
                     .iter()
@@ -1341,8 +1371,19 @@ fn write_gamma(
     write_atomically(&out.join("gamma.csv"), csv.as_bytes())?;
     let _ = writeln!(md, "\n## Gamma\n");
     let _ = writeln!(md, "Every flake forced to one level; gamma searched (golden section on log gamma) for the least flake-pixel RMSE against the reference. `shared` is the one gamma (among the levels' best) with the least summed error over the levels.\n");
-    let _ = writeln!(md, "| method | level | resolution | best gamma | rmse at best | rmse at the scene's gamma | rmse at the shared gamma | shared costs |");
-    let _ = writeln!(md, "| --- | --- | --- | --- | --- | --- | --- | --- |");
+    table_head(
+        md,
+        &[
+            "method",
+            "level",
+            "resolution",
+            "best gamma",
+            "rmse at best",
+            "rmse at the scene's gamma",
+            "rmse at the shared gamma",
+            "shared costs",
+        ],
+    );
     let mut methods: Vec<Method> = Vec::new();
     // A best gamma at an end of the range searched may lie beyond it.
     let (lo, hi) = range.unwrap_or((0.0, f32::INFINITY));

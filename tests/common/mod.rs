@@ -110,3 +110,15 @@ pub fn red_green_balance(
     }
     (top.0 / top.1, bottom.0 / bottom.1, sum)
 }
+
+/// Every file name in `dir`, sorted (hidden ones included; none if it is missing).
+pub fn files(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
