@@ -1,13 +1,11 @@
-//! The command line: `snowfall render CONFIG [--frames A..B] [--out DIR] [--threads N]
-//! [--renderer volume|geometry] [--spp N] [--resume] [--force]`
-//! and `snowfall inspect CONFIG [--orientations N,N,...] [--levels A..B] [--write DIR]`.
+//! The command line: `snowfall render | inspect | export | study`, each flag checked
+//! and turned into a call of the library (`docs/guide.md` describes every flag).
 //!
 //! Everything a user passes is checked before anything is written: a bad config or
 //! flag is an input error (exit code 2) and leaves no file behind; so is an output
 //! folder holding another scene's frames without `--force` (see [`crate::output`]).
 
 use std::io::Write;
-use std::ops::Range;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -15,13 +13,30 @@ use clap::{Parser, Subcommand};
 
 use crate::config;
 use crate::error::{Error, Result};
+use crate::frames::{parse_frames, parse_levels};
 use crate::inspect::{check_options, parse_orientations, InspectOptions};
 use crate::render::{render_sequence, SequenceOptions};
 use crate::scene::Scene;
 
-/// Falling-snow scenes rendered with multi-resolution 3D textures of each flake.
+/// What `--help` prints after the subcommands.
+const AFTER_HELP: &str = "\
+Exit codes:
+  0  done
+  1  a failure while running (reading or writing a file, a full disk)
+  2  bad input (a config key, a flag, a mesh or study file); nothing is written
+
+Every config key: docs/config.md. Every flag: docs/guide.md, or snowfall <COMMAND> --help.";
+
+/// Falling snow rendered frame by frame: every flake's polygons become 3D textures at
+/// several resolutions, marched like a volume at one ray per pixel.
 #[derive(Debug, Parser)]
-#[command(name = "snowfall", version, about, long_about = None)]
+#[command(
+    name = "snowfall",
+    version = env!("SNOWFALL_VERSION"),
+    about,
+    long_about = None,
+    after_help = AFTER_HELP
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -29,25 +44,26 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Render a scene's frames as PNG files (out/<scene>/frame_0000.png, ...).
+    /// Render a scene's frames as PNG files into out/SCENE/ (frame_0000.png, ...).
+    #[command(after_help = AFTER_HELP)]
     Render(RenderArgs),
-    /// Print what every prototype's textures (per method and level) and polygon
-    /// model take in memory and on disk, and how long each took to build.
+    /// Build every texture a scene uses and print its size, on disk and in memory,
+    /// and build time.
+    #[command(after_help = AFTER_HELP)]
     Inspect(InspectArgs),
-    /// Write one frame's flakes as world-space meshes (OBJ + MTL or PLY) and the
-    /// camera, light, sky and shading as scene.json.
+    /// Write one frame's flakes as world-space meshes (OBJ or PLY) and scene.json.
+    #[command(after_help = AFTER_HELP)]
     Export(crate::export::ExportArgs),
-    /// Render a scene at every point of a sweep and against a supersampled geometry
-    /// reference; write a CSV, plots, comparison images and report.md of what each
-    /// setting costs and gains (out/<study>/). Resumes: finished points are kept.
+    /// Sweep settings against a geometry reference: CSV, plots, report.md.
+    #[command(after_help = AFTER_HELP)]
     Study(StudyArgs),
 }
 
 #[derive(Debug, clap::Args)]
 pub struct StudyArgs {
-    /// The study file (TOML; see README.md "Studies").
+    /// The study file (TOML; see docs/studies.md).
     pub config: PathBuf,
-    /// The folder that receives the results. Default: out/<study name>.
+    /// The folder that receives the results. Default: out/STUDY, the study's name.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Worker threads, 1 to 256. Default: one per core. Times depend on it; images
@@ -81,22 +97,22 @@ pub struct InspectArgs {
     /// `texture.memory_budget_mib`.
     #[arg(long, value_name = "MIB")]
     pub memory_budget: Option<String>,
-    /// Write every texture as DIR/p<proto>_<method>_l<level>[_o<orientations>].snowtex
-    /// and every polygon model as DIR/p<proto>.obj (and .mtl when coloured).
+    /// Write every texture as DIR/pP_METHOD_lL.snowtex (pP_METHOD_lL_oN.snowtex with
+    /// --orientations) and every polygon model as DIR/pP.obj (and .mtl when coloured).
     #[arg(long, value_name = "DIR")]
     pub write: Option<PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
-    /// The scene config (TOML); every key is documented in README.md.
+    /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
     /// Frames to render, as a Rust range: `A..B` renders A up to but not including B;
     /// `A..` runs to the end of the shot, `..B` starts at 0, `K` renders frame K alone.
     /// Default: the whole shot.
     #[arg(long, value_name = "A..B")]
     pub frames: Option<String>,
-    /// The folder that receives the frames. Default: out/<scene name>.
+    /// The folder that receives the frames. Default: out/NAME, the scene's name.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Worker threads, 1 to 256. Default: one per core. The images do not depend on it.
@@ -190,81 +206,6 @@ pub fn apply_render_flags(
         desc.render.spp = n;
     }
     Ok(())
-}
-
-/// Parses `A..B`, `A..`, `..B`, `..` or `K` against a shot of `total` frames.
-pub fn parse_frames(text: &str, total: u32) -> Result<Range<u32>> {
-    parse_range(
-        text,
-        total,
-        RangeWords {
-            flag: "--frames",
-            noun: "frame range",
-            allowed: format!(
-                "A..B with 0 <= A < B <= {total} (the shot has {total} frames), A.., ..B, or one frame K < {total}"
-            ),
-            beyond: "goes beyond the shot",
-        },
-    )
-}
-
-/// Parses `--levels` (`A..B`, `A..`, `..B`, `..` or `K`) against `levels` levels.
-pub fn parse_levels(text: &str, levels: u32) -> Result<Range<u32>> {
-    let last = levels.saturating_sub(1);
-    parse_range(
-        text,
-        levels,
-        RangeWords {
-            flag: "--levels",
-            noun: "level range",
-            allowed: format!(
-                "A..B with 0 <= A < B <= {levels} (the texture has levels 0 to {last}, 0 the finest), A.., ..B, or one level K <= {last}"
-            ),
-            beyond: "goes beyond the coarsest level",
-        },
-    )
-}
-
-/// How a range flag's errors read.
-pub struct RangeWords {
-    pub flag: &'static str,
-    /// What the text should be ("frame range").
-    pub noun: &'static str,
-    /// What is allowed, for the message.
-    pub allowed: String,
-    /// Why a range past `total` is refused ("goes beyond the shot").
-    pub beyond: &'static str,
-}
-
-/// Parses Rust range syntax (`A..B`, `A..`, `..B`, `..` or `K` for `K..K+1`) within
-/// `0..total`; every error names `words.flag` and says what is allowed.
-pub fn parse_range(text: &str, total: u32, words: RangeWords) -> Result<Range<u32>> {
-    let err = |why: &str| {
-        Error::input(format!("'{text}' {why}; allowed: {}", words.allowed)).at(words.flag)
-    };
-    let num = |s: &str| -> Result<u32> {
-        s.trim()
-            .parse::<u32>()
-            .map_err(|_| err(&format!("is not a {}", words.noun)))
-    };
-    let range = match text.split_once("..") {
-        Some((a, b)) => {
-            let a = if a.trim().is_empty() { 0 } else { num(a)? };
-            let b = if b.trim().is_empty() { total } else { num(b)? };
-            a..b
-        }
-        None => {
-            let k = num(text)?;
-            k..k.saturating_add(1)
-        }
-    };
-    if range.start >= range.end {
-        return Err(err("is empty"));
-    }
-    if range.end > total {
-        return Err(err(words.beyond));
-    }
-    Ok(range)
 }
 
 /// Runs the command line; returns the process exit code's error, if any.
@@ -455,23 +396,4 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         Ok(())
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frame_ranges_follow_rust_syntax() {
-        assert_eq!(parse_frames("2..5", 10).unwrap(), 2..5);
-        assert_eq!(parse_frames("..3", 10).unwrap(), 0..3);
-        assert_eq!(parse_frames("7..", 10).unwrap(), 7..10);
-        assert_eq!(parse_frames("..", 10).unwrap(), 0..10);
-        assert_eq!(parse_frames("4", 10).unwrap(), 4..5);
-        for bad in ["5..5", "6..2", "0..11", "10", "a..b", "-1..3", ""] {
-            let e = parse_frames(bad, 10).unwrap_err();
-            assert_eq!(e.exit_code(), 2);
-            assert!(e.to_string().starts_with("--frames: "), "{e}");
-        }
-    }
 }

@@ -46,18 +46,18 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::accel::FlakeBvh;
-use crate::cli::{parse_range, RangeWords};
 use crate::config::{self, Renderer};
 use crate::error::{Error, Result};
 use crate::film::{self, srgb_encode};
 use crate::flake::obj_write::{self, share_vertices, SharedVertices};
 use crate::flake::{Material, Prototype};
+use crate::frames::{parse_range, RangeWords};
 use crate::inspect::thousands;
 use crate::scene::{Instance, PrepareTimes, Scene};
 
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
-    /// The scene config (TOML); every key is documented in README.md.
+    /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
     /// The frame to export, 0 to the shot's frames - 1 (its time is K / fps).
     #[arg(long, value_name = "K")]

@@ -886,12 +886,12 @@ mod tests {
             assert_eq!(e.exit_code(), 2);
             assert!(e.to_string().starts_with("--orientations: "), "{e}");
         }
-        assert_eq!(crate::cli::parse_levels("1..3", 5).unwrap(), 1..3);
-        assert_eq!(crate::cli::parse_levels("2..", 5).unwrap(), 2..5);
-        assert_eq!(crate::cli::parse_levels("..2", 5).unwrap(), 0..2);
-        assert_eq!(crate::cli::parse_levels("4", 5).unwrap(), 4..5);
+        assert_eq!(crate::frames::parse_levels("1..3", 5).unwrap(), 1..3);
+        assert_eq!(crate::frames::parse_levels("2..", 5).unwrap(), 2..5);
+        assert_eq!(crate::frames::parse_levels("..2", 5).unwrap(), 0..2);
+        assert_eq!(crate::frames::parse_levels("4", 5).unwrap(), 4..5);
         for bad in ["3..3", "0..6", "5", "a", "2..1"] {
-            let e = crate::cli::parse_levels(bad, 5).unwrap_err();
+            let e = crate::frames::parse_levels(bad, 5).unwrap_err();
             assert!(e.to_string().starts_with("--levels: "), "{e}");
         }
         let iso = desc("[snow]\nprototypes = 1");

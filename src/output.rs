@@ -67,7 +67,7 @@ pub fn scene_hash(desc: &SceneDesc) -> u64 {
 /// The file-name pattern of `desc`'s frames, for the marker (`frame_NNNN.png`,
 /// `frame_NNNN_<method>.png` for several methods).
 pub fn name_pattern(desc: &SceneDesc) -> String {
-    let sample = crate::render::frame_file_name(0, desc.output.frames);
+    let sample = frame_file_name(0, desc.output.frames);
     let digits = sample.trim_start_matches("frame_").trim_end_matches(".png");
     let n = "N".repeat(digits.len());
     if desc.texture.methods.len() > 1 {
@@ -296,9 +296,35 @@ pub fn frame_is_complete(path: &Path, width: u32, height: u32) -> bool {
     decoder.read_image(&mut buf).is_ok()
 }
 
+/// The file name of frame `k` in a shot of `frames` frames.
+pub fn frame_file_name(k: u32, frames: u32) -> String {
+    let width = (frames.saturating_sub(1).max(1) as f64).log10().floor() as usize + 1;
+    format!("frame_{:0w$}.png", k, w = width.max(4))
+}
+
+/// The file name of frame `k` of the scene `desc`: [`frame_file_name`], with the method's name
+/// added (`frame_0000_basic.png`) when the config asks for several methods.
+pub fn scene_frame_file_name(desc: &SceneDesc, k: u32) -> String {
+    let name = frame_file_name(k, desc.output.frames);
+    let texture = &desc.texture;
+    if texture.methods.len() > 1 {
+        let stem = name.trim_end_matches(".png");
+        format!("{stem}_{}.png", crate::config::method_name(texture.method))
+    } else {
+        name
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_names_sort_and_widen() {
+        assert_eq!(frame_file_name(7, 48), "frame_0007.png");
+        assert_eq!(frame_file_name(12345, 20000), "frame_12345.png");
+        assert_eq!(frame_file_name(0, 1), "frame_0000.png");
+    }
 
     #[test]
     fn marker_text_roundtrips() {

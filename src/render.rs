@@ -51,25 +51,6 @@ pub struct RunSummary {
     pub written: Vec<String>,
 }
 
-/// The file name of frame `k` in a shot of `frames` frames.
-pub fn frame_file_name(k: u32, frames: u32) -> String {
-    let width = (frames.saturating_sub(1).max(1) as f64).log10().floor() as usize + 1;
-    format!("frame_{:0w$}.png", k, w = width.max(4))
-}
-
-/// The file name of frame `k` of `scene`: [`frame_file_name`], with the method's name
-/// added (`frame_0000_basic.png`) when the config asks for several methods.
-pub fn scene_frame_file_name(scene: &Scene, k: u32) -> String {
-    let name = frame_file_name(k, scene.desc.output.frames);
-    let texture = &scene.desc.texture;
-    if texture.methods.len() > 1 {
-        let stem = name.trim_end_matches(".png");
-        format!("{stem}_{}.png", crate::config::method_name(texture.method))
-    } else {
-        name
-    }
-}
-
 /// Renders one prepared frame into a film.
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
     let (w, h) = (scene.camera.width, scene.camera.height);
@@ -150,7 +131,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     let mut bvh = FlakeBvh::new();
     let total = opts.frames.len() as u64;
     for (done, k) in opts.frames.clone().enumerate() {
-        let file = scene_frame_file_name(scene, k);
+        let file = crate::output::scene_frame_file_name(&scene.desc, k);
         let path = opts.out_dir.join(&file);
         if let Some(plan) = opts.resume {
             // Step: a verified frame is kept; one that fails the check is redone.
@@ -304,13 +285,6 @@ impl RunSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn frame_names_sort_and_widen() {
-        assert_eq!(frame_file_name(7, 48), "frame_0007.png");
-        assert_eq!(frame_file_name(12345, 20000), "frame_12345.png");
-        assert_eq!(frame_file_name(0, 1), "frame_0000.png");
-    }
 
     #[test]
     fn frame_ranges_are_compact() {

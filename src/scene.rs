@@ -383,6 +383,12 @@ impl Scene {
         }
     }
 
+    /// [`Scene::prepare`] with a new BVH and the phase times dropped: frame `index`
+    /// ready for [`crate::render::render_frame`].
+    pub fn prepare_frame(&self, index: u32) -> Frame {
+        self.prepare(index, FlakeBvh::new(), &mut PrepareTimes::default())
+    }
+
     /// Everything frame `index` needs: flakes in view, their levels, the textures
     /// they use (built now if new), and the BVH over their bounds. A flake blended
     /// between two levels (`texture.lod_blend`) is two instances, next to each other
@@ -725,7 +731,7 @@ pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
 }
 
 /// For the anisotropic methods (`texture.method`), refuses textures whose levels
-/// could together exceed the texture memory budget (`texture.memory_budget`) (see [`sparse_bytes_bound`]), before
+/// could together exceed the texture memory budget (`texture.memory_budget`) (see `sparse_bytes_bound`), before
 /// any is built. The isotropic method is checked from the resolution alone, by
 /// [`Scene::new`].
 pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> Result<()> {

@@ -1,7 +1,7 @@
 //! Configuration: a scene file in TOML, read and checked into a [`SceneDesc`].
 //!
-//! Two stages. [`raw`] walks the parsed `toml::Table` with typed getters that know what
-//! each value may be; [`build`] below is the schema, one getter call per key with its
+//! Two stages. `raw` walks the parsed `toml::Table` with typed getters that know what
+//! each value may be; `build` below is the schema, one getter call per key with its
 //! default and allowed range, followed by the checks that involve several keys (the
 //! camera frame, `far > near`, ordered ranges, a non-zero mix). The renderer only ever
 //! sees the validated [`SceneDesc`]. Every key is optional and an empty file is a valid

@@ -229,10 +229,10 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     let scene_dir = scene_file.parent().unwrap_or(Path::new(""));
     let base_desc = super::build(&base, &super::default_name(&scene_file), scene_dir)
         .map_err(|e| prefix(e, "base (the scene with [base] over it)"))?;
-    let frames = crate::cli::parse_range(
+    let frames = crate::frames::parse_range(
         &frames_text,
         base_desc.output.frames,
-        crate::cli::RangeWords {
+        crate::frames::RangeWords {
             flag: "study.frames",
             noun: "frame range",
             allowed: format!(

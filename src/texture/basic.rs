@@ -392,6 +392,24 @@ impl BasicLevel {
             .sum()
     }
 
+    /// The trilinear area-weighted tensor `sum S N_p N_p^T` of the shading-sphere
+    /// points around `g`, stored as `[xx, yy, zz, xy, xz, yz]` (see
+    /// [`super::Texture::normal`]).
+    pub fn normal_tensor(&self, g: Vec3) -> [f32; 6] {
+        let mut t = [0.0f32; 6];
+        if !self.index.maybe_occupied(g) {
+            return t;
+        }
+        let points = self.dirs.set.dirs();
+        for (s, w) in self.index.corners(g).occupied() {
+            let r = self.start[s] as usize..self.start[s + 1] as usize;
+            for e in &self.shade[r] {
+                super::add_outer(&mut t, points[e.point as usize], w * e.area);
+            }
+        }
+        t
+    }
+
     /// Trilinear density (21) and shading (20) at `g`, seen from `to_eye` (whose
     /// weights are `weights`), lit from `to_light`.
     #[inline]

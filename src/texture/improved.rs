@@ -345,6 +345,22 @@ impl ImprovedLevel {
         d
     }
 
+    /// The trilinear area-weighted tensor `sum S n n^T` of the kept entries around
+    /// `g`, stored as `[xx, yy, zz, xy, xz, yz]` (see [`super::Texture::normal`]).
+    pub fn normal_tensor(&self, g: Vec3) -> [f32; 6] {
+        let mut t = [0.0f32; 6];
+        if !self.index.maybe_occupied(g) {
+            return t;
+        }
+        for (s, w) in self.index.corners(g).occupied() {
+            let r = self.start[s] as usize..self.start[s + 1] as usize;
+            for e in &self.entries[r] {
+                super::add_outer(&mut t, e.normal, w * e.area);
+            }
+        }
+        t
+    }
+
     /// Trilinear density (25) at grid point `g` along unit `dir`.
     #[inline]
     pub fn density(&self, g: Vec3, dir: Vec3) -> f32 {

@@ -261,6 +261,16 @@ pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Vo
     }
 }
 
+/// Adds `w n n^T` to the symmetric tensor `t` (`[xx, yy, zz, xy, xz, yz]`).
+fn add_outer(t: &mut [f32; 6], n: Vec3, w: f32) {
+    t[0] += w * n.x * n.x;
+    t[1] += w * n.y * n.y;
+    t[2] += w * n.z * n.z;
+    t[3] += w * n.x * n.y;
+    t[4] += w * n.x * n.z;
+    t[5] += w * n.y * n.z;
+}
+
 /// What a texture holds at one point for one view, by method.
 #[derive(Debug, Clone, Copy)]
 pub enum Lookup {
@@ -420,6 +430,29 @@ impl Texture {
             }
             Lookup::Anisotropic(s) => s.emission(light, ambient),
         }
+    }
+
+    /// The mean surface normal at grid point `g` as seen from unit `to_eye` (flake
+    /// space), or `None` where the texture holds no surface. It is `T e` normalised,
+    /// where `T = sum S n n^T` is the area-weighted tensor of the normals around `g`
+    /// (trilinear, as every lookup) and `e = to_eye`: for a single plane it is that
+    /// plane's normal on the side facing the eye, and for several it leans toward the
+    /// ones the eye sees face-on. The isotropic method stores `T`; the anisotropic ones
+    /// form it from their entries (improved) or shading-sphere points (basic).
+    pub fn normal(&self, g: Vec3, to_eye: Vec3) -> Option<Vec3> {
+        let t = match self {
+            Texture::Isotropic(t) => t.lookup(g).tensor,
+            Texture::Basic(t) => t.normal_tensor(g),
+            Texture::Improved(t) => t.normal_tensor(g),
+        };
+        let e = to_eye;
+        let v = Vec3::new(
+            t[0] * e.x + t[3] * e.y + t[4] * e.z,
+            t[3] * e.x + t[1] * e.y + t[5] * e.z,
+            t[4] * e.x + t[5] * e.y + t[2] * e.z,
+        );
+        let n = v.normalize_or_zero();
+        (n != Vec3::ZERO).then_some(n)
     }
 
     /// The largest voxel density of this level (along any direction).
