@@ -3,7 +3,7 @@
 //! no flake needs is never built. For the isotropic method a prototype's finest-grid
 //! voxelization (sparse: only voxels holding geometry) is made once, the first time any
 //! of its levels is needed, and every level is the block mean of it; the anisotropic
-//! methods cut each level straight from the polygons (spec/method.md section 6), the
+//! methods cut each level straight from the polygons (docs/method.md §6), the
 //! basic type on a direction set per orientation count, made once and shared. Every
 //! build is recorded (what, bytes, time) for the run summary.
 

@@ -5,7 +5,7 @@
 //! shared gusts, each flake's lateral sway and its tumble, and the box of world space
 //! that flakes live in and wrap around ([`Region`]). Nothing here keeps state or steps
 //! in time: [`FallModel::position`] and [`FallModel::rotation`] are closed-form in `t`,
-//! so any frame can be evaluated alone and identically (DESIGN.md convention 6).
+//! so any frame can be evaluated alone and identically (docs/architecture.md, "Determinism").
 //! Random numbers come from `math::rng(seed, Stream::Fall, [id])` per flake and
 //! `math::rng(seed, Stream::Gust, [])` for the gusts that all flakes share.
 //!

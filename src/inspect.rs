@@ -1,6 +1,6 @@
 //! `snowfall inspect CONFIG`: what each prototype's textures and polygon model take,
 //! per method and level, in memory and on disk (the source's tables 2 and 3 and its
-//! file sizes, spec/method.md section 7).
+//! file sizes, docs/method.md §7).
 //!
 //! For every prototype the scene builds (the snow prototypes, then the placed
 //! meshes, as [`Scene::new`] makes them), every method of `[texture] method` and

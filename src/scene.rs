@@ -8,8 +8,10 @@
 //! footprint in log scale, shifted by `texture.lod_bias`:
 //! `l = clamp(round(log2(f / e_0) + lod_bias), 0, levels - 1)`. It is non-decreasing in `d`.
 //! Where even the one-voxel level is smaller than a pixel, its voxel is widened to the
-//! pixel footprint (by `k = f / e_coarsest`) and its density divided by `k^2`, which
-//! keeps the flake's projected mass (see [`Instance::density_scale`]). Coarse levels
+//! pixel footprint (by `k = f / e_coarsest`) and its density scaled by
+//! `s = -ln(1 - (1 - e^-tau) / k^2) / tau` ([`blow_up_density_scale`]; `1 / k^2` for a
+//! thin flake), which keeps the flake's projected opacity (see
+//! [`Instance::density_scale`] and docs/method.md §10). Coarse levels
 //! are reconstructed with soft edges (see `texture::isotropic`), so a flake a few
 //! pixels wide or smaller adds the same light to the image wherever it falls between
 //! pixel centres instead of flickering between hit and miss.

@@ -1,4 +1,4 @@
-//! Issue 3: the anisotropic textures (spec/method.md sections 5, 6 and 8) checked
+//! Issue 3: the anisotropic textures (docs/method.md §5, §6 and §8) checked
 //! against what a user relies on: the improved type's density is the exact projected
 //! area of its sub-polygons, the basic type converges to it as orientations grow,
 //! geometry with no preferred direction looks as it does with the isotropic texture,
@@ -1036,7 +1036,7 @@ fn every_orientation_count_and_entry_limit_renders_finite_pixels() {
 }
 
 // ---------------------------------------------------------------------------
-// Section 8, item 2: the source's (21) against the normalised interpolation.
+// §8 item 2: the source's (21) against the normalised interpolation.
 
 #[test]
 fn the_normalised_interpolation_is_nearer_the_exact_density_than_the_source_one() {
@@ -1093,7 +1093,7 @@ fn the_normalised_interpolation_is_nearer_the_exact_density_than_the_source_one(
 }
 
 // ---------------------------------------------------------------------------
-// Section 8, item 3 for the anisotropic methods: switching levels keeps the light.
+// §8 item 3 for the anisotropic methods: switching levels keeps the light.
 
 #[test]
 fn a_flake_keeps_its_light_at_every_level_with_every_method() {

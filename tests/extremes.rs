@@ -1,4 +1,4 @@
-//! Item 7 of spec/method.md section 8: grazing rays, rays along voxel faces and
+//! Item 7 of docs/method.md §8: grazing rays, rays along voxel faces and
 //! through edges and corners, a ray starting inside a flake, a flake nearer than one
 //! voxel, and flakes so far that the one-voxel level is used, all finite and
 //! continuous. Each test places one flake by hand in a scene with no falling snow.

@@ -233,15 +233,15 @@ pub struct FallDesc {
 /// Which 3D texture method renders the flakes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Method {
-    /// Section 3 of spec/method.md: density and combined normal per voxel.
+    /// docs/method.md §3: density and combined normal per voxel.
     Isotropic,
-    /// Section 5: a density sphere and a shading sphere per voxel at fixed directions.
+    /// docs/method.md §5: a density sphere and a shading sphere per voxel at fixed directions.
     Basic,
-    /// Section 6: per voxel the exact normals of its sub-polygons.
+    /// docs/method.md §6: per voxel the exact normals of its sub-polygons.
     Improved,
 }
 
-/// How the basic type interpolates its density sphere (spec/method.md section 8,
+/// How the basic type interpolates its density sphere (docs/method.md §8
 /// item 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Interpolation {
@@ -251,7 +251,7 @@ pub enum Interpolation {
     Source,
 }
 
-/// The improved type's data reduction (section 6, equations (24) and (25)).
+/// The improved type's data reduction (§6, equations (24) and (25)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReductionDesc {
     /// Most normals kept per voxel, per level (finest first; the last value serves

@@ -12,7 +12,8 @@
 //! configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
 //! ```
 //!
-//! The full list of keys is in README.md, section "Config reference". A small scene:
+//! The full list of keys is in `docs/config.md`, generated from this schema by
+//! [`mod@reference`]. A small scene:
 //!
 //! ```toml
 //! [scene]
@@ -42,6 +43,7 @@
 
 mod desc;
 mod raw;
+pub mod reference;
 pub mod study;
 #[cfg(test)]
 mod tests;
@@ -183,7 +185,11 @@ fn fmt_vec(v: Vec3) -> String {
 /// `base` is the folder of the scene file: relative paths in it (OBJ meshes) are
 /// relative to that folder.
 fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDesc> {
-    let mut root = Section::root(table);
+    build_from(Section::root(table), default_name, base)
+}
+
+/// [`build`] on a section that may be recording the schema (`reference`).
+fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<SceneDesc> {
     let finite = Float::finite();
     let world_m = Float::closed(-1e9, 1e9).unit("metres");
     let radiance = Float::at_least(0.0);
@@ -479,12 +485,13 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
                 }
                 let rel = o.get("path", String::new(), &Text)?;
                 let path = base.join(&rel);
-                if path.is_dir() {
+                if o.is_recording() {
+                    // The schema walk for the reference reads no file.
+                } else if path.is_dir() {
                     return Err(
                         o.error("path", format!("{rel:?} is a folder; allowed: an OBJ file"))
                     );
-                }
-                if !path.is_file() {
+                } else if !path.is_file() {
                     return Err(o.error(
                         "path",
                         format!("{rel:?}: no such file (looked for {})", path.display()),

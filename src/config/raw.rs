@@ -2,13 +2,15 @@
 //! getters, one per value shape, each describing what it allows so that every error can
 //! say what was found and what was expected.
 //!
-//! This replaces the raw serde structs that DESIGN.md convention 1 suggests: serde's
+//! This replaces raw serde structs mirroring the file (the usual two-stage pattern): serde's
 //! `deny_unknown_fields` messages name neither the dotted key nor the nearest valid key,
 //! while a [`Section`] records which keys its getters asked for and reports the rest
 //! ([`Section::finish`]) with a did-you-mean suggestion. The shape of the file is still
 //! written down in one place, `config::build`, as a list of getter calls with defaults.
 
+use std::cell::RefCell;
 use std::fmt::Write as _;
+use std::rc::Rc;
 
 use glam::Vec3;
 use toml::{Table, Value};
@@ -39,6 +41,8 @@ pub trait Spec {
     /// The allowed values, as a noun phrase ("an integer from 1 to 16384").
     fn describe(&self) -> String;
     fn check(&self, value: &Value) -> std::result::Result<Self::Out, Problem>;
+    /// A value as the file would write it (`0.5`, `"isotropic"`), for the reference.
+    fn show(&self, value: &Self::Out) -> String;
 }
 
 /// A finite number (TOML float or integer) in an interval, stored as `f32`.
@@ -97,6 +101,15 @@ impl Float {
 
 impl Spec for Float {
     type Out = f32;
+
+    fn show(&self, value: &f32) -> String {
+        let v = *value as f64;
+        if v != 0.0 && !(1e-4..1e6).contains(&v.abs()) {
+            format!("{value:e}")
+        } else {
+            format!("{value}")
+        }
+    }
 
     fn describe(&self) -> String {
         let noun = if self.unit.is_empty() {
@@ -194,6 +207,10 @@ impl Int {
 impl Spec for Int {
     type Out = i64;
 
+    fn show(&self, value: &i64) -> String {
+        value.to_string()
+    }
+
     fn describe(&self) -> String {
         if self.pow2 {
             format!("a power of two from {} to {}", self.lo, self.hi)
@@ -224,6 +241,10 @@ pub struct Bool;
 impl Spec for Bool {
     type Out = bool;
 
+    fn show(&self, value: &bool) -> String {
+        value.to_string()
+    }
+
     fn describe(&self) -> String {
         "true or false".into()
     }
@@ -239,8 +260,17 @@ impl Spec for Bool {
 /// One string out of a fixed list, each naming a value of `T`.
 pub struct Choice<T: 'static>(pub &'static [(&'static str, T)]);
 
-impl<T: Copy> Spec for Choice<T> {
+impl<T: Copy + PartialEq> Spec for Choice<T> {
     type Out = T;
+
+    fn show(&self, value: &T) -> String {
+        let name = self
+            .0
+            .iter()
+            .find(|(_, t)| t == value)
+            .map_or("?", |(n, _)| n);
+        format!("{name:?}")
+    }
 
     fn describe(&self) -> String {
         let names: Vec<String> = self.0.iter().map(|(n, _)| format!("{n:?}")).collect();
@@ -276,6 +306,10 @@ impl Name {
 impl Spec for Name {
     type Out = String;
 
+    fn show(&self, value: &String) -> String {
+        format!("{value:?}")
+    }
+
     fn describe(&self) -> String {
         "a non-empty string of ASCII letters, digits, `_` and `-`".into()
     }
@@ -300,6 +334,10 @@ pub struct Text;
 impl Spec for Text {
     type Out = String;
 
+    fn show(&self, value: &String) -> String {
+        format!("{value:?}")
+    }
+
     fn describe(&self) -> String {
         "a non-empty string".into()
     }
@@ -323,7 +361,22 @@ pub struct Section<'a> {
     path: String,
     table: Option<&'a Table>,
     known: Vec<&'static str>,
+    /// Where every getter notes its key, when the schema is walked for the reference
+    /// ([`Section::recording`]).
+    log: Option<Log>,
 }
+
+/// One key as the schema reads it: its dotted path, what it allows and its default,
+/// in the words of the error messages (the generated `docs/config.md` is made of them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeyDoc {
+    pub path: String,
+    pub allowed: String,
+    pub default: String,
+}
+
+/// The keys a schema walk met, in the order it met them.
+pub type Log = Rc<RefCell<Vec<KeyDoc>>>;
 
 impl<'a> Section<'a> {
     /// The whole document.
@@ -332,6 +385,32 @@ impl<'a> Section<'a> {
             path: String::new(),
             table: Some(table),
             known: Vec::new(),
+            log: None,
+        }
+    }
+
+    /// The whole document, with every getter noting its key, allowed values and
+    /// default into `log` (the getters check and return as usual).
+    pub fn recording(table: &'a Table, log: Log) -> Self {
+        Section {
+            log: Some(log),
+            ..Section::root(table)
+        }
+    }
+
+    /// Whether this walk records the schema (and so must not look at files).
+    pub fn is_recording(&self) -> bool {
+        self.log.is_some()
+    }
+
+    /// Notes `key` for the reference, when recording.
+    fn note(&self, key: &str, allowed: String, default: String) {
+        if let Some(log) = &self.log {
+            log.borrow_mut().push(KeyDoc {
+                path: self.key_path(key),
+                allowed,
+                default,
+            });
         }
     }
 
@@ -384,6 +463,7 @@ impl<'a> Section<'a> {
             path,
             table,
             known: Vec::new(),
+            log: self.log.clone(),
         })
     }
 
@@ -401,6 +481,7 @@ impl<'a> Section<'a> {
                         path: format!("{path}[{i}]"),
                         table: Some(t),
                         known: Vec::new(),
+                        log: self.log.clone(),
                     }),
                     v => Err(Error::key(
                         format!("{path}[{i}]"),
@@ -420,6 +501,7 @@ impl<'a> Section<'a> {
 
     /// One value of `key`, or `default` if the key is absent.
     pub fn get<S: Spec>(&mut self, key: &'static str, default: S::Out, spec: &S) -> Result<S::Out> {
+        self.note(key, spec.describe(), spec.show(&default));
         let Some(value) = self.value(key) else {
             return Ok(default);
         };
@@ -442,10 +524,16 @@ impl<'a> Section<'a> {
         max: usize,
         spec: &S,
     ) -> Result<Vec<S::Out>> {
+        let desc = format!("{0}, or an array of 1 to {max} of them", spec.describe());
+        let shown: Vec<String> = default.iter().map(|v| spec.show(v)).collect();
+        let shown = match shown.as_slice() {
+            [one] => one.clone(),
+            many => format!("[{}]", many.join(", ")),
+        };
+        self.note(key, desc.clone(), shown);
         let Some(value) = self.value(key) else {
             return Ok(default);
         };
-        let desc = format!("{0}, or an array of 1 to {max} of them", spec.describe());
         let items: Vec<&Value> = match value {
             Value::Array(items) if !items.is_empty() && items.len() <= max => {
                 items.iter().collect()
@@ -490,10 +578,12 @@ impl<'a> Section<'a> {
         default: [S::Out; N],
         spec: &S,
     ) -> Result<[S::Out; N]> {
+        let desc = array_desc(&names, &spec.describe(), "");
+        let shown: Vec<String> = default.iter().map(|v| spec.show(v)).collect();
+        self.note(key, desc.clone(), format!("[{}]", shown.join(", ")));
         let Some(value) = self.value(key) else {
             return Ok(default);
         };
-        let desc = array_desc(&names, &spec.describe(), "");
         let wrong = |f: String| self.error(key, format!("expected {desc}, found {f}"));
         let items = match value {
             Value::Array(items) if items.len() == N => items,
@@ -538,10 +628,16 @@ impl<'a> Section<'a> {
     where
         S::Out: PartialOrd + std::fmt::Display,
     {
-        let [lo, hi] = self.array(key, names, [default.0, default.1], spec)?;
+        let order = format!(", with {} <= {}", names[0], names[1]);
+        let desc = array_desc(&names, &spec.describe(), &order);
+        let result = self.array(key, names, [default.0, default.1], spec);
+        if let Some(log) = &self.log {
+            if let Some(last) = log.borrow_mut().last_mut() {
+                last.allowed = desc.clone();
+            }
+        }
+        let [lo, hi] = result?;
         if lo > hi {
-            let order = format!(", with {} <= {}", names[0], names[1]);
-            let desc = array_desc(&names, &spec.describe(), &order);
             return Err(self.error(
                 key,
                 format!(

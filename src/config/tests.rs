@@ -68,12 +68,12 @@ fn empty_file_gives_the_defaults() {
 
 #[test]
 fn reference_example_matches_the_defaults() {
-    let doc = include_str!("../../README.md");
-    let defaults = doc.find("### Every key at its default").unwrap_or(0);
+    let doc = super::reference::markdown();
+    let defaults = doc.find("## Every key at its default").unwrap_or(0);
     let start = doc[defaults..].find("```toml\n").map(|i| defaults + i + 8);
     let block = start.and_then(|s| doc[s..].find("```").map(|e| &doc[s..s + e]));
     let Some(block) = block else {
-        panic!("README.md has no ```toml block");
+        panic!("the reference has no ```toml block");
     };
     let mut from_doc = ok(block);
     from_doc.name = "x".into();

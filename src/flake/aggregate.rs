@@ -1,5 +1,5 @@
 //! Aggregates: several crystals, each at a random orientation, stuck together so that
-//! they touch (spec/method.md section 3, step 0, "combined"). Millimetres throughout.
+//! they touch (docs/method.md §3, step 0, "combined"). Millimetres throughout.
 //!
 //! Assembly: the first crystal sits at the origin. Each next one picks a target (the
 //! centroid of a random polygon of a random crystal already placed), an anchor on

@@ -1,4 +1,4 @@
-//! Dendrites: flat six-armed stars in the plane z = 0 (spec/method.md section 3,
+//! Dendrites: flat six-armed stars in the plane z = 0 (docs/method.md §3,
 //! step 0, "dendritic six-armed stars"). Millimetres throughout.
 //!
 //! Shape, in the frame of one arm (arm along +x, `R` the radius, `w = arm_width * R`):

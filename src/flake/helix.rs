@@ -1,5 +1,5 @@
-//! The two-sided triangle helix of the source's figures 27 to 29 (spec/method.md
-//! section 7): small horizontal triangles along a helix around the flake-space y axis,
+//! The two-sided triangle helix of the source's figures 27 to 29 (docs/method.md
+//! §7): small horizontal triangles along a helix around the flake-space y axis,
 //! green on their upper (front) side and red below, the radius growing downward. Seen
 //! from the side, the upper turns show their red undersides, the lower turns their
 //! green tops, and the turns at eye level are edge-on: the test shape for direction-

@@ -1,6 +1,6 @@
 //! Crystal meshes in flake space (millimetres, centred on the origin): dendritic
 //! six-armed stars, hexagonal plates, and aggregates of several crystals that touch
-//! (spec/method.md section 3, step 0). Every polygon is convex, planar and two-sided.
+//! (docs/method.md §3, step 0). Every polygon is convex, planar and two-sided.
 //!
 //! This file owns the polygon and mesh types, the prototype generator (which kind
 //! each prototype is, how large, which random stream builds it) and the check of

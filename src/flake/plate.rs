@@ -1,4 +1,4 @@
-//! Hexagonal plates (spec/method.md section 3, step 0, "hexagonal plates"), lying in
+//! Hexagonal plates (docs/method.md §3, step 0, "hexagonal plates"), lying in
 //! z = 0 with their corners at the tip radius. Millimetres throughout.
 //!
 //! - Plain: one hexagon of circumradius `R`, corners at 0, 60, ... degrees.

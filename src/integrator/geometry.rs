@@ -1,5 +1,5 @@
 //! The geometry reference renderer: the flakes' triangles ray-traced and shaded with
-//! the terms of equations (17) and (20) of spec/method.md (sections 3 and 5) applied to
+//! the terms of equations (17) and (20) of docs/method.md (§3 and §5) applied to
 //! the surface itself, both sides. It is the truth the 3D textures are measured against.
 //!
 //! # Tracing
@@ -226,7 +226,7 @@ fn in_shadow(
 ///   `spp x spp` grid, `perm` a random permutation.
 ///
 /// Jitter and permutation come from the stream keyed by `(seed, frame, x, y)`, one
-/// draw per sample in order (DESIGN.md convention 6), so a pixel's samples do not
+/// draw per sample in order (docs/architecture.md, "Determinism"), so a pixel's samples do not
 /// depend on threads or on the other frames rendered.
 pub fn sample_offsets(
     seed: u64,

@@ -1,5 +1,5 @@
 //! Integrators: what a camera ray returns. One enum, one module per variant
-//! (DESIGN.md convention 4): `volume` (the 3D-texture march) and `geometry` (the
+//! (a closed set of variants: docs/architecture.md): `volume` (the 3D-texture march) and `geometry` (the
 //! triangle reference, `[render] renderer = "geometry"`).
 
 pub mod geometry;

@@ -1,5 +1,5 @@
-//! The volume integrator: equations (16) and (17) of spec/method.md, made independent
-//! of the marching step (section 8, item 3).
+//! The volume integrator: equations (16) and (17) of docs/method.md, made independent
+//! of the marching step (§8 item 3).
 //!
 //! Along a ray every flake bound it crosses gives an interval; the ray is cut at every
 //! interval end, and within each piece all flakes present are marched together, so

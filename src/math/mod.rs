@@ -1,6 +1,6 @@
 //! Small geometric helpers shared by every module: rays, boxes with a slab test that
 //! returns entry and exit, and random streams keyed by (seed, ids) so that no result
-//! depends on thread order (DESIGN.md convention 6).
+//! depends on thread order (docs/architecture.md, "Determinism").
 
 pub mod sphere;
 use glam::Vec3;

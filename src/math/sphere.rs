@@ -1,5 +1,5 @@
 //! Direction sets on the unit sphere: the sample directions `N_p` that the anisotropic
-//! basic type's density sphere and shading sphere share (`spec/method.md` section 5,
+//! basic type's density sphere and shading sphere share (`docs/method.md` §5,
 //! the source's section 5.5.1 and its figure 19), and the nearest-direction lookup that
 //! registers a sub-polygon's normal at the shading-sphere point nearest to it.
 //! It reads no configuration: callers pass the number of directions and a seed.

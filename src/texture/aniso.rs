@@ -1,4 +1,4 @@
-//! What the two anisotropic methods (spec/method.md sections 5 and 6) share: the
+//! What the two anisotropic methods (docs/method.md §5 and §6) share: the
 //! sub-polygons of one level cut straight from the polygons (no finest grid first),
 //! the two sides of every polygon with their materials, and shading equation (20).
 //!
@@ -10,7 +10,7 @@
 //! (see [`super`]): a plate's optical depth across the flake is the same whichever
 //! level draws it.
 //!
-//! # Two sides (section 8, item 4)
+//! # Two sides (§8 item 4)
 //! Every polygon has two sides: the front (its normal `N`, the material's front colour)
 //! and the back (`-N`, the back colour). Each side is its own shading entry, seen only
 //! from its own half-space, so a polygon seen from behind shows its back colour; the

@@ -1,9 +1,9 @@
-//! The basic anisotropic 3D texture (spec/method.md section 5): per voxel a density
+//! The basic anisotropic 3D texture (docs/method.md §5): per voxel a density
 //! sphere and a shading sphere sampled at the same `n` directions `N_p` (figure 19's
 //! repulsion set, [`crate::math::sphere`]), registration by (18), rendering by (19)
 //! and (20), density interpolation by (21) and (22).
 //!
-//! Settled here (section 8):
+//! Settled here (§8):
 //! - Item 1, the exponent `m` of (22): the source's `m = log k / log cos(4 / sqrt n)`
 //!   with `k = 1/2` has no value for `n <= 6` (the angle `4 / sqrt n` reaches a right
 //!   angle). The half-weight angle is capped: `theta_n = min(4 / sqrt n, pi / 3)`,
@@ -19,7 +19,7 @@
 //! - Weights below 1e-4 are dropped, so a lookup sums only the points near the view
 //!   direction (found through a grid over the sphere); the weights depend only on the
 //!   direction, so the integrator computes them once per flake per ray.
-//! - Shading sphere: each side of a sub-polygon (section 8, item 4) registers its
+//! - Shading sphere: each side of a sub-polygon (§8 item 4) registers its
 //!   relative area and its area-weighted colour, specular coefficient and Phong
 //!   exponent at the point nearest its own normal (`N` for the front, `-N` for the
 //!   back); the area enters the density sphere once, by (18).

@@ -1,4 +1,4 @@
-//! Exact polygon clipping (spec/method.md section 3, steps 1-1 and 1-3).
+//! Exact polygon clipping (docs/method.md §3, steps 1-1 and 1-3).
 //!
 //! - [`split_into_voxels`]: a convex polygon in grid space is cut by every grid plane
 //!   it crosses (Sutherland-Hodgman against axis-aligned planes, one axis after the
@@ -6,7 +6,7 @@
 //! - [`union_area`]: the area of the union of convex 2D polygons (the "shadow" of the
 //!   sub-polygons in a voxel seen along one axis), exactly: by inclusion-exclusion over
 //!   convex intersections for a few polygons, by a sweep for more, so overlapping
-//!   polygons count once (section 8, item 6).
+//!   polygons count once (§8 item 6).
 
 use glam::{Vec2, Vec3};
 

@@ -1,4 +1,4 @@
-//! The improved anisotropic 3D texture (spec/method.md section 6): per voxel, the exact
+//! The improved anisotropic 3D texture (docs/method.md §6): per voxel, the exact
 //! normals of its own sub-polygons, density by (23), shading by (20), and the data
 //! reduction of (24) and (25).
 //!
@@ -6,7 +6,7 @@
 //!   joins an entry when their normals lie within `[texture] merge_angle_deg` of each
 //!   other (either orientation; a flipped one swaps its sides) and its two sides have
 //!   the same materials; the entry's normal is then the area-weighted mean. Each entry
-//!   holds both sides of its polygons (section 8, item 4): the front shades from
+//!   holds both sides of its polygons (§8 item 4): the front shades from
 //!   `N`'s half-space, the back from `-N`'s, and the area enters the density once.
 //! - Reduction (`[reduction]`): entries are kept largest area first, while fewer than
 //!   `max_entries` are kept and their share of the voxel's area is below

@@ -1,8 +1,8 @@
-//! The snowflake-specific (isotropic) 3D texture of spec/method.md section 3: per voxel
+//! The snowflake-specific (isotropic) 3D texture of docs/method.md §3: per voxel
 //! a projected-area density and a combined normal, the mip chain by 2x2x2 averaging,
 //! shading by (17).
 //!
-//! Settled here (section 8):
+//! Settled here (§8):
 //! - item 5, normals that survive averaging: a voxel stores the area-weighted normal
 //!   tensor `M = sum A n n^T` instead of a signed normal sum. `n` and `-n` add up
 //!   instead of cancelling, and averaging `M` is linear, so the mip chain and trilinear

@@ -1,4 +1,4 @@
-//! 3D textures of flakes (spec/method.md section 3): voxelization of a prototype's
+//! 3D textures of flakes (docs/method.md §3): voxelization of a prototype's
 //! polygons, the multi-resolution chain, and the texture methods behind one enum.
 //!
 //! # Grid conventions (written once, here)
@@ -17,7 +17,7 @@
 //!   correspondingly larger cube, so the reconstruction falls softly to 0 outside the
 //!   texture and keeps the level's total mass.
 //!
-//! # Units (section 8, item 3)
+//! # Units (§8 item 3)
 //! Density `rho` is the method's projected-area density in `[0, 1]` at every level.
 //! The integrator turns it into attenuation and emission per unit length measured in
 //! edges of the *finest* voxel, so that marching a level with voxels `2^l` times larger
@@ -123,7 +123,7 @@ pub struct FineVoxel {
     pub density: f32,
     /// Area-weighted normal tensor `sum A n n^T` (A in voxel-face units):
     /// `[xx, yy, zz, xy, xz, yz]`. Sign-free, so opposite-facing polygons add up
-    /// instead of cancelling (section 8, item 5).
+    /// instead of cancelling (§8 item 5).
     pub tensor: [f32; 6],
     /// Summed polygon area in the voxel, voxel-face units.
     pub area: f32,
@@ -149,7 +149,7 @@ impl Voxelization {
     }
 }
 
-/// Step 1-1 of section 3 for every polygon of `mesh` against a grid of `n` voxels
+/// Step 1-1 of §3 for every polygon of `mesh` against a grid of `n` voxels
 /// spanning the frame's cube (no halo): calls `f(polygon index, its pieces)` polygon
 /// by polygon, with one buffer reused (the callee may drain it).
 pub fn cut_polygons(
@@ -169,7 +169,7 @@ pub fn cut_polygons(
     }
 }
 
-/// Steps 1-1 to 1-3 of section 3 at the finest resolution: clip every polygon to every
+/// Steps 1-1 to 1-3 of §3 at the finest resolution: clip every polygon to every
 /// voxel it touches, combine the normals per voxel, and take the mean of the three
 /// axis shadow ratios as the density.
 pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {

@@ -1,0 +1,353 @@
+//! The config reference, `docs/config.md`, generated from the schema itself: the
+//! schema (`config::build`) is walked once with a recording `Section`, so every key,
+//! its allowed values and its default come from the very getter calls that validate a
+//! scene file, and the table below adds only what a getter cannot know (the meaning,
+//! the unit, and the rules that involve several keys). `tests/docs.rs` fails when the
+//! committed file differs from [`markdown`], or when a key has no text here or a text
+//! names no key; `SNOWFALL_UPDATE_DOCS=1 cargo test --release --test docs` rewrites it.
+
+use std::cell::RefCell;
+use std::fmt::Write as _;
+use std::rc::Rc;
+
+pub use super::raw::KeyDoc;
+use super::raw::Section;
+
+/// What the reference says of one key beyond what its getter knows.
+#[derive(Debug, Clone, Copy)]
+pub struct KeyText {
+    /// Dotted path (`camera.fov_deg`; `object.shape` for every `[[object]]`).
+    pub key: &'static str,
+    pub unit: &'static str,
+    pub meaning: &'static str,
+    /// Replaces the getter's default where the real default is not a value (`none`).
+    pub default: Option<&'static str>,
+    /// Replaces the getter's allowed values where they depend on another key.
+    pub allowed: Option<&'static str>,
+    /// A rule involving other keys, added to the allowed values.
+    pub also: Option<&'static str>,
+}
+
+const fn key(key: &'static str, unit: &'static str, meaning: &'static str) -> KeyText {
+    KeyText {
+        key,
+        unit,
+        meaning,
+        default: None,
+        allowed: None,
+        also: None,
+    }
+}
+
+impl KeyText {
+    const fn default(mut self, text: &'static str) -> Self {
+        self.default = Some(text);
+        self
+    }
+    const fn allowed(mut self, text: &'static str) -> Self {
+        self.allowed = Some(text);
+        self
+    }
+    const fn also(mut self, text: &'static str) -> Self {
+        self.also = Some(text);
+        self
+    }
+}
+
+/// Every key's text, in the schema's order.
+pub const KEYS: &[KeyText] = &[
+    key("scene.name", "", "Scene name; frames go to `out/NAME/` unless `--out` says otherwise")
+        .default("the file stem, with characters other than `A-Za-z0-9_-` replaced by `_`"),
+    key("scene.seed", "", "Master seed of every random stream"),
+    key("output.width", "pixels", "Image width"),
+    key("output.height", "pixels", "Image height"),
+    key("output.frames", "", "Frames in the shot; frame k is at time k / fps"),
+    key("output.fps", "1/s", "Frames per second"),
+    key("output.exposure", "", "Linear multiplier applied before sRGB encoding"),
+    key("output.view", "", "What each pixel shows: `\"shaded\"` the shaded image, `\"level\"` each flake coloured by the level of detail it was rendered at"),
+    key("render.renderer", "", "`\"volume\"` marches the flakes' 3D textures; `\"geometry\"` ray-traces their triangles (the reference, docs/guide.md); `--renderer` overrides it"),
+    key("render.spp", "", "Samples per pixel of the geometry renderer (stratified, box filter); the volume renderer takes one ray per pixel; `--spp` overrides it"),
+    key("camera.position", "m", "Eye position"),
+    key("camera.target", "m", "Point looked at")
+        .also("not equal to `position`"),
+    key("camera.up", "", "Up direction of the image")
+        .also("not zero, and more than 0.01 degrees from the view direction `target - position`"),
+    key("camera.fov_deg", "degrees", "Vertical field of view"),
+    key("camera.near", "m", "Flakes nearer than this are not simulated"),
+    key("camera.far", "m", "Flakes farther than this are not simulated")
+        .also("greater than `near`"),
+    key("sky.top", "radiance", "Linear radiance at the top of the frame"),
+    key("sky.bottom", "radiance", "Linear radiance at the bottom of the frame (equal to `top` for a plain sky)"),
+    key("light.direction", "", "Direction the light travels in (from the light toward the scene); normalised on load")
+        .also("not zero; normalised on load"),
+    key("light.intensity", "", "`I_0` of (17): light intensity"),
+    key("light.ambient", "", "`I_a` of (17): ambient intensity"),
+    key("light.shadows", "", "Whether flakes shadow one another (self-shadowing inside a flake is always on)"),
+    key("shading.c_iso", "", "`C_i`: isotropic scattering coefficient of snow"),
+    key("shading.c_diffuse", "", "`C_d`: diffuse coefficient"),
+    key("shading.c_specular", "", "`C_r`: specular coefficient"),
+    key("shading.phong_exponent", "", "`n`: Phong exponent"),
+    key("shading.gamma", "1/voxel edge", "`gamma`: attenuation per finest-voxel edge of a voxel of density 1"),
+    key("shading.albedo", "", "Multiplier of the emission coefficient (brightness of the snow itself)"),
+    key("snow.density", "flakes/m³", "Number density of flakes in the simulated region (the camera-aligned box around the view from `near` to `far`)")
+        .also("with the region's volume, at most 4,000,000 flakes"),
+    key("snow.count", "flakes", "A fixed number of flakes in the same region instead of `density`")
+        .default("none: `density` decides")
+        .also("not together with `density`"),
+    key("snow.prototypes", "", "Number of prototype flakes that the falling flakes instance"),
+    key("snow.size_mm", "mm", "Flake diameter range (the tip-to-tip size of one crystal; an aggregate is made of crystals in this range)"),
+    key("snow.mix.dendrite", "", "Relative weight of dendritic-star prototypes; the weights are normalised by the generator. Absent, `mix` is `{ dendrite = 0.4, plate = 0.2, aggregate = 0.4 }`; given (as an inline table or a `[snow.mix]` section), its missing keys are 0, and at least one weight must be positive"),
+    key("snow.mix.plate", "", "Relative weight of hexagonal-plate prototypes; the weights are normalised by the generator. Absent, `mix` is `{ dendrite = 0.4, plate = 0.2, aggregate = 0.4 }`; given (as an inline table or a `[snow.mix]` section), its missing keys are 0, and at least one weight must be positive"),
+    key("snow.mix.aggregate", "", "Relative weight of aggregate prototypes; the weights are normalised by the generator. Absent, `mix` is `{ dendrite = 0.4, plate = 0.2, aggregate = 0.4 }`; given (as an inline table or a `[snow.mix]` section), its missing keys are 0, and at least one weight must be positive"),
+    key("snow.dendrite.arm_width", "fraction of the radius", "Arm width"),
+    key("snow.dendrite.branches", "", "Side branches per side of each arm, inclusive range"),
+    key("snow.dendrite.branch_start", "fraction of the radius", "Where along the arm the first branch starts"),
+    key("snow.dendrite.branch_length", "fraction of the radius", "Length of the longest (innermost) branch"),
+    key("snow.dendrite.branch_angle_deg", "degrees", "Angle between arm and branch"),
+    key("snow.plate.sectored", "probability", "Probability that a plate is sectored (ridges toward its corners)"),
+    key("snow.plate.rim", "probability", "Probability that a plate has a rim"),
+    key("snow.plate.rim_height_mm", "mm", "Height of the rim wall"),
+    key("snow.aggregate.crystals", "", "Crystals per aggregate, inclusive range"),
+    key("fall.wind", "m/s", "Steady wind (world axes; y is up)"),
+    key("fall.gust", "m/s", "Amplitude of the horizontal gusts"),
+    key("fall.gust_period", "s", "Typical gust period"),
+    key("fall.sway", "m", "Lateral sway amplitude of each flake"),
+    key("fall.sway_period", "s", "Sway period"),
+    key("fall.tumble_deg_per_s", "degrees/s", "Tumble rate"),
+    key("fall.speed_scale", "", "Multiplier on the terminal-velocity law"),
+    key("texture.method", "", "Which 3D texture method renders the flakes (docs/method.md §3, §5, §6); an array of several renders every frame once per method, written as `frame_0000_<method>.png`")
+        .also("each method at most once"),
+    key("texture.resolution", "voxels per edge", "Finest grid resolution, a power of two"),
+    key("texture.lod_bias", "levels", "Added to the level picked by footprint: positive = coarser"),
+    key("texture.step", "voxel edges of the level being marched", "Marching step"),
+    key("texture.level", "level", "Draw every flake at this level whatever its distance (0 = the finest; an object's own `level` wins; at the coarsest level a sub-pixel flake is still widened to a pixel; never blended)")
+        .default("none: the level picked by footprint")
+        .allowed("an integer from 0 to log2(`texture.resolution`)"),
+    key("texture.lod_blend", "levels", "Width of the band around each level switch in which a flake is drawn as a blend of the two levels (their densities cross-faded by distance, docs/method.md §11), so the switch does not pop; 0 switches hard, 1 always blends the two nearest levels. A blended flake is drawn twice (two instances), so it costs up to twice the rendering; widened sub-pixel flakes, forced levels and the geometry renderer are not blended"),
+    key("texture.memory_budget_mib", "MiB", "Most memory the texture cache may need: a scene whose textures could exceed it (the dense finest level of every prototype for the isotropic method; for the anisotropic methods an upper bound on every level from the finest level's counted cut) is refused when it is built, before any texture exists"),
+    key("texture.orientations", "", "Basic type: directions of the density and shading spheres; an array gives one count per level, finest first, the last serving every coarser level (the source: `[6, 24, 96, 384, 1536]` from 128^3 down)")
+        .allowed("an integer from 1 to 8192, or an array of 1 to L of them (L = log2(`texture.resolution`) + 1 levels)"),
+    key("texture.interpolation", "", "Basic type: density between the sphere's points, `\"normalised\"` (weights summing to 1, a uniform sphere stays uniform) or `\"source\"` (equation (21) as printed)"),
+    key("texture.merge_angle_deg", "degrees", "Improved type: sub-polygon normals closer than this (and with the same two materials) share one entry"),
+    key("reduction.max_entries", "", "Most entries kept per voxel (0 lumps everything); an array gives one value per level, finest first, the last serving every coarser level (coarse voxels hold more normals)")
+        .allowed("an integer from 0 to 1048576, or an array of 1 to L of them (L = log2(`texture.resolution`) + 1 levels)"),
+    key("reduction.kept_fraction", "", "Share of a voxel's area kept as entries"),
+    key("reduction.c1", "", "`C_1`: weight of the lumped area's reflection"),
+    key("reduction.c2", "", "`C_2`: share of direct light in the lumped reflection"),
+    key("reduction.c3", "", "`C_3`: weight of the lumped area in the density"),
+    key("object.shape", "", "What the object is: a generated flake, the two-sided test helix of the source's figures 27 to 29 (green on top, red below, radius growing downward), or an OBJ mesh"),
+    key("object.prototype", "", "With `shape = \"flake\"`: which of the `[snow]` prototypes")
+        .allowed("an integer from 0 to `snow.prototypes` - 1"),
+    key("object.path", "", "With `shape = \"obj\"`: the OBJ file, relative to the scene file")
+        .default("none: required")
+        .allowed("the path of an existing file, relative to the scene file"),
+    key("object.size_mm", "mm", "With `shape = \"obj\"`: the mesh is scaled so its largest dimension is this, and centred (default 5); with `shape = \"helix\"`: the edge of the cube it fits (default 8)")
+        .default("`5` for `\"obj\"`, `8` for `\"helix\"`"),
+    key("object.position", "m", "Centre at time 0 (drawn while between `camera.near` and `camera.far` from the camera)"),
+    key("object.rotation_deg", "degrees", "Orientation at time 0: rotations about x, then y, then z"),
+    key("object.velocity", "m/s", "Constant velocity"),
+    key("object.spin_deg_per_s", "degrees/s", "Constant spin: a rotation vector (axis times rate) in world axes"),
+    key("object.level", "", "Draw at this level of detail whatever the distance (0 = finest), over `texture.level`; never blended; at the coarsest level a sub-pixel object is still widened to a pixel, a finer level never is")
+        .default("none: `texture.level`, or picked by footprint")
+        .allowed("an integer from 0 to log2(`texture.resolution`)"),
+];
+
+/// Each table's heading and what it says before its keys.
+const SECTIONS: &[(&str, &str, &str)] = &[
+    ("scene", "`[scene]`", ""),
+    ("output", "`[output]`", ""),
+    ("render", "`[render]`", ""),
+    ("camera", "`[camera]`", ""),
+    ("sky", "`[sky]`", ""),
+    ("light", "`[light]`", ""),
+    (
+        "shading",
+        "`[shading]`",
+        "The symbols are those of docs/method.md (§3, §5, §9).",
+    ),
+    ("snow", "`[snow]`", ""),
+    (
+        "snow.mix",
+        "`[snow.mix]`: the share of each prototype kind",
+        "Written inline (`mix = { dendrite = 1, plate = 1 }`) or as a section.",
+    ),
+    (
+        "snow.dendrite",
+        "`[snow.dendrite]`: six-armed dendritic star; lengths are fractions of the crystal radius",
+        "The arm length is the crystal's radius, drawn from `snow.size_mm`; the branches of \
+         each side of an arm are evenly spaced from `branch_start` to near the tip, and one \
+         branch pattern is drawn per crystal and repeated on all six arms.",
+    ),
+    ("snow.plate", "`[snow.plate]`: hexagonal plate", ""),
+    (
+        "snow.aggregate",
+        "`[snow.aggregate]`: several crystals stuck together",
+        "",
+    ),
+    ("fall", "`[fall]`", ""),
+    ("texture", "`[texture]`", ""),
+    (
+        "reduction",
+        "`[reduction]`: the improved type's data reduction (equations (24), (25))",
+        "Per voxel the entries are kept largest area first while fewer than `max_entries` \
+         are kept and their share of the voxel's area is below `kept_fraction`; the rest \
+         are lumped into their summed area `S_a` and mean colour `Kd_a`, drawn by \
+         `C_1 S_a Kd_a (C_2 I + I_a)` and `C_3 S_a` (docs/method.md §6). The source kept \
+         70 % of the area.",
+    ),
+    (
+        "object",
+        "`[[object]]`: objects placed by hand",
+        "Each `[[object]]` table places one object beside the falling snow (set \
+         `snow.density = 0` for objects alone): a generated prototype flake, the test \
+         helix, or a triangle mesh from a Wavefront OBJ file (faces fan-triangulated). \
+         Polygons carry two-sided materials: snow is white on both sides; OBJ faces take \
+         their `usemtl` material's `Kd` (and the `Kd_back` extension for the back side; \
+         faces without a material are snow). The isotropic texture sees no direction, so \
+         each voxel keeps the area-weighted mean colour of its polygons' two sides. An \
+         object moves and spins at constant rates and is drawn, with its level of detail, \
+         like a falling flake. At most 256 objects.",
+    ),
+];
+
+/// A scene that makes the schema walk meet every key: `count` instead of `density`
+/// is asked for only when given, `level` likewise, and each `[[object]]` shape asks
+/// for its own keys.
+const EVERY_BRANCH: &str = r#"
+[snow]
+count = 0
+[texture]
+level = 0
+[[object]]
+shape = "flake"
+level = 0
+[[object]]
+shape = "helix"
+[[object]]
+shape = "obj"
+path = "mesh.obj"
+"#;
+
+/// Every key the schema reads, with its allowed values and default as the getters
+/// describe them, in the order the schema reads them; each `[[object]]` key once.
+pub fn schema() -> Vec<KeyDoc> {
+    let log = Rc::new(RefCell::new(Vec::new()));
+    let table: toml::Table = toml::from_str(EVERY_BRANCH).unwrap_or_default();
+    let root = Section::recording(&table, log.clone());
+    // The walk checks the values it is given, which are all valid; its result is the
+    // log, not the description.
+    let _ = super::build_from(root, "scene", std::path::Path::new(""));
+    let mut keys: Vec<KeyDoc> = Vec::new();
+    for mut k in log.take() {
+        if let Some(rest) = k.path.strip_prefix("object[") {
+            let after = rest.find(']').map_or(rest, |i| &rest[i + 1..]);
+            k.path = format!("object{after}");
+        }
+        if !keys.iter().any(|seen| seen.path == k.path) {
+            keys.push(k);
+        }
+    }
+    keys
+}
+
+/// The table (`"snow.dendrite"`) and the key name (`"arm_width"`) of a dotted path.
+fn split(path: &str) -> (&str, &str) {
+    path.rsplit_once('.').unwrap_or(("", path))
+}
+
+/// `docs/config.md`.
+pub fn markdown() -> String {
+    let keys = schema();
+    let mut s = String::new();
+    s.push_str(HEAD);
+    for &(table, heading, intro) in SECTIONS {
+        let _ = write!(s, "\n## {heading}\n\n");
+        if !intro.is_empty() {
+            let _ = write!(s, "{intro}\n\n");
+        }
+        s.push_str("| key | meaning | unit | default | allowed |\n");
+        s.push_str("| --- | --- | --- | --- | --- |\n");
+        for k in keys.iter().filter(|k| split(&k.path).0 == table) {
+            let text = KEYS.iter().find(|t| t.key == k.path);
+            let (meaning, unit) = text.map_or(("", ""), |t| (t.meaning, t.unit));
+            let default = match text.and_then(|t| t.default) {
+                Some(d) => d.to_string(),
+                None => format!("`{}`", k.default),
+            };
+            let mut allowed = text
+                .and_then(|t| t.allowed)
+                .map_or(k.allowed.clone(), str::to_string);
+            if let Some(also) = text.and_then(|t| t.also) {
+                let _ = write!(allowed, "; {also}");
+            }
+            let _ = writeln!(
+                s,
+                "| `{}` | {meaning} | {unit} | {default} | {} |",
+                split(&k.path).1,
+                allowed.replace('|', "\\|")
+            );
+        }
+    }
+    let _ = write!(
+        s,
+        "\n## Every key at its default\n\n\
+         This file is the same scene as an empty one (`tests/docs.rs` parses it and \
+         compares):\n\n```toml\n{}```\n",
+        defaults_toml(&keys)
+    );
+    s
+}
+
+/// A scene file that sets every key that has a value for a default to it.
+fn defaults_toml(keys: &[KeyDoc]) -> String {
+    let mut s = String::new();
+    let mut table = "";
+    for k in keys {
+        let (t, name) = split(&k.path);
+        let text = KEYS.iter().find(|x| x.key == k.path);
+        if t == "object" || t == "snow.mix" || text.is_some_and(|x| x.default.is_some()) {
+            if k.path == "scene.name" {
+                s.push_str("[scene]\n# name = the file stem\n");
+                table = "scene";
+            }
+            continue;
+        }
+        if t != table {
+            if !s.is_empty() {
+                s.push('\n');
+            }
+            let _ = writeln!(s, "[{t}]");
+            table = t;
+        }
+        let _ = writeln!(s, "{name} = {}", k.default);
+        if k.path == "snow.size_mm" {
+            s.push_str("mix = { dendrite = 0.4, plate = 0.2, aggregate = 0.4 }\n");
+        }
+    }
+    s
+}
+
+const HEAD: &str = "\
+# Config reference
+
+<!-- Generated from the schema in src/config/mod.rs by src/config/reference.rs: do not \
+edit by hand. `SNOWFALL_UPDATE_DOCS=1 cargo test --release --test docs` rewrites it. -->
+
+A scene is one TOML file. Every key is optional and takes the default below, so an
+empty file is a valid scene. Unknown sections and keys are errors (with a suggestion
+for the nearest valid name), and so is every value outside its allowed range; each
+error is one line naming the file, the dotted key, the value found and what is allowed:
+
+```text
+configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
+configs/x.toml: camera.fovdeg: unknown key; did you mean `fov_deg`?
+configs/x.toml: output.width: expected an integer from 1 to 16384, found a string (\"640\")
+```
+
+Value types: an *integer* is a TOML integer; a *number* is a TOML float or integer;
+`nan` and `inf` are never accepted. `[x, y, z]`, `[r, g, b]` and `[lo, hi]` are arrays
+of exactly that many values. Intervals: `[a, b]` includes both ends, `(a, b]` excludes
+`a`. Units: world lengths in metres, flake sizes in millimetres, angles in degrees,
+time in seconds, colours as linear radiance. The allowed values are quoted from the
+error messages, so they read the same.
+";
