@@ -46,7 +46,18 @@ impl Film {
         out
     }
 
-    /// Writes the PNG atomically at `path`.
+    /// Writes the film as an 8-bit sRGB PNG at `path`, after multiplying the linear
+    /// radiance by `exposure`. The bytes go to a temporary file beside `path` that is
+    /// renamed into place, so `path` is never half-written.
+    ///
+    /// ```
+    /// let mut film = snowfall::Film::new(4, 2);
+    /// film.pixels[0] = glam::Vec3::ONE; // linear white
+    /// let path = std::env::temp_dir().join("snowfall-doc-film.png");
+    /// film.write_png(&path, 1.0)?;
+    /// assert!(std::fs::metadata(&path).is_ok_and(|m| m.len() > 0));
+    /// # Ok::<(), snowfall::Error>(())
+    /// ```
     pub fn write_png(&self, path: &Path, exposure: f32) -> Result<()> {
         let bytes = encode_png(&self.to_srgb8(exposure), self.width, self.height)
             .map_err(|e| Error::io(path, &std::io::Error::other(e)))?;

@@ -12,7 +12,7 @@
 //! | --- | --- |
 //! | load a scene file, or a scene from a string | [`load_config`], [`parse_config`] → [`SceneDesc`] |
 //! | build the scene (prototypes, fall paths, texture cache) | [`Scene::new`] |
-//! | prepare and render a frame into a film | [`render_one`], or [`Scene::prepare_frame`] then [`render_frame`] → [`Film`] |
+//! | prepare and render a frame into a film | [`render_one`], or [`Scene::prepare_frame`] then [`render_frame`] with an [`Integrator`] → [`Film`] |
 //! | write it | [`Film::write_png`], or [`render_sequence`] for a range of frames into a folder |
 //! | turn a mesh into textures and query them | [`mesh_prototype`], [`TextureCache`], [`Texture`] |
 //! | run a study | [`load_study`], [`run_study`] |
@@ -70,6 +70,7 @@ pub use config::study::{load_study, StudyDesc};
 pub use config::{load as load_config, parse as parse_config, SceneDesc};
 pub use error::{Error, Result};
 pub use film::Film;
+pub use integrator::Integrator;
 pub use render::{render_frame, render_one, render_sequence, RunSummary, SequenceOptions};
 pub use scene::{mesh_prototype, Frame, Scene};
 pub use study::{run as run_study, StudyOptions, StudyOutcome};

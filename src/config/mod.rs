@@ -132,6 +132,18 @@ pub fn load(path: &Path) -> Result<SceneDesc> {
 
 /// Validate the scene in `text`. `file` names the source in error messages and gives
 /// the default scene name (its stem).
+///
+/// ```
+/// use std::path::Path;
+/// let desc = snowfall::config::parse("[output]\nwidth = 320", Path::new("shots/a.toml"))?;
+/// assert_eq!((desc.name.as_str(), desc.output.width, desc.output.height), ("a", 320, 360));
+///
+/// // A bad value is one line naming the file, the key and what is allowed (exit code 2).
+/// let err = snowfall::config::parse("[camera]\nfov_deg = 0", Path::new("a.toml")).unwrap_err();
+/// assert_eq!(err.exit_code(), 2);
+/// assert!(err.to_string().starts_with("a.toml: camera.fov_deg: 0 is out of range"));
+/// # Ok::<(), snowfall::Error>(())
+/// ```
 pub fn parse(text: &str, file: &Path) -> Result<SceneDesc> {
     let table: toml::Table =
         toml::from_str(text).map_err(|e| syntax_error(text, &e).in_file(file))?;
