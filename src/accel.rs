@@ -86,7 +86,7 @@ impl FlakeBvh {
     /// Refits the last build to new `bounds` of the same instances (same count and
     /// order) instead of rebuilding. Kept for the benchmark that decides between the
     /// two: flakes that wrap around the region jump across it, so a refitted tree
-    /// degrades within frames, and the rebuild measures cheap enough (README.md).
+    /// degrades within frames, and the rebuild measures cheap enough (docs/performance.md, "BVH: rebuild, not refit").
     pub fn refit(&mut self, bounds: &[Bounds]) {
         if bounds.len() != self.aabbs.len() || self.aabbs.is_empty() {
             self.build(bounds);

@@ -1,4 +1,4 @@
-//! What the fuzz targets in `fuzz/` do with their bytes (README.md, "Fuzzing"), here
+//! What the fuzz targets in `fuzz/` do with their bytes (docs/testing.md, "Fuzzing"), here
 //! so that the targets and `tests/fuzz_regressions.rs` run the same code. Any panic
 //! is a bug; an `Err` is a correctly refused input.
 

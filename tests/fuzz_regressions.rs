@@ -1,4 +1,4 @@
-//! Issue 5, item 7: inputs the fuzz targets in `fuzz/` (cargo fuzz; see README.md,
+//! Issue 5, item 7: inputs the fuzz targets in `fuzz/` (cargo fuzz; see docs/testing.md,
 //! "Fuzzing") found crashing the config parser or the OBJ reader, kept inline so that
 //! `cargo test` replays them without the fuzzer. Each must give an `Err` with a clear
 //! message (or an `Ok`), never a panic. The seed corpus in `fuzz/seeds/` is checked

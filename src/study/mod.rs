@@ -1,6 +1,6 @@
 //! `snowfall study STUDY [--out DIR]`: renders a scene at every point of a sweep and
 //! against a supersampled geometry reference, and writes what each setting costs and
-//! gains (see [`crate::config::study`] for the file, README.md "Studies" for the
+//! gains (see [`crate::config::study`] for the file, docs/studies.md for the
 //! outputs).
 //!
 //! Per point: the scene is built, one warm-up run over the study's frames builds what
