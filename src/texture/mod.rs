@@ -220,12 +220,7 @@ pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Vo
             area += a;
             let m = materials.of(piece.polygon as usize);
             colour += (m.front + m.back) * (0.5 * a);
-            tensor[0] += a * nrm.x * nrm.x;
-            tensor[1] += a * nrm.y * nrm.y;
-            tensor[2] += a * nrm.z * nrm.z;
-            tensor[3] += a * nrm.x * nrm.y;
-            tensor[4] += a * nrm.x * nrm.z;
-            tensor[5] += a * nrm.y * nrm.z;
+            add_outer(&mut tensor, nrm, a);
             for (axis, s) in shadow.iter_mut().enumerate() {
                 let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
                 s.push(
