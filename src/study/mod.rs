@@ -12,7 +12,10 @@
 //! keeps every row whose key (a hash of the point's whole scene, the frames, repeats
 //! and reference) is still planned and whose image is on disk, and renders the rest.
 
+mod chart;
+mod place;
 pub mod plot;
+mod raster;
 mod report;
 
 use std::collections::BTreeMap;

@@ -4,7 +4,8 @@
 use std::fmt::Write;
 use std::path::Path;
 
-use super::plot::{self, Marker, Plot, Series};
+use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
+use super::plot;
 use super::{PointResult, StudyOutcome};
 use crate::config::study::{Applies, Point, StudyDesc, AXES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
@@ -444,15 +445,17 @@ pub struct GammaRow {
     pub shared_rmse: f64,
 }
 
+/// Series colours, distinct for most colour-blind readers (Okabe and Ito, with black
+/// for the eighth).
 const COLOURS: &[[u8; 3]] = &[
-    [31, 119, 180],
-    [214, 39, 40],
-    [44, 160, 44],
-    [148, 103, 189],
-    [255, 127, 14],
-    [140, 86, 75],
-    [227, 119, 194],
-    [127, 127, 127],
+    [0, 114, 178],
+    [213, 94, 0],
+    [0, 158, 115],
+    [204, 121, 167],
+    [230, 159, 0],
+    [86, 180, 233],
+    [120, 90, 40],
+    [0, 0, 0],
 ];
 const MARKERS: &[Marker] = &[
     Marker::Circle,
@@ -461,6 +464,8 @@ const MARKERS: &[Marker] = &[
     Marker::Diamond,
     Marker::Cross,
 ];
+/// The Pareto front's dashed line.
+const FRONT_COLOUR: [u8; 3] = [90, 90, 90];
 
 /// The series name of a point: its method, or `geometry`.
 fn family(r: &PointResult, split_shadows: bool) -> String {
@@ -471,13 +476,26 @@ fn family(r: &PointResult, split_shadows: bool) -> String {
     }
 }
 
-/// A log-log plot of the points' error against `x`, a series per family, the front.
-fn error_plot(
+/// Whether `values` span a decade or more (all positive): such an axis is drawn log.
+fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    lo.is_finite() && hi / lo >= 10.0
+}
+
+/// The points' error against `x` (a series per family, geometry joined in spp
+/// order, the Pareto front dashed); the front's and the geometry points' settings
+/// written beside them.
+fn error_figure(
     results: &[PointResult],
     x: impl Fn(&PointResult) -> f64,
     title: &str,
-    x_label: &str,
-) -> Plot {
+    x_title: &str,
+    x_unit: Unit,
+) -> Figure {
     let split = shadow_values(results).len() > 1;
     let family = |r: &PointResult| family(r, split);
     let mut families: Vec<String> = Vec::new();
@@ -497,44 +515,54 @@ fn error_plot(
     let labelled = |r: &PointResult| {
         r.renderer == Renderer::Geometry || on_front.iter().any(|&i| std::ptr::eq(&results[i], r))
     };
-    let series = families
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
-            if f.starts_with("geometry") {
-                pts.sort_by_key(|r| r.spp);
-            }
-            Series {
-                label: f.clone(),
-                colour: COLOURS[i % COLOURS.len()],
-                marker: MARKERS[i % MARKERS.len()],
-                line: f.starts_with("geometry"),
-                points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
-                point_labels: pts
-                    .iter()
-                    .map(|r| {
-                        if labelled(r) {
-                            short_label(&r.label)
-                        } else {
-                            String::new()
-                        }
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    let front = on_front.into_iter().map(|i| xy[i]).collect();
-    Plot {
+    let mut series = vec![Series::new(
+        "Pareto front",
+        FRONT_COLOUR,
+        None,
+        Line::Dashed,
+        on_front.iter().map(|&i| xy[i]).collect(),
+    )];
+    for (i, f) in families.iter().enumerate() {
+        let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
+        let geometry = f.starts_with("geometry");
+        if geometry {
+            pts.sort_by_key(|r| r.spp);
+        }
+        series.push(Series {
+            label: f.clone(),
+            colour: COLOURS[i % COLOURS.len()],
+            marker: Some(MARKERS[i % MARKERS.len()]),
+            line: if geometry { Line::Solid } else { Line::None },
+            points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
+            point_labels: pts
+                .iter()
+                .map(|r| {
+                    if labelled(r) {
+                        short_label(&r.label)
+                    } else {
+                        String::new()
+                    }
+                })
+                .collect(),
+        });
+    }
+    Figure {
         title: title.into(),
-        x_label: x_label.into(),
-        y_label: "RMSE over flake pixels (linear)".into(),
-        x_log: true,
-        y_log: true,
-        width: 900,
-        height: 600,
-        series,
-        front: Some(front),
+        x: Axis::new(x_title, spans_decades(xy.iter().map(|p| p.0)), x_unit),
+        y: Axis::new(
+            "RMSE over flake pixels (linear radiance)",
+            spans_decades(xy.iter().map(|p| p.1)),
+            Unit::Plain,
+        ),
+        panels: vec![Panel {
+            title: String::new(),
+            series,
+            marks: Vec::new(),
+        }],
+        columns: 1,
+        width: 1280,
+        height: 760,
+        marks_label: String::new(),
     }
 }
 
@@ -605,26 +633,22 @@ fn fmt_bytes(v: f64) -> String {
 pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     let out = &o.out_dir;
     let results = &o.results;
-    plot::write_png(
-        &error_plot(
-            results,
-            |r| r.frame_ms(),
-            "Error against time per frame",
-            "time per frame (ms, prepare + render)",
-        )
-        .render(),
-        &out.join("error_vs_time.png"),
-    )?;
-    plot::write_png(
-        &error_plot(
-            results,
-            |r| r.bytes,
-            "Error against memory",
-            "bytes (textures built; polygon models for geometry)",
-        )
-        .render(),
-        &out.join("error_vs_bytes.png"),
-    )?;
+    error_figure(
+        results,
+        |r| r.frame_ms(),
+        "Error against time per frame",
+        "time per frame (ms, prepare + render)",
+        Unit::Ms,
+    )
+    .write(out, "error_vs_time")?;
+    error_figure(
+        results,
+        |r| r.bytes,
+        "Error against memory",
+        "memory built (textures; polygon models for geometry)",
+        Unit::Bytes,
+    )
+    .write(out, "error_vs_bytes")?;
 
     // The comparison image: the reference, then the time front's points (up to 7),
     // each beside its heat map.
@@ -1079,9 +1103,20 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
     let _ = writeln!(md, "Distances and levels are those of {who}. The light ratio is the flakes' light over the reference's (1 = exact). The light step between two frames is the change of that ratio (0 when the image's light follows the reference's as the flake moves and turns); a switch that pops is a spike at the switch. `lod.csv` has every frame.\n");
     let blends = lod.blends();
     let levels = lod.levels();
-    let mut light_series = Vec::new();
-    let mut level_series = Vec::new();
-    for (mi, &method) in lod.methods().iter().enumerate() {
+    // The x axis: the tracked flake's distance (log when it spans a decade), else
+    // the frame.
+    let x_of = |r: &LodRow| {
+        if lod.tracked {
+            r.distance
+        } else {
+            r.frame as f64
+        }
+    };
+    let x_log = lod.tracked && spans_decades(lod.rows.iter().map(|r| r.distance));
+    let mut light_panels = Vec::new();
+    let mut level_panels = Vec::new();
+    for &method in &lod.methods() {
+        let mut light_series = Vec::new();
         let name = method_name(method);
         let hard = lod.series(method, LodMode::Blend(0.0));
         // Switches are those of the tracked flake; a field's mean level changes
@@ -1243,17 +1278,15 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                 fmt_ms(t),
                 t / base_ms.max(1e-9)
             );
-            light_series.push(Series {
-                label: format!("{name} lod_blend {b}"),
-                colour: COLOURS[(mi * blends.len() + bi) % COLOURS.len()],
-                marker: MARKERS[bi % MARKERS.len()],
-                line: true,
-                points: run
-                    .iter()
-                    .map(|r| (r.frame as f64, r.metrics.light_ratio))
+            light_series.push(Series::new(
+                format!("lod_blend {b}"),
+                COLOURS[bi % COLOURS.len()],
+                None,
+                Line::Solid,
+                run.iter()
+                    .map(|r| (x_of(r), r.metrics.light_ratio))
                     .collect(),
-                point_labels: Vec::new(),
-            });
+            ));
         }
         // The step at each switch, per blend value.
         if !sw.is_empty() {
@@ -1287,58 +1320,95 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
             }
         }
         let _ = writeln!(md);
-        if mi == 0 {
-            for (li, &l) in levels.iter().enumerate() {
-                let s = lod.series(method, LodMode::Level(l));
-                level_series.push(Series {
-                    label: format!("{name} level {l}"),
-                    colour: COLOURS[li % COLOURS.len()],
-                    marker: MARKERS[li % MARKERS.len()],
-                    line: true,
-                    points: s
+        let mut level_series: Vec<Series> = levels
+            .iter()
+            .enumerate()
+            .map(|(li, &l)| {
+                Series::new(
+                    format!("level {l}"),
+                    COLOURS[li % COLOURS.len()],
+                    None,
+                    Line::Solid,
+                    lod.series(method, LodMode::Level(l))
                         .iter()
-                        .map(|r| (r.frame as f64, r.metrics.rmse_flake))
+                        .map(|r| (x_of(r), r.metrics.rmse_flake))
                         .collect(),
-                    point_labels: Vec::new(),
-                });
-            }
-            level_series.push(Series {
-                label: format!("{name} chosen level"),
-                colour: [0, 0, 0],
-                marker: Marker::Cross,
-                line: false,
-                points: hard
-                    .iter()
-                    .map(|r| (r.frame as f64, r.metrics.rmse_flake))
-                    .collect(),
-                point_labels: Vec::new(),
-            });
-        }
+                )
+            })
+            .collect();
+        level_series.push(Series::new(
+            "level chosen (footprint, lod_blend 0)",
+            [0, 0, 0],
+            None,
+            Line::Dashed,
+            hard.iter()
+                .map(|r| (x_of(r), r.metrics.rmse_flake))
+                .collect(),
+        ));
+        // The switches sit between the two frames' distances.
+        let marks: Vec<f64> = sw
+            .iter()
+            .filter_map(|&i| Some((x_of(hard.get(i)?), x_of(hard.get(i + 1)?))))
+            .map(|(a, b)| if x_log { (a * b).sqrt() } else { 0.5 * (a + b) })
+            .collect();
+        light_panels.push(Panel {
+            title: name.to_string(),
+            series: light_series,
+            marks: marks.clone(),
+        });
+        level_panels.push(Panel {
+            title: name.to_string(),
+            series: level_series,
+            marks,
+        });
     }
-    let light = Plot {
-        title: "Flake light over the reference's, per frame".into(),
-        x_label: "frame".into(),
-        y_label: "light ratio".into(),
-        x_log: false,
-        y_log: false,
-        width: 900,
-        height: 600,
-        series: light_series,
-        front: None,
+    let x_axis = if lod.tracked {
+        Axis::new("distance of the tracked flake (m)", x_log, Unit::Metres)
+    } else {
+        Axis::new("frame", false, Unit::Plain)
     };
-    plot::write_png(&light.render(), &out.join("lod_light.png"))?;
-    let levels_plot = Plot {
-        title: "Error of every level per frame (first method)".into(),
-        x_label: "frame".into(),
-        y_label: "RMSE over flake pixels".into(),
-        x_log: false,
-        y_log: true,
-        width: 900,
-        height: 600,
-        series: level_series,
-        front: None,
+    let columns = if light_panels.len() <= 3 { 1 } else { 2 };
+    let rows = light_panels.len().div_ceil(columns).max(1) as u32;
+    let figure = |title: &str, y: Axis, panels: Vec<Panel>| Figure {
+        title: title.into(),
+        x: x_axis.clone(),
+        y,
+        panels,
+        columns,
+        width: 1300,
+        height: 90 + 290 * rows,
+        marks_label: "level switch (lod_blend 0)".into(),
     };
-    plot::write_png(&levels_plot.render(), &out.join("lod_levels.png"))?;
+    let light_y: Vec<f64> = light_panels
+        .iter()
+        .flat_map(|p| &p.series)
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    figure(
+        "Flake light over the reference's, per texture method",
+        Axis::new(
+            "light ratio (1 = the reference's)",
+            spans_decades(light_y.into_iter()),
+            Unit::Plain,
+        ),
+        light_panels,
+    )
+    .write(out, "lod_light")?;
+    let level_y: Vec<f64> = level_panels
+        .iter()
+        .flat_map(|p| &p.series)
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    figure(
+        "Error of every level forced, and of the level chosen, per texture method",
+        Axis::new(
+            "RMSE over flake pixels",
+            spans_decades(level_y.into_iter()),
+            Unit::Plain,
+        ),
+        level_panels,
+    )
+    .write(out, "lod_levels")?;
     Ok(())
 }
 
