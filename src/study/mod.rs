@@ -10,7 +10,8 @@
 //! The last run's films are compared with the reference ([`crate::metrics`]).
 //! Results are written to `points.csv` after every point; a rerun with the same study
 //! keeps every row whose key (a hash of the point's whole scene, the frames, repeats
-//! and reference) is still planned and whose image is on disk, and renders the rest.
+//! and reference) is still planned and whose images are on disk, and renders the rest.
+//! A point's images (`images/`, `heat/`) are named from its label ([`image_names`]).
 
 mod chart;
 mod place;
@@ -49,6 +50,9 @@ pub struct StudyOptions {
 pub struct PointResult {
     pub key: String,
     pub label: String,
+    /// The file stem of its images in `images/` and `heat/` ([`image_names`]; not in
+    /// the CSV: a kept row takes this run's).
+    pub image: String,
     pub renderer: Renderer,
     pub method: Method,
     /// Every axis value of the point, as written in the CSV (in `AXES` order).
@@ -123,6 +127,44 @@ fn scaled(pixels: &[Vec3], exposure: f32) -> Vec<Vec3> {
 /// A stable key for a point's whole setup: [`crate::output::fnv1a`] in hex.
 fn fnv(text: &str) -> String {
     format!("{:016x}", crate::output::fnv1a(text.as_bytes()))
+}
+
+/// The longest file stem [`image_names`] gives (before a collision suffix).
+const NAME_MAX: usize = 120;
+
+/// The file stems of the points' images, from their labels in plan order: every
+/// character outside `[A-Za-z0-9._-]` replaced (a space by `_`, `=` and `/` by `-`,
+/// others by `_`), cut to [`NAME_MAX`] characters, and made unique ignoring case
+/// (`-2`, `-3`, ... on a collision; `reference`, the reference's image, is taken). A
+/// pure function of the labels, so a rerun of the same study finds the same files.
+pub fn image_names(labels: &[String]) -> Vec<String> {
+    let mut taken: Vec<String> = vec!["reference".into()];
+    labels
+        .iter()
+        .map(|label| {
+            let mut stem: String = label
+                .chars()
+                .map(|c| match c {
+                    'A'..='Z' | 'a'..='z' | '0'..='9' | '.' | '_' | '-' => c,
+                    ' ' => '_',
+                    '=' | '/' => '-',
+                    _ => '_',
+                })
+                .take(NAME_MAX)
+                .collect();
+            if stem.is_empty() || stem.starts_with('.') {
+                stem.insert_str(0, "point");
+            }
+            let mut name = stem.clone();
+            let mut n = 1;
+            while taken.iter().any(|t| t.eq_ignore_ascii_case(&name)) {
+                n += 1;
+                name = format!("{stem}-{n}");
+            }
+            taken.push(name.clone());
+            name
+        })
+        .collect()
 }
 
 /// Bumped whenever what a study measures or how changes, so that a rerun after an
@@ -346,6 +388,8 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         .map(|p| study.point_desc(p))
         .collect::<Result<_>>()?;
     let keys: Vec<String> = descs.iter().map(|d| run_key(study, d)).collect();
+    let labels: Vec<String> = points.iter().map(|p| study.label(p)).collect();
+    let names = image_names(&labels);
     let out = &opts.out_dir;
     let csv_path = out.join("points.csv");
     let previous = if opts.fresh {
@@ -360,7 +404,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         previous.iter().any(|r| r.key == keys[i])
             && ["images", "heat"]
                 .iter()
-                .all(|d| out.join(d).join(format!("{}.png", keys[i])).is_file())
+                .all(|d| out.join(d).join(format!("{}.png", names[i])).is_file())
     };
     let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
     let methods = study_methods(&descs);
@@ -545,7 +589,8 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         .map(|i| {
             let kept = previous.iter().find(|r| r.key == keys[i]).cloned();
             kept.filter(|_| done_before(i)).map(|mut r| {
-                r.label = study.label(&points[i]);
+                r.label = labels[i].clone();
+                r.image = names[i].clone();
                 r
             })
         })
@@ -553,7 +598,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let mut measured = 0;
     for &i in &todo {
         let desc = &descs[i];
-        let label = study.label(&points[i]);
+        let label = labels[i].clone();
         bar.set_message(label.clone());
         let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
         let warm = run_once(&scene, study.frames.clone());
@@ -596,7 +641,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         let first = &last.films[0];
         plot::write_png(
             &plot::film_image(&first.pixels, first.width, first.height, exposure),
-            &out.join("images").join(format!("{}.png", keys[i])),
+            &out.join("images").join(format!("{}.png", names[i])),
         )?;
         plot::write_png(
             &plot::heat_map(
@@ -606,12 +651,13 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 first.height,
                 heat_max,
             ),
-            &out.join("heat").join(format!("{}.png", keys[i])),
+            &out.join("heat").join(format!("{}.png", names[i])),
         )?;
         results[i] = Some(
             PointResult {
                 key: keys[i].clone(),
                 label,
+                image: names[i].clone(),
                 renderer: desc.render.renderer,
                 method: desc.texture.method,
                 axes: report::axis_values(study, &points[i], desc),
@@ -978,6 +1024,45 @@ mod tests {
     fn golden_search_finds_a_log_minimum() {
         let (g, e) = golden_log(|g| ((g as f64).ln() - 0.7f64.ln()).powi(2), 0.01, 100.0, 30);
         assert!((g - 0.7).abs() < 1e-3 && e < 1e-6, "{g} {e}");
+    }
+
+    #[test]
+    fn image_names_are_sanitised_unique_labels() {
+        let labels: Vec<String> = [
+            "improved resolution=32 orientations=6/24",
+            "geometry spp=4",
+            "Geometry spp=4",
+            "geometry spp=4",
+            "reference",
+            "",
+            ".hidden",
+            "a\u{e9}b:c*d",
+        ]
+        .map(String::from)
+        .into();
+        let names = image_names(&labels);
+        assert_eq!(
+            names,
+            [
+                "improved_resolution-32_orientations-6-24",
+                "geometry_spp-4",
+                "Geometry_spp-4-2",
+                "geometry_spp-4-3",
+                "reference-2",
+                "point",
+                "point.hidden",
+                "a_b_c_d",
+            ]
+        );
+        for n in &names {
+            assert!(n
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c)));
+        }
+        // A pure function of the labels.
+        assert_eq!(image_names(&labels), names);
+        let long = vec!["x".repeat(500)];
+        assert_eq!(image_names(&long)[0].len(), NAME_MAX);
     }
 
     #[test]

@@ -243,6 +243,7 @@ pub fn read_csv(path: &Path) -> Vec<PointResult> {
         let r = PointResult {
             key: f[0].clone(),
             label: f[1].clone(),
+            image: String::new(),
             renderer,
             method,
             axes,
@@ -672,8 +673,8 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     }
     for &i in &chosen {
         let r = &results[i];
-        let img = load(&out.join("images").join(format!("{}.png", r.key)));
-        let heat = load(&out.join("heat").join(format!("{}.png", r.key)));
+        let img = load(&out.join("images").join(format!("{}.png", r.image)));
+        let heat = load(&out.join("heat").join(format!("{}.png", r.image)));
         if let (Some(img), Some(heat)) = (img, heat) {
             tiles.push((r.label.clone(), img));
             tiles.push((format!("rmse {:.2e}", r.metrics.rmse_flake), heat));
