@@ -1,6 +1,7 @@
-//! `snowfall study` end to end (a tiny study: CSV complete and finite, plots and
-//! report written, a rerun keeps the finished points, bad study files exit 2 and
-//! write nothing) and the texture renderer against the geometry reference.
+//! `snowfall study` end to end (a tiny study: CSV complete and finite, plots written
+//! as PNG and SVG, images named from the points' labels, the report without a goal
+//! line, a rerun keeps the finished points, bad study files exit 2 and write nothing)
+//! and the texture renderer against the geometry reference.
 
 mod common;
 
@@ -132,8 +133,75 @@ fn a_tiny_study_runs_end_to_end_and_resumes() {
             "{f} missing"
         );
     }
+    // Every plot as PNG (decoding at its size) and SVG (whole, naming its axes).
+    for (stem, titles) in [
+        (
+            "error_vs_time",
+            &[
+                "time per frame (ms, prepare + render)",
+                "RMSE over flake pixels",
+            ][..],
+        ),
+        (
+            "error_vs_bytes",
+            &["memory built", "RMSE over flake pixels"][..],
+        ),
+        (
+            "lod_light",
+            &["distance of the tracked flake (m)", "light ratio"][..],
+        ),
+        (
+            "lod_levels",
+            &[
+                "distance of the tracked flake (m)",
+                "RMSE over flake pixels",
+            ][..],
+        ),
+    ] {
+        let png = image::open(out.join(format!("{stem}.png")))
+            .unwrap_or_else(|e| panic!("{stem}.png: {e}"));
+        assert!(png.width() >= 480 && png.height() >= 320, "{stem}.png");
+        let svg = std::fs::read_to_string(out.join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.trim_start().starts_with("<svg"), "{stem}.svg");
+        assert!(svg.trim_end().ends_with("</svg>"), "{stem}.svg");
+        for t in titles {
+            assert!(svg.contains(t), "{stem}.svg lacks {t:?}");
+        }
+    }
+    // Each point's images are named from its label, not a hash.
+    let label_col = header.iter().position(|h| *h == "label").unwrap();
+    for row in &rows {
+        let label = row.split(',').nth(label_col).unwrap().trim_matches('"');
+        let stem: String = label
+            .chars()
+            .map(|c| match c {
+                ' ' => '_',
+                '=' | '/' => '-',
+                c => c,
+            })
+            .collect();
+        for dir in ["images", "heat"] {
+            let p = out.join(dir).join(format!("{stem}.png"));
+            assert!(p.is_file(), "no {}", p.display());
+        }
+    }
+    for dir in ["images", "heat"] {
+        for entry in std::fs::read_dir(out.join(dir)).unwrap() {
+            let name = entry.unwrap().file_name().to_string_lossy().into_owned();
+            let stem = name.trim_end_matches(".png");
+            assert!(
+                !(stem.len() == 16 && stem.chars().all(|c| c.is_ascii_hexdigit())),
+                "{dir}/{name} is named by hash"
+            );
+        }
+    }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    // The report says what the study measured and found, and nothing about a goal.
+    assert!(!report.contains("Goal"), "{report}");
+    assert!(!report.contains("not met"), "{report}");
     for heading in [
+        "## What this study measured",
+        "## What it found",
         "## The Pareto front",
         "## Textures against supersampled geometry",
         "## Level-of-detail switching",

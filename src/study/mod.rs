@@ -731,7 +731,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         lod_key,
         gamma_key,
         out_dir: out.clone(),
-        phases: Vec::new(),
+        phases: phases.clone(),
     };
     report::write_all(study, &outcome)?;
     phases.push(("report", start.elapsed()));

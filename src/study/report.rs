@@ -691,28 +691,12 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
 
     let mut md = String::new();
     let _ = writeln!(md, "# Study `{}`\n", study.name);
+    write_measured(&mut md, study, o);
+    write_found(&mut md, results);
     let _ = writeln!(
         md,
-        "Scene `{}` (with the study's `[base]`), frames {}..{} ({} frame(s)), {} timed run(s) per point (median), reference: the geometry renderer at {} samples per pixel. Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine ({} threads).\n",
-        study.scene_file.display(),
-        study.frames.start,
-        study.frames.end,
-        study.frames.len(),
-        study.repeats,
-        study.reference_spp,
-        rayon::current_num_threads()
-    );
-    for (shadows, frame_ms, spp) in &o.references {
-        let _ = writeln!(
-            md,
-            "- reference (shadows {shadows}): {} per frame at {spp} spp",
-            fmt_ms(*frame_ms)
-        );
-    }
-    let _ = writeln!(
-        md,
-        "\nFiles: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front marked), `compare.png` (the reference and the front's images beside their error heat maps), `images/`, `heat/`{}{}.\n",
-        if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png`" } else { "" },
+        "Files: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front dashed; each plot also as `.svg`), `compare.png` (the reference and the front's images beside their error heat maps), `images/` and `heat/` (each point's first frame and heat map, named from its label){}{}.\n",
+        if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png` (and `.svg`)" } else { "" },
         if o.gamma.is_some() { ", `gamma.csv`" } else { "" }
     );
 
@@ -876,17 +860,6 @@ fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]
             .collect::<Vec<_>>()
             .join("; ")
     );
-    // Error as a function of time, and time as a function of error, along the
-    // geometry points (interpolated in log-log between measured points only).
-    let err_of_time: Vec<(f64, f64)> = geo
-        .iter()
-        .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
-        .collect();
-    let mut time_of_err: Vec<(f64, f64)> = geo
-        .iter()
-        .map(|r| (r.metrics.rmse_flake, r.frame_ms()))
-        .collect();
-    time_of_err.sort_by(|a, b| a.0.total_cmp(&b.0));
     let textures: Vec<&PointResult> = front
         .iter()
         .map(|&i| &results[i])
@@ -907,81 +880,261 @@ fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]
                 "error ratio (geometry / texture)",
             ],
         );
-        let best_geo = geo
-            .iter()
-            .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
         for r in textures {
-            let e = r.metrics.rmse_flake;
-            let t = r.frame_ms();
-            let (eq_time, speed) = match interpolate(&time_of_err, e) {
-                Some(tg) => (fmt_ms(tg), format!("{:.1}x", tg / t)),
-                None => match best_geo {
-                    Some(b) if e < b.metrics.rmse_flake => (
-                        format!(
-                            "> {} (below every geometry point's error)",
-                            fmt_ms(b.frame_ms())
-                        ),
-                        format!("> {:.1}x", b.frame_ms() / t),
-                    ),
-                    _ => ("above every geometry point's error".into(), "-".into()),
-                },
-            };
-            let (eq_err, ratio) = match interpolate(&err_of_time, t) {
-                Some(eg) => (format!("{eg:.3e}"), format!("{:.2}", eg / e)),
-                None => ("outside the geometry points' times".into(), "-".into()),
-            };
+            let v = versus_geometry(r, &geo);
             let _ = writeln!(
                 md,
-                "| {} | {e:.3e} | {} | {eq_time} | {speed} | {eq_err} | {ratio} |",
+                "| {} | {:.3e} | {} | {} | {} | {} | {} |",
                 r.label,
-                fmt_ms(t)
+                r.metrics.rmse_flake,
+                fmt_ms(r.frame_ms()),
+                v.time,
+                v.speed,
+                v.error,
+                v.ratio
             );
         }
     }
-    // The goal of issue 4: the textures at 1 sample reach the error of geometry at 16
-    // samples in at most one eighth of its time.
-    if let Some(g16) = geo.iter().find(|r| r.spp == 16) {
-        let fastest = results
-            .iter()
-            .filter(|r| {
-                r.renderer == Renderer::Volume && r.metrics.rmse_flake <= g16.metrics.rmse_flake
-            })
-            .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+}
+
+/// A texture point against the geometry points (sorted by spp), in words and numbers.
+struct Versus {
+    /// Geometry's time at the point's error (interpolated), or why there is none.
+    time: String,
+    /// That time over the point's.
+    speed: String,
+    /// Geometry's error at the point's time (interpolated), or why there is none.
+    error: String,
+    /// That error over the point's.
+    ratio: String,
+}
+
+/// Geometry at equal error and at equal time: interpolated in log-log between the
+/// measured geometry points only.
+fn versus_geometry(r: &PointResult, geo: &[&PointResult]) -> Versus {
+    let err_of_time: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|g| (g.frame_ms(), g.metrics.rmse_flake))
+        .collect();
+    let mut time_of_err: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|g| (g.metrics.rmse_flake, g.frame_ms()))
+        .collect();
+    time_of_err.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let best_geo = geo
+        .iter()
+        .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+    let e = r.metrics.rmse_flake;
+    let t = r.frame_ms();
+    let (time, speed) = match interpolate(&time_of_err, e) {
+        Some(tg) => (fmt_ms(tg), format!("{:.1}x", tg / t)),
+        None => match best_geo {
+            Some(b) if e < b.metrics.rmse_flake => (
+                format!(
+                    "> {} (below every geometry point's error)",
+                    fmt_ms(b.frame_ms())
+                ),
+                format!("> {:.1}x", b.frame_ms() / t),
+            ),
+            _ => ("above every geometry point's error".into(), "-".into()),
+        },
+    };
+    let (error, ratio) = match interpolate(&err_of_time, t) {
+        Some(eg) => (format!("{eg:.3e}"), format!("{:.2}", eg / e)),
+        None => ("outside the geometry points' times".into(), "-".into()),
+    };
+    Versus {
+        time,
+        speed,
+        error,
+        ratio,
+    }
+}
+
+/// "What this study measured": the scene, image size, frames, reference, the axes
+/// swept, the number of points and this run's wall time.
+fn write_measured(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
+    let _ = writeln!(
+        md,
+        "## What this study measured
+"
+    );
+    let size = study
+        .point_desc(&study.base_point())
+        .map(|d| format!("{} x {} pixels", d.output.width, d.output.height))
+        .unwrap_or_else(|_| "the scene's image size".into());
+    let swept: Vec<String> = study
+        .sweep
+        .iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(a, v)| {
+            format!(
+                "`{}` ({})",
+                a.name,
+                v.iter()
+                    .map(crate::config::study::value_label)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+        .collect();
+    let wall: f64 = o.phases.iter().map(|(_, d)| d.as_secs_f64()).sum();
+    let took = if o.measured == 0 {
+        "this run measured nothing (it rewrote the outputs from the kept rows)".to_string()
+    } else {
+        format!("this run took {wall:.1} s")
+    };
+    let _ = writeln!(
+        md,
+        "Scene `{}` (with the study's `[base]`) at {size}, frames {}..{} ({} frame(s)), {} timed run(s) per point (the median kept), against the geometry renderer at {} samples per pixel. Swept: {}. {} point(s): {} measured in this run, {} kept from a previous one; {took} on {} thread(s).\n",
+        study.scene_file.display(),
+        study.frames.start,
+        study.frames.end,
+        study.frames.len(),
+        study.repeats,
+        study.reference_spp,
+        if swept.is_empty() { "nothing (one point per renderer)".to_string() } else { swept.join("; ") },
+        o.results.len(),
+        o.measured,
+        o.results.len() - o.measured,
+        rayon::current_num_threads()
+    );
+    let _ = writeln!(
+        md,
+        "Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine (prepare + render).\n"
+    );
+    for (shadows, frame_ms, spp) in &o.references {
+        let _ = writeln!(
+            md,
+            "- reference (shadows {shadows}): {} per frame at {spp} spp",
+            fmt_ms(*frame_ms)
+        );
+    }
+    if !o.references.is_empty() {
         let _ = writeln!(md);
-        match fastest {
-            Some(r) => {
-                let ratio = g16.frame_ms() / r.frame_ms();
-                let _ = writeln!(
-                    md,
-                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): {}.** Geometry at 16 spp: rmse {:.3e} in {}; the fastest texture point at or below that error, {}: rmse {:.3e} in {} ({ratio:.1}x faster).",
-                    if ratio >= 8.0 { "met" } else { "not met" },
-                    g16.metrics.rmse_flake,
-                    fmt_ms(g16.frame_ms()),
-                    r.label,
-                    r.metrics.rmse_flake,
-                    fmt_ms(r.frame_ms())
+    }
+}
+
+/// "What it found", from the points: per shadow setting, the most accurate and the
+/// fastest texture points against geometry, geometry at each spp, and the fastest
+/// texture point at or below each geometry point's error.
+fn write_found(md: &mut String, results: &[PointResult]) {
+    let _ = writeln!(md, "## What it found\n");
+    if results.is_empty() {
+        let _ = writeln!(md, "No point was measured.\n");
+        return;
+    }
+    let groups = shadow_values(results);
+    for g in &groups {
+        let subset: Vec<&PointResult> = results.iter().filter(|r| &shadows_of(r) == g).collect();
+        // Each finding a sentence: "With shadows true, the ..." or "The ...".
+        let (the, geometry_) = if groups.len() > 1 {
+            (
+                format!("With shadows {g}, the"),
+                format!("With shadows {g}, geometry"),
+            )
+        } else {
+            ("The".to_string(), "Geometry".to_string())
+        };
+        let mut geo: Vec<&PointResult> = subset
+            .iter()
+            .copied()
+            .filter(|r| r.renderer == Renderer::Geometry)
+            .collect();
+        geo.sort_by_key(|r| r.spp);
+        let textures: Vec<&PointResult> = subset
+            .iter()
+            .copied()
+            .filter(|r| r.renderer == Renderer::Volume)
+            .collect();
+        let point = |r: &PointResult| {
+            format!(
+                "{}: rmse {:.3e} in {} per frame",
+                r.label,
+                r.metrics.rmse_flake,
+                fmt_ms(r.frame_ms())
+            )
+        };
+        let best = textures
+            .iter()
+            .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+        let fastest = textures
+            .iter()
+            .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+        for (what, r) in [("most accurate", best), ("fastest", fastest)] {
+            let Some(r) = r else { continue };
+            let mut line = format!("- {the} {what} texture point is {}", point(r));
+            if !geo.is_empty() {
+                let v = versus_geometry(r, &geo);
+                let paren = |v: &str, what: &str| {
+                    if v == "-" {
+                        String::new()
+                    } else {
+                        format!(" ({what} {v})")
+                    }
+                };
+                let _ = write!(
+                    line,
+                    "; geometry's time at that error: {}{}; geometry's error in that time: {}{}",
+                    v.time,
+                    paren(&v.speed, "speed-up"),
+                    v.error,
+                    paren(&v.ratio, "ratio")
                 );
             }
-            None => {
-                let best = results
-                    .iter()
-                    .filter(|r| r.renderer == Renderer::Volume)
-                    .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
-                let _ = writeln!(
-                    md,
-                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): not met.** Geometry at 16 spp: rmse {:.3e} in {}; no texture point reaches that error{}.",
-                    g16.metrics.rmse_flake,
-                    fmt_ms(g16.frame_ms()),
-                    best.map_or(String::new(), |b| format!(
-                        " (the most accurate, {}, has {:.3e} in {})",
-                        b.label,
-                        b.metrics.rmse_flake,
-                        fmt_ms(b.frame_ms())
+            let _ = writeln!(md, "{line}.");
+        }
+        if !geo.is_empty() {
+            let _ = writeln!(
+                md,
+                "- {geometry_}: {}.",
+                geo.iter()
+                    .map(|r| format!(
+                        "{} spp rmse {:.3e} in {}",
+                        r.spp,
+                        r.metrics.rmse_flake,
+                        fmt_ms(r.frame_ms())
                     ))
-                );
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            );
+            for gp in &geo {
+                let at_or_below = textures
+                    .iter()
+                    .filter(|r| r.metrics.rmse_flake <= gp.metrics.rmse_flake)
+                    .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+                let _ = match at_or_below {
+                    Some(r) => {
+                        let speed = gp.frame_ms() / r.frame_ms().max(1e-9);
+                        writeln!(
+                            md,
+                            "- {the} fastest texture point at or below geometry's {}-spp error ({:.3e}) is {} ({}).",
+                            gp.spp,
+                            gp.metrics.rmse_flake,
+                            point(r),
+                            if speed >= 1.0 {
+                                format!("{speed:.1}x faster than geometry")
+                            } else {
+                                format!("{:.1}x slower than geometry", 1.0 / speed.max(1e-9))
+                            }
+                        )
+                    }
+                    None => writeln!(
+                        md,
+                        "- No texture point{} reaches geometry's {}-spp error ({:.3e}).",
+                        if groups.len() > 1 {
+                            format!(" with shadows {g}")
+                        } else {
+                            String::new()
+                        },
+                        gp.spp,
+                        gp.metrics.rmse_flake
+                    ),
+                };
             }
         }
     }
+    let _ = writeln!(md);
 }
 
 /// Per swept axis: the median error and time of the points at each value, and what a
