@@ -533,6 +533,8 @@ struct PointLabel {
     x: f64,
     y: f64,
     text: String,
+    /// A darker shade of the series' colour, so the label names its series.
+    colour: RGBColor,
     /// What the key says about the point if it is numbered.
     key: String,
 }
@@ -786,6 +788,7 @@ impl Figure {
                             x: x as f64,
                             y: y as f64,
                             text: text.clone(),
+                            colour: darker(s.colour),
                             key: format!(
                                 "{}{} ({}, {})",
                                 if s.label.is_empty() {
@@ -856,7 +859,9 @@ impl Figure {
                     draw_leader(root, &wanted[i], b)?;
                     root.draw_text(
                         &texts[i],
-                        &point_font.pos(Pos::new(HPos::Center, VPos::Center)),
+                        &point_font
+                            .color(&labels[i].colour)
+                            .pos(Pos::new(HPos::Center, VPos::Center)),
                         (
                             ((b.x0 + b.x1) / 2.0).round() as i32,
                             ((b.y0 + b.y1) / 2.0).round() as i32,

@@ -324,16 +324,45 @@ pub fn heat_map(reference: &[Vec3], test: &[Vec3], width: u32, height: u32, max:
     img
 }
 
-/// The label band above each tile of a [`side_by_side`] grid whose cells are
-/// `cell_width` wide: (text scale, band height).
-fn label_band(cell_width: u32) -> (u32, u32) {
-    let s = if cell_width >= 160 { 2 } else { 1 };
-    (s, 12 * s)
+/// The labels of a [`side_by_side`] grid whose cells are `cell_width` wide: per label
+/// its text scale and lines (scale 2 on one line where it fits, else scale 1 broken
+/// at spaces to fit), and the height of the band above every tile (room for the
+/// most lines, at least one line at the larger scale).
+fn label_layout(labels: &[&str], cell_width: u32) -> (Vec<(u32, Vec<String>)>, u32) {
+    let big = if cell_width >= 160 { 2 } else { 1 };
+    let room = cell_width.saturating_sub(4);
+    let layout: Vec<(u32, Vec<String>)> = labels
+        .iter()
+        .map(|label| {
+            if text_width(label, big) <= room {
+                return (big, vec![label.to_string()]);
+            }
+            let mut lines: Vec<String> = Vec::new();
+            for word in label.split(' ').filter(|w| !w.is_empty()) {
+                match lines.last_mut() {
+                    Some(line) if text_width(&format!("{line} {word}"), 1) <= room => {
+                        line.push(' ');
+                        line.push_str(word);
+                    }
+                    _ => lines.push(word.to_string()),
+                }
+            }
+            (1, lines)
+        })
+        .collect();
+    let line_h = |s: u32| text_height(s) + 2 * s;
+    let band = layout
+        .iter()
+        .map(|(s, lines)| lines.len() as u32 * line_h(*s))
+        .fold(line_h(big), u32::max)
+        + 2;
+    (layout, band)
 }
 
 /// Tiles labelled images in a grid of `columns` (fewer if there are fewer tiles; 0
 /// counts as 1), each scaled up by the integer `zoom` (0 counts as 1) with
-/// nearest-neighbour sampling and its label centred in a band above it. Every cell is
+/// nearest-neighbour sampling and its label centred in a band above it (broken into
+/// lines where it is wider than the cell: [`label_layout`]). Every cell is
 /// the size of the largest zoomed tile (smaller tiles are centred at its top); the image
 /// is `columns * cell_width` by `rows * (band + cell_height)`, on white. No tiles give
 /// an empty image.
@@ -347,9 +376,10 @@ pub fn side_by_side(tiles: &[(String, RgbImage)], columns: u32, zoom: u32) -> Rg
     let rows = n.div_ceil(cols);
     let cell_w = tiles.iter().map(|(_, t)| t.width()).max().unwrap_or(0) * zoom;
     let cell_h = tiles.iter().map(|(_, t)| t.height()).max().unwrap_or(0) * zoom;
-    let (scale, band) = label_band(cell_w);
+    let labels: Vec<&str> = tiles.iter().map(|(l, _)| l.as_str()).collect();
+    let (layout, band) = label_layout(&labels, cell_w);
     let mut img = RgbImage::from_pixel(cols * cell_w, rows * (band + cell_h), Rgb(WHITE));
-    for (i, (label, tile)) in tiles.iter().enumerate() {
+    for (i, ((_, tile), (s, lines))) in tiles.iter().zip(&layout).enumerate() {
         let (col, row) = (i as u32 % cols, i as u32 / cols);
         let (x0, y0) = (col * cell_w, row * (band + cell_h));
         let cell = Rect {
@@ -358,14 +388,14 @@ pub fn side_by_side(tiles: &[(String, RgbImage)], columns: u32, zoom: u32) -> Rg
             x1: (x0 + cell_w) as i32,
             y1: (y0 + band + cell_h) as i32,
         };
-        let mut s = scale;
-        if s > 1 && text_width(label, s) + 4 > cell_w {
-            s = 1;
+        let line_h = (text_height(*s) + 2 * s) as i32;
+        let mut ly = cell.y0 + (band as i32 - line_h * lines.len() as i32) / 2 + *s as i32;
+        for line in lines {
+            let lw = text_width(line, *s) as i32;
+            let lx = (cell.x0 + (cell_w as i32 - lw) / 2).max(cell.x0 + 2);
+            draw_text_in(&mut img, cell, lx, ly, line, INK, *s);
+            ly += line_h;
         }
-        let lw = text_width(label, s) as i32;
-        let lx = (cell.x0 + (cell_w as i32 - lw) / 2).max(cell.x0 + 2);
-        let ly = cell.y0 + (band as i32 - text_height(s) as i32) / 2;
-        draw_text_in(&mut img, cell, lx, ly, label, INK, s);
         let tx = x0 + (cell_w - tile.width() * zoom) / 2;
         let ty = y0 + band;
         for y in 0..tile.height() * zoom {
@@ -454,7 +484,8 @@ mod tests {
         for (cols, zoom) in [(3, 4), (2, 1), (5, 9), (1, 2)] {
             let img = side_by_side(&tiles, cols, zoom);
             let rows = 5u32.div_ceil(cols);
-            let (_, band) = label_band(20 * zoom);
+            let names: Vec<&str> = tiles.iter().map(|(l, _)| l.as_str()).collect();
+            let (_, band) = label_layout(&names, 20 * zoom);
             assert_eq!(
                 img.dimensions(),
                 (cols * 20 * zoom, rows * (12 * zoom + band))
@@ -470,9 +501,21 @@ mod tests {
         }
         assert_eq!(
             side_by_side(&tiles, 9, 0).dimensions(),
-            (100, 12 + label_band(20).1)
+            (
+                100,
+                12 + label_layout(&["tile 0", "tile 1", "tile 2", "tile 3", "tile 4"], 20).1
+            )
         );
         assert_eq!(side_by_side(&[], 3, 2).dimensions(), (0, 0));
+        // A label wider than its cell is broken into lines that fit.
+        let long = "improved resolution=32 lod_bias=-1 max_entries=32 gamma=0.6 step=1";
+        let (layout, band) = label_layout(&[long, "short"], 200);
+        assert_eq!(layout[0].0, 1);
+        assert!(layout[0].1.len() >= 2);
+        assert!(layout[0].1.iter().all(|l| text_width(l, 1) <= 196));
+        assert_eq!(layout[0].1.join(" "), long);
+        assert_eq!(layout[1], (2, vec!["short".to_string()]));
+        assert!(band >= layout[0].1.len() as u32 * text_height(1));
     }
 
     #[test]

@@ -516,8 +516,13 @@ fn error_figure(
     let labelled = |r: &PointResult| {
         r.renderer == Renderer::Geometry || on_front.iter().any(|&i| std::ptr::eq(&results[i], r))
     };
+    // A front of one point draws no line: no legend entry then.
     let mut series = vec![Series::new(
-        "Pareto front",
+        if on_front.len() >= 2 {
+            "Pareto front"
+        } else {
+            ""
+        },
         FRONT_COLOUR,
         None,
         Line::Dashed,
