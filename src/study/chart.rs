@@ -630,7 +630,7 @@ impl Figure {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<Drawn, DB> {
         root.fill(&WHITE_)?;
-        let (w, h) = self.size();
+        let (w, _) = self.size();
         let mut drawn = Drawn::default();
         let body = if self.title.is_empty() {
             root.clone()
@@ -873,7 +873,6 @@ impl Figure {
             }
         }
         drawn.legend = self.draw_legend(root, &legend_area, &entries, &drawn.key)?;
-        let _ = h;
         Ok(drawn)
     }
 
