@@ -4,7 +4,8 @@
 use std::fmt::Write;
 use std::path::Path;
 
-use super::plot::{self, Marker, Plot, Series};
+use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
+use super::plot;
 use super::{PointResult, StudyOutcome};
 use crate::config::study::{Applies, Point, StudyDesc, AXES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
@@ -242,6 +243,7 @@ pub fn read_csv(path: &Path) -> Vec<PointResult> {
         let r = PointResult {
             key: f[0].clone(),
             label: f[1].clone(),
+            image: String::new(),
             renderer,
             method,
             axes,
@@ -444,15 +446,17 @@ pub struct GammaRow {
     pub shared_rmse: f64,
 }
 
+/// Series colours, distinct for most colour-blind readers (Okabe and Ito, with black
+/// for the eighth).
 const COLOURS: &[[u8; 3]] = &[
-    [31, 119, 180],
-    [214, 39, 40],
-    [44, 160, 44],
-    [148, 103, 189],
-    [255, 127, 14],
-    [140, 86, 75],
-    [227, 119, 194],
-    [127, 127, 127],
+    [0, 114, 178],
+    [213, 94, 0],
+    [0, 158, 115],
+    [204, 121, 167],
+    [230, 159, 0],
+    [86, 180, 233],
+    [120, 90, 40],
+    [0, 0, 0],
 ];
 const MARKERS: &[Marker] = &[
     Marker::Circle,
@@ -461,6 +465,8 @@ const MARKERS: &[Marker] = &[
     Marker::Diamond,
     Marker::Cross,
 ];
+/// The Pareto front's dashed line.
+const FRONT_COLOUR: [u8; 3] = [90, 90, 90];
 
 /// The series name of a point: its method, or `geometry`.
 fn family(r: &PointResult, split_shadows: bool) -> String {
@@ -471,13 +477,26 @@ fn family(r: &PointResult, split_shadows: bool) -> String {
     }
 }
 
-/// A log-log plot of the points' error against `x`, a series per family, the front.
-fn error_plot(
+/// Whether `values` span a decade or more (all positive): such an axis is drawn log.
+fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    lo.is_finite() && hi / lo >= 10.0
+}
+
+/// The points' error against `x` (a series per family, geometry joined in spp
+/// order, the Pareto front dashed); the front's and the geometry points' settings
+/// written beside them.
+fn error_figure(
     results: &[PointResult],
     x: impl Fn(&PointResult) -> f64,
     title: &str,
-    x_label: &str,
-) -> Plot {
+    x_title: &str,
+    x_unit: Unit,
+) -> Figure {
     let split = shadow_values(results).len() > 1;
     let family = |r: &PointResult| family(r, split);
     let mut families: Vec<String> = Vec::new();
@@ -497,44 +516,59 @@ fn error_plot(
     let labelled = |r: &PointResult| {
         r.renderer == Renderer::Geometry || on_front.iter().any(|&i| std::ptr::eq(&results[i], r))
     };
-    let series = families
-        .iter()
-        .enumerate()
-        .map(|(i, f)| {
-            let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
-            if f.starts_with("geometry") {
-                pts.sort_by_key(|r| r.spp);
-            }
-            Series {
-                label: f.clone(),
-                colour: COLOURS[i % COLOURS.len()],
-                marker: MARKERS[i % MARKERS.len()],
-                line: f.starts_with("geometry"),
-                points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
-                point_labels: pts
-                    .iter()
-                    .map(|r| {
-                        if labelled(r) {
-                            short_label(&r.label)
-                        } else {
-                            String::new()
-                        }
-                    })
-                    .collect(),
-            }
-        })
-        .collect();
-    let front = on_front.into_iter().map(|i| xy[i]).collect();
-    Plot {
+    // A front of one point draws no line: no legend entry then.
+    let mut series = vec![Series::new(
+        if on_front.len() >= 2 {
+            "Pareto front"
+        } else {
+            ""
+        },
+        FRONT_COLOUR,
+        None,
+        Line::Dashed,
+        on_front.iter().map(|&i| xy[i]).collect(),
+    )];
+    for (i, f) in families.iter().enumerate() {
+        let mut pts: Vec<&PointResult> = results.iter().filter(|r| &family(r) == f).collect();
+        let geometry = f.starts_with("geometry");
+        if geometry {
+            pts.sort_by_key(|r| r.spp);
+        }
+        series.push(Series {
+            label: f.clone(),
+            colour: COLOURS[i % COLOURS.len()],
+            marker: Some(MARKERS[i % MARKERS.len()]),
+            line: if geometry { Line::Solid } else { Line::None },
+            points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
+            point_labels: pts
+                .iter()
+                .map(|r| {
+                    if labelled(r) {
+                        short_label(&r.label)
+                    } else {
+                        String::new()
+                    }
+                })
+                .collect(),
+        });
+    }
+    Figure {
         title: title.into(),
-        x_label: x_label.into(),
-        y_label: "RMSE over flake pixels (linear)".into(),
-        x_log: true,
-        y_log: true,
-        width: 900,
-        height: 600,
-        series,
-        front: Some(front),
+        x: Axis::new(x_title, spans_decades(xy.iter().map(|p| p.0)), x_unit),
+        y: Axis::new(
+            "RMSE over flake pixels (linear radiance)",
+            spans_decades(xy.iter().map(|p| p.1)),
+            Unit::Plain,
+        ),
+        panels: vec![Panel {
+            title: String::new(),
+            series,
+            marks: Vec::new(),
+        }],
+        columns: 1,
+        width: 1280,
+        height: 760,
+        marks_label: String::new(),
     }
 }
 
@@ -605,26 +639,22 @@ fn fmt_bytes(v: f64) -> String {
 pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     let out = &o.out_dir;
     let results = &o.results;
-    plot::write_png(
-        &error_plot(
-            results,
-            |r| r.frame_ms(),
-            "Error against time per frame",
-            "time per frame (ms, prepare + render)",
-        )
-        .render(),
-        &out.join("error_vs_time.png"),
-    )?;
-    plot::write_png(
-        &error_plot(
-            results,
-            |r| r.bytes,
-            "Error against memory",
-            "bytes (textures built; polygon models for geometry)",
-        )
-        .render(),
-        &out.join("error_vs_bytes.png"),
-    )?;
+    error_figure(
+        results,
+        |r| r.frame_ms(),
+        "Error against time per frame",
+        "time per frame (ms, prepare + render)",
+        Unit::Ms,
+    )
+    .write(out, "error_vs_time")?;
+    error_figure(
+        results,
+        |r| r.bytes,
+        "Error against memory",
+        "memory built (textures; polygon models for geometry)",
+        Unit::Bytes,
+    )
+    .write(out, "error_vs_bytes")?;
 
     // The comparison image: the reference, then the time front's points (up to 7),
     // each beside its heat map.
@@ -648,8 +678,8 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     }
     for &i in &chosen {
         let r = &results[i];
-        let img = load(&out.join("images").join(format!("{}.png", r.key)));
-        let heat = load(&out.join("heat").join(format!("{}.png", r.key)));
+        let img = load(&out.join("images").join(format!("{}.png", r.image)));
+        let heat = load(&out.join("heat").join(format!("{}.png", r.image)));
         if let (Some(img), Some(heat)) = (img, heat) {
             tiles.push((r.label.clone(), img));
             tiles.push((format!("rmse {:.2e}", r.metrics.rmse_flake), heat));
@@ -666,28 +696,12 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
 
     let mut md = String::new();
     let _ = writeln!(md, "# Study `{}`\n", study.name);
+    write_measured(&mut md, study, o);
+    write_found(&mut md, results);
     let _ = writeln!(
         md,
-        "Scene `{}` (with the study's `[base]`), frames {}..{} ({} frame(s)), {} timed run(s) per point (median), reference: the geometry renderer at {} samples per pixel. Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine ({} threads).\n",
-        study.scene_file.display(),
-        study.frames.start,
-        study.frames.end,
-        study.frames.len(),
-        study.repeats,
-        study.reference_spp,
-        rayon::current_num_threads()
-    );
-    for (shadows, frame_ms, spp) in &o.references {
-        let _ = writeln!(
-            md,
-            "- reference (shadows {shadows}): {} per frame at {spp} spp",
-            fmt_ms(*frame_ms)
-        );
-    }
-    let _ = writeln!(
-        md,
-        "\nFiles: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front marked), `compare.png` (the reference and the front's images beside their error heat maps), `images/`, `heat/`{}{}.\n",
-        if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png`" } else { "" },
+        "Files: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front dashed; each plot also as `.svg`), `compare.png` (the reference and the front's images beside their error heat maps), `images/` and `heat/` (each point's first frame and heat map, named from its label){}{}.\n",
+        if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png` (and `.svg`)" } else { "" },
         if o.gamma.is_some() { ", `gamma.csv`" } else { "" }
     );
 
@@ -851,17 +865,6 @@ fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]
             .collect::<Vec<_>>()
             .join("; ")
     );
-    // Error as a function of time, and time as a function of error, along the
-    // geometry points (interpolated in log-log between measured points only).
-    let err_of_time: Vec<(f64, f64)> = geo
-        .iter()
-        .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
-        .collect();
-    let mut time_of_err: Vec<(f64, f64)> = geo
-        .iter()
-        .map(|r| (r.metrics.rmse_flake, r.frame_ms()))
-        .collect();
-    time_of_err.sort_by(|a, b| a.0.total_cmp(&b.0));
     let textures: Vec<&PointResult> = front
         .iter()
         .map(|&i| &results[i])
@@ -882,81 +885,261 @@ fn geometry_comparison(md: &mut String, results: &[PointResult], front: &[usize]
                 "error ratio (geometry / texture)",
             ],
         );
-        let best_geo = geo
-            .iter()
-            .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
         for r in textures {
-            let e = r.metrics.rmse_flake;
-            let t = r.frame_ms();
-            let (eq_time, speed) = match interpolate(&time_of_err, e) {
-                Some(tg) => (fmt_ms(tg), format!("{:.1}x", tg / t)),
-                None => match best_geo {
-                    Some(b) if e < b.metrics.rmse_flake => (
-                        format!(
-                            "> {} (below every geometry point's error)",
-                            fmt_ms(b.frame_ms())
-                        ),
-                        format!("> {:.1}x", b.frame_ms() / t),
-                    ),
-                    _ => ("above every geometry point's error".into(), "-".into()),
-                },
-            };
-            let (eq_err, ratio) = match interpolate(&err_of_time, t) {
-                Some(eg) => (format!("{eg:.3e}"), format!("{:.2}", eg / e)),
-                None => ("outside the geometry points' times".into(), "-".into()),
-            };
+            let v = versus_geometry(r, &geo);
             let _ = writeln!(
                 md,
-                "| {} | {e:.3e} | {} | {eq_time} | {speed} | {eq_err} | {ratio} |",
+                "| {} | {:.3e} | {} | {} | {} | {} | {} |",
                 r.label,
-                fmt_ms(t)
+                r.metrics.rmse_flake,
+                fmt_ms(r.frame_ms()),
+                v.time,
+                v.speed,
+                v.error,
+                v.ratio
             );
         }
     }
-    // The goal of issue 4: the textures at 1 sample reach the error of geometry at 16
-    // samples in at most one eighth of its time.
-    if let Some(g16) = geo.iter().find(|r| r.spp == 16) {
-        let fastest = results
-            .iter()
-            .filter(|r| {
-                r.renderer == Renderer::Volume && r.metrics.rmse_flake <= g16.metrics.rmse_flake
-            })
-            .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+}
+
+/// A texture point against the geometry points (sorted by spp), in words and numbers.
+struct Versus {
+    /// Geometry's time at the point's error (interpolated), or why there is none.
+    time: String,
+    /// That time over the point's.
+    speed: String,
+    /// Geometry's error at the point's time (interpolated), or why there is none.
+    error: String,
+    /// That error over the point's.
+    ratio: String,
+}
+
+/// Geometry at equal error and at equal time: interpolated in log-log between the
+/// measured geometry points only.
+fn versus_geometry(r: &PointResult, geo: &[&PointResult]) -> Versus {
+    let err_of_time: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|g| (g.frame_ms(), g.metrics.rmse_flake))
+        .collect();
+    let mut time_of_err: Vec<(f64, f64)> = geo
+        .iter()
+        .map(|g| (g.metrics.rmse_flake, g.frame_ms()))
+        .collect();
+    time_of_err.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let best_geo = geo
+        .iter()
+        .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+    let e = r.metrics.rmse_flake;
+    let t = r.frame_ms();
+    let (time, speed) = match interpolate(&time_of_err, e) {
+        Some(tg) => (fmt_ms(tg), format!("{:.1}x", tg / t)),
+        None => match best_geo {
+            Some(b) if e < b.metrics.rmse_flake => (
+                format!(
+                    "> {} (below every geometry point's error)",
+                    fmt_ms(b.frame_ms())
+                ),
+                format!("> {:.1}x", b.frame_ms() / t),
+            ),
+            _ => ("above every geometry point's error".into(), "-".into()),
+        },
+    };
+    let (error, ratio) = match interpolate(&err_of_time, t) {
+        Some(eg) => (format!("{eg:.3e}"), format!("{:.2}", eg / e)),
+        None => ("outside the geometry points' times".into(), "-".into()),
+    };
+    Versus {
+        time,
+        speed,
+        error,
+        ratio,
+    }
+}
+
+/// "What this study measured": the scene, image size, frames, reference, the axes
+/// swept, the number of points and this run's wall time.
+fn write_measured(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
+    let _ = writeln!(
+        md,
+        "## What this study measured
+"
+    );
+    let size = study
+        .point_desc(&study.base_point())
+        .map(|d| format!("{} x {} pixels", d.output.width, d.output.height))
+        .unwrap_or_else(|_| "the scene's image size".into());
+    let swept: Vec<String> = study
+        .sweep
+        .iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(a, v)| {
+            format!(
+                "`{}` ({})",
+                a.name,
+                v.iter()
+                    .map(crate::config::study::value_label)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })
+        .collect();
+    let wall: f64 = o.phases.iter().map(|(_, d)| d.as_secs_f64()).sum();
+    let took = if o.measured == 0 {
+        "this run measured nothing (it rewrote the outputs from the kept rows)".to_string()
+    } else {
+        format!("this run took {wall:.1} s")
+    };
+    let _ = writeln!(
+        md,
+        "Scene `{}` (with the study's `[base]`) at {size}, frames {}..{} ({} frame(s)), {} timed run(s) per point (the median kept), against the geometry renderer at {} samples per pixel. Swept: {}. {} point(s): {} measured in this run, {} kept from a previous one; {took} on {} thread(s).\n",
+        study.scene_file.display(),
+        study.frames.start,
+        study.frames.end,
+        study.frames.len(),
+        study.repeats,
+        study.reference_spp,
+        if swept.is_empty() { "nothing (one point per renderer)".to_string() } else { swept.join("; ") },
+        o.results.len(),
+        o.measured,
+        o.results.len() - o.measured,
+        rayon::current_num_threads()
+    );
+    let _ = writeln!(
+        md,
+        "Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine (prepare + render).\n"
+    );
+    for (shadows, frame_ms, spp) in &o.references {
+        let _ = writeln!(
+            md,
+            "- reference (shadows {shadows}): {} per frame at {spp} spp",
+            fmt_ms(*frame_ms)
+        );
+    }
+    if !o.references.is_empty() {
         let _ = writeln!(md);
-        match fastest {
-            Some(r) => {
-                let ratio = g16.frame_ms() / r.frame_ms();
-                let _ = writeln!(
-                    md,
-                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): {}.** Geometry at 16 spp: rmse {:.3e} in {}; the fastest texture point at or below that error, {}: rmse {:.3e} in {} ({ratio:.1}x faster).",
-                    if ratio >= 8.0 { "met" } else { "not met" },
-                    g16.metrics.rmse_flake,
-                    fmt_ms(g16.frame_ms()),
-                    r.label,
-                    r.metrics.rmse_flake,
-                    fmt_ms(r.frame_ms())
+    }
+}
+
+/// "What it found", from the points: per shadow setting, the most accurate and the
+/// fastest texture points against geometry, geometry at each spp, and the fastest
+/// texture point at or below each geometry point's error.
+fn write_found(md: &mut String, results: &[PointResult]) {
+    let _ = writeln!(md, "## What it found\n");
+    if results.is_empty() {
+        let _ = writeln!(md, "No point was measured.\n");
+        return;
+    }
+    let groups = shadow_values(results);
+    for g in &groups {
+        let subset: Vec<&PointResult> = results.iter().filter(|r| &shadows_of(r) == g).collect();
+        // Each finding a sentence: "With shadows true, the ..." or "The ...".
+        let (the, geometry_) = if groups.len() > 1 {
+            (
+                format!("With shadows {g}, the"),
+                format!("With shadows {g}, geometry"),
+            )
+        } else {
+            ("The".to_string(), "Geometry".to_string())
+        };
+        let mut geo: Vec<&PointResult> = subset
+            .iter()
+            .copied()
+            .filter(|r| r.renderer == Renderer::Geometry)
+            .collect();
+        geo.sort_by_key(|r| r.spp);
+        let textures: Vec<&PointResult> = subset
+            .iter()
+            .copied()
+            .filter(|r| r.renderer == Renderer::Volume)
+            .collect();
+        let point = |r: &PointResult| {
+            format!(
+                "{}: rmse {:.3e} in {} per frame",
+                r.label,
+                r.metrics.rmse_flake,
+                fmt_ms(r.frame_ms())
+            )
+        };
+        let best = textures
+            .iter()
+            .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+        let fastest = textures
+            .iter()
+            .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+        for (what, r) in [("most accurate", best), ("fastest", fastest)] {
+            let Some(r) = r else { continue };
+            let mut line = format!("- {the} {what} texture point is {}", point(r));
+            if !geo.is_empty() {
+                let v = versus_geometry(r, &geo);
+                let paren = |v: &str, what: &str| {
+                    if v == "-" {
+                        String::new()
+                    } else {
+                        format!(" ({what} {v})")
+                    }
+                };
+                let _ = write!(
+                    line,
+                    "; geometry's time at that error: {}{}; geometry's error in that time: {}{}",
+                    v.time,
+                    paren(&v.speed, "speed-up"),
+                    v.error,
+                    paren(&v.ratio, "ratio")
                 );
             }
-            None => {
-                let best = results
-                    .iter()
-                    .filter(|r| r.renderer == Renderer::Volume)
-                    .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
-                let _ = writeln!(
-                    md,
-                    "**Goal (textures at 1 spp reach geometry's 16-spp error in at most 1/8 of its time): not met.** Geometry at 16 spp: rmse {:.3e} in {}; no texture point reaches that error{}.",
-                    g16.metrics.rmse_flake,
-                    fmt_ms(g16.frame_ms()),
-                    best.map_or(String::new(), |b| format!(
-                        " (the most accurate, {}, has {:.3e} in {})",
-                        b.label,
-                        b.metrics.rmse_flake,
-                        fmt_ms(b.frame_ms())
+            let _ = writeln!(md, "{line}.");
+        }
+        if !geo.is_empty() {
+            let _ = writeln!(
+                md,
+                "- {geometry_}: {}.",
+                geo.iter()
+                    .map(|r| format!(
+                        "{} spp rmse {:.3e} in {}",
+                        r.spp,
+                        r.metrics.rmse_flake,
+                        fmt_ms(r.frame_ms())
                     ))
-                );
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            );
+            for gp in &geo {
+                let at_or_below = textures
+                    .iter()
+                    .filter(|r| r.metrics.rmse_flake <= gp.metrics.rmse_flake)
+                    .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+                let _ = match at_or_below {
+                    Some(r) => {
+                        let speed = gp.frame_ms() / r.frame_ms().max(1e-9);
+                        writeln!(
+                            md,
+                            "- {the} fastest texture point at or below geometry's {}-spp error ({:.3e}) is {} ({}).",
+                            gp.spp,
+                            gp.metrics.rmse_flake,
+                            point(r),
+                            if speed >= 1.0 {
+                                format!("{speed:.1}x faster than geometry")
+                            } else {
+                                format!("{:.1}x slower than geometry", 1.0 / speed.max(1e-9))
+                            }
+                        )
+                    }
+                    None => writeln!(
+                        md,
+                        "- No texture point{} reaches geometry's {}-spp error ({:.3e}).",
+                        if groups.len() > 1 {
+                            format!(" with shadows {g}")
+                        } else {
+                            String::new()
+                        },
+                        gp.spp,
+                        gp.metrics.rmse_flake
+                    ),
+                };
             }
         }
     }
+    let _ = writeln!(md);
 }
 
 /// Per swept axis: the median error and time of the points at each value, and what a
@@ -1079,9 +1262,20 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
     let _ = writeln!(md, "Distances and levels are those of {who}. The light ratio is the flakes' light over the reference's (1 = exact). The light step between two frames is the change of that ratio (0 when the image's light follows the reference's as the flake moves and turns); a switch that pops is a spike at the switch. `lod.csv` has every frame.\n");
     let blends = lod.blends();
     let levels = lod.levels();
-    let mut light_series = Vec::new();
-    let mut level_series = Vec::new();
-    for (mi, &method) in lod.methods().iter().enumerate() {
+    // The x axis: the tracked flake's distance (log when it spans a decade), else
+    // the frame.
+    let x_of = |r: &LodRow| {
+        if lod.tracked {
+            r.distance
+        } else {
+            r.frame as f64
+        }
+    };
+    let x_log = lod.tracked && spans_decades(lod.rows.iter().map(|r| r.distance));
+    let mut light_panels = Vec::new();
+    let mut level_panels = Vec::new();
+    for &method in &lod.methods() {
+        let mut light_series = Vec::new();
         let name = method_name(method);
         let hard = lod.series(method, LodMode::Blend(0.0));
         // Switches are those of the tracked flake; a field's mean level changes
@@ -1243,17 +1437,15 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
                 fmt_ms(t),
                 t / base_ms.max(1e-9)
             );
-            light_series.push(Series {
-                label: format!("{name} lod_blend {b}"),
-                colour: COLOURS[(mi * blends.len() + bi) % COLOURS.len()],
-                marker: MARKERS[bi % MARKERS.len()],
-                line: true,
-                points: run
-                    .iter()
-                    .map(|r| (r.frame as f64, r.metrics.light_ratio))
+            light_series.push(Series::new(
+                format!("lod_blend {b}"),
+                COLOURS[bi % COLOURS.len()],
+                None,
+                Line::Solid,
+                run.iter()
+                    .map(|r| (x_of(r), r.metrics.light_ratio))
                     .collect(),
-                point_labels: Vec::new(),
-            });
+            ));
         }
         // The step at each switch, per blend value.
         if !sw.is_empty() {
@@ -1287,58 +1479,95 @@ fn write_lod(md: &mut String, out: &Path, lod: &LodTables, key: &str) -> Result<
             }
         }
         let _ = writeln!(md);
-        if mi == 0 {
-            for (li, &l) in levels.iter().enumerate() {
-                let s = lod.series(method, LodMode::Level(l));
-                level_series.push(Series {
-                    label: format!("{name} level {l}"),
-                    colour: COLOURS[li % COLOURS.len()],
-                    marker: MARKERS[li % MARKERS.len()],
-                    line: true,
-                    points: s
+        let mut level_series: Vec<Series> = levels
+            .iter()
+            .enumerate()
+            .map(|(li, &l)| {
+                Series::new(
+                    format!("level {l}"),
+                    COLOURS[li % COLOURS.len()],
+                    None,
+                    Line::Solid,
+                    lod.series(method, LodMode::Level(l))
                         .iter()
-                        .map(|r| (r.frame as f64, r.metrics.rmse_flake))
+                        .map(|r| (x_of(r), r.metrics.rmse_flake))
                         .collect(),
-                    point_labels: Vec::new(),
-                });
-            }
-            level_series.push(Series {
-                label: format!("{name} chosen level"),
-                colour: [0, 0, 0],
-                marker: Marker::Cross,
-                line: false,
-                points: hard
-                    .iter()
-                    .map(|r| (r.frame as f64, r.metrics.rmse_flake))
-                    .collect(),
-                point_labels: Vec::new(),
-            });
-        }
+                )
+            })
+            .collect();
+        level_series.push(Series::new(
+            "level chosen (footprint, lod_blend 0)",
+            [0, 0, 0],
+            None,
+            Line::Dashed,
+            hard.iter()
+                .map(|r| (x_of(r), r.metrics.rmse_flake))
+                .collect(),
+        ));
+        // The switches sit between the two frames' distances.
+        let marks: Vec<f64> = sw
+            .iter()
+            .filter_map(|&i| Some((x_of(hard.get(i)?), x_of(hard.get(i + 1)?))))
+            .map(|(a, b)| if x_log { (a * b).sqrt() } else { 0.5 * (a + b) })
+            .collect();
+        light_panels.push(Panel {
+            title: name.to_string(),
+            series: light_series,
+            marks: marks.clone(),
+        });
+        level_panels.push(Panel {
+            title: name.to_string(),
+            series: level_series,
+            marks,
+        });
     }
-    let light = Plot {
-        title: "Flake light over the reference's, per frame".into(),
-        x_label: "frame".into(),
-        y_label: "light ratio".into(),
-        x_log: false,
-        y_log: false,
-        width: 900,
-        height: 600,
-        series: light_series,
-        front: None,
+    let x_axis = if lod.tracked {
+        Axis::new("distance of the tracked flake (m)", x_log, Unit::Metres)
+    } else {
+        Axis::new("frame", false, Unit::Plain)
     };
-    plot::write_png(&light.render(), &out.join("lod_light.png"))?;
-    let levels_plot = Plot {
-        title: "Error of every level per frame (first method)".into(),
-        x_label: "frame".into(),
-        y_label: "RMSE over flake pixels".into(),
-        x_log: false,
-        y_log: true,
-        width: 900,
-        height: 600,
-        series: level_series,
-        front: None,
+    let columns = if light_panels.len() <= 3 { 1 } else { 2 };
+    let rows = light_panels.len().div_ceil(columns).max(1) as u32;
+    let figure = |title: &str, y: Axis, panels: Vec<Panel>| Figure {
+        title: title.into(),
+        x: x_axis.clone(),
+        y,
+        panels,
+        columns,
+        width: 1300,
+        height: 90 + 290 * rows,
+        marks_label: "level switch (lod_blend 0)".into(),
     };
-    plot::write_png(&levels_plot.render(), &out.join("lod_levels.png"))?;
+    let light_y: Vec<f64> = light_panels
+        .iter()
+        .flat_map(|p| &p.series)
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    figure(
+        "Flake light over the reference's, per texture method",
+        Axis::new(
+            "light ratio (1 = the reference's)",
+            spans_decades(light_y.into_iter()),
+            Unit::Plain,
+        ),
+        light_panels,
+    )
+    .write(out, "lod_light")?;
+    let level_y: Vec<f64> = level_panels
+        .iter()
+        .flat_map(|p| &p.series)
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .collect();
+    figure(
+        "Error of every level forced, and of the level chosen, per texture method",
+        Axis::new(
+            "RMSE over flake pixels",
+            spans_decades(level_y.into_iter()),
+            Unit::Plain,
+        ),
+        level_panels,
+    )
+    .write(out, "lod_levels")?;
     Ok(())
 }
 
