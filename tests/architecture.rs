@@ -24,8 +24,14 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// The top-level module a file belongs to (`src/texture/basic.rs` → `texture`).
 fn module_of(src: &Path, file: &Path) -> String {
     let rel = file.strip_prefix(src).unwrap_or(file);
-    let first = rel.components().next().map(|c| c.as_os_str().to_string_lossy().into_owned());
-    first.unwrap_or_default().trim_end_matches(".rs").to_string()
+    let first = rel
+        .components()
+        .next()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned());
+    first
+        .unwrap_or_default()
+        .trim_end_matches(".rs")
+        .to_string()
 }
 
 /// The modules the code of `text` names as `crate::x`, before its `#[cfg(test)]`
@@ -114,7 +120,10 @@ fn the_module_graph_is_acyclic() {
     let g = graph();
     assert!(g.len() >= 15, "found only {} modules: {g:?}", g.len());
     if let Some(cycle) = find_cycle(&g) {
-        panic!("the modules of src/ use each other in a cycle: {}", cycle.join(" -> "));
+        panic!(
+            "the modules of src/ use each other in a cycle: {}",
+            cycle.join(" -> ")
+        );
     }
 }
 

@@ -134,7 +134,7 @@ const NAME_MAX: usize = 120;
 
 /// The file stems of the points' images, from their labels in plan order: every
 /// character outside `[A-Za-z0-9._-]` replaced (a space by `_`, `=` and `/` by `-`,
-/// others by `_`), cut to [`NAME_MAX`] characters, and made unique ignoring case
+/// others by `_`), cut to `NAME_MAX` characters, and made unique ignoring case
 /// (`-2`, `-3`, ... on a collision; `reference`, the reference's image, is taken). A
 /// pure function of the labels, so a rerun of the same study finds the same files.
 pub fn image_names(labels: &[String]) -> Vec<String> {

@@ -1,4 +1,4 @@
-//! The study's images other than its plots (those are [`super::chart`]): a false-colour
+//! The study's images other than its plots (those are in `study::chart`): a false-colour
 //! difference map ([`heat_map`]), labelled image grids ([`side_by_side`]), the film as
 //! an sRGB image ([`film_image`]), PNG output ([`write_png`]) and `%g`-style numbers
 //! ([`format_g`]). Their small labels use the crate's own bitmap font ([`font`]) at
@@ -362,7 +362,7 @@ fn label_layout(labels: &[&str], cell_width: u32) -> (Vec<(u32, Vec<String>)>, u
 /// Tiles labelled images in a grid of `columns` (fewer if there are fewer tiles; 0
 /// counts as 1), each scaled up by the integer `zoom` (0 counts as 1) with
 /// nearest-neighbour sampling and its label centred in a band above it (broken into
-/// lines where it is wider than the cell: [`label_layout`]). Every cell is
+/// lines where it is wider than the cell: `label_layout`). Every cell is
 /// the size of the largest zoomed tile (smaller tiles are centred at its top); the image
 /// is `columns * cell_width` by `rows * (band + cell_height)`, on white. No tiles give
 /// an empty image.
