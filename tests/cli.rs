@@ -277,8 +277,47 @@ fn help_explains_every_flag() {
     ] {
         assert!(text.contains(flag), "help lacks {flag}:\n{text}");
     }
+    // The top-level help: one line per subcommand, and the exit codes.
     let run = bin().arg("--help").output().unwrap();
-    assert!(String::from_utf8_lossy(&run.stdout).contains("render"));
+    assert!(run.status.success());
+    let text = String::from_utf8_lossy(&run.stdout);
+    for command in ["render", "inspect", "export", "study"] {
+        let lines = text
+            .lines()
+            .filter(|l| l.trim_start().starts_with(&format!("{command} ")))
+            .count();
+        assert_eq!(lines, 1, "{command} should have one line:\n{text}");
+    }
+    for code in [
+        "Exit codes",
+        "0  done",
+        "1  a failure while running",
+        "2  bad input",
+    ] {
+        assert!(text.contains(code), "help lacks {code:?}:\n{text}");
+    }
+}
+
+#[test]
+fn version_names_the_commit_when_built_from_a_checkout() {
+    let run = bin().arg("--version").output().unwrap();
+    assert!(run.status.success());
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        text.starts_with(&format!("snowfall {}", env!("CARGO_PKG_VERSION"))),
+        "{text}"
+    );
+    let head = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output();
+    if let Some(head) = head.ok().filter(|h| h.status.success()) {
+        let commit = String::from_utf8_lossy(&head.stdout).trim().to_string();
+        assert!(
+            text.contains(&format!("(commit {commit})")),
+            "{text} lacks {commit}"
+        );
+    }
 }
 
 #[test]
