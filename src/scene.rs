@@ -9,8 +9,9 @@
 //! `l = clamp(round(log2(f / e_0) + lod_bias), 0, levels - 1)`. It is non-decreasing in `d`.
 //! Where even the one-voxel level is smaller than a pixel, its voxel is widened to the
 //! pixel footprint (by `k = f / e_coarsest`) and its density scaled by
-//! `s = -ln(1 - (1 - e^-tau) / k^2) / tau` ([`blow_up_density_scale`]; `1 / k^2` for a
-//! thin flake), which keeps the flake's projected opacity (see
+//! `s`, found from the optical depth `tau` that its level shows along the view so that
+//! the widened blob absorbs and sends the same light as the flake at its true size
+//! ([`widening_scale`]; `1 / k^2` for a thin flake; see
 //! [`Instance::density_scale`] and docs/method.md §10). Coarse levels
 //! are reconstructed with soft edges (see `texture::isotropic`), so a flake a few
 //! pixels wide or smaller adds the same light to the image wherever it falls between
@@ -48,6 +49,7 @@ use crate::error::{Error, Result};
 use crate::fall::{terminal_velocity, FallModel, FallPath, Region};
 use crate::flake::{generate_prototypes, Prototype};
 use crate::math::{rng, Bounds, Ray, Stream};
+use crate::texture::profile::{depths_along, widening_scale};
 use crate::texture::{GridFrame, Texture};
 
 /// A budget in bytes as the messages print it (`8192 MiB (8.0 GiB)`).
@@ -144,15 +146,24 @@ pub struct Instance {
     pub fine_per_voxel: f32,
     /// Density multiplier: 1, or for a sub-pixel flake drawn `k` times larger the
     /// factor that keeps the light it absorbs and sends over its whole area (see
-    /// [`blow_up_density_scale`]); also the fade at the ends of the range.
+    /// [`widening_scale`]); also the fade at the ends of the range and a
+    /// blended twin's weight.
     pub density_scale: f32,
     /// `k`: how many times larger than its one-voxel level the flake is drawn (1 for
     /// every flake whose texture is at least a pixel).
     pub blow_up: f32,
+    /// The part of `density_scale` that widening alone contributes
+    /// ([`widening_scale`], 1 for a flake that is not widened). The light
+    /// inside a widened flake is attenuated as inside the flake at its true size, so
+    /// its own depth toward the light leaves this factor out.
+    pub widening: f32,
     /// For a widened flake (`blow_up > 1`), less than a pixel across: the light's
     /// transmittance through the other flakes, found once per frame at its centre by
     /// the first ray that needs it (with `light.shadows`).
     pub shadow: std::sync::OnceLock<f32>,
+    /// For a widened flake: the light's mean transmittance through the flake itself,
+    /// found by the first ray that needs it (see `integrator::volume`).
+    pub self_light: std::sync::OnceLock<f32>,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
     /// What a density lookup toward the light needs ([`Texture::facing`]), made by
@@ -597,10 +608,13 @@ impl Scene {
         let r = Mat3::from_quat(rotation);
         let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
         let ext = abs * Vec3::splat(half_m);
+        // A widened flake's density factor, from the optical depths its level shows
+        // along the view: the direction from the camera to its centre, in grid space.
         let density_scale = match &texture {
             Some(t) if k > 1.0 => {
-                let tau = self.desc.shading.gamma * t.peak_density() * (1u64 << level) as f32;
-                blow_up_density_scale(tau, k)
+                let view = (rotation.inverse() * rel).normalize_or_zero();
+                let depths = depths_along(t, (1u64 << level) as f32, view, &mut Vec::new());
+                widening_scale(&depths, self.desc.shading.gamma, k)
             }
             _ => 1.0,
         };
@@ -619,8 +633,10 @@ impl Scene {
             n,
             fine_per_voxel: (1u64 << level) as f32,
             density_scale,
+            widening: density_scale,
             blow_up: k,
             shadow: std::sync::OnceLock::new(),
+            self_light: std::sync::OnceLock::new(),
             to_light: rotation.inverse() * self.to_light,
             light_weights: std::sync::OnceLock::new(),
             distance: rel.length(),
@@ -686,22 +702,6 @@ pub fn mesh_prototype_from_model(
         mesh,
         materials,
     })
-}
-
-/// The density factor `s` for a flake drawn `k` times wider (its one-voxel level
-/// widened to a pixel): a path through the flake's centre has optical depth `tau`;
-/// over `k^2` times the area, the widened flake must absorb (and, as emission is
-/// proportional to density, send) the same light: `k^2 (1 - exp(-s tau)) = 1 - exp(-tau)`,
-/// so `s = -ln(1 - (1 - exp(-tau)) / k^2) / tau`, which tends to `1 / k^2` for a thin
-/// flake.
-pub fn blow_up_density_scale(tau: f32, k: f32) -> f32 {
-    let k2 = (k as f64) * (k as f64);
-    let tau = tau as f64;
-    if tau < 1e-6 {
-        return (1.0 / k2) as f32;
-    }
-    let absorbed = -(-tau).exp_m1();
-    (-(-absorbed / k2).ln_1p() / tau) as f32
 }
 
 /// For the isotropic method, refuses a resolution whose dense finest levels of every

@@ -17,21 +17,21 @@ use std::process::Command;
 type Golden = (&'static str, &'static [(&'static str, &'static str)], u64);
 
 const GOLDEN: &[Golden] = &[
-    ("isotropic", &[], 0xcc2014b209852bb0),
+    ("isotropic", &[], 0x41bdee78dfa3d2fb),
     (
         "improved",
         &[("texture", "method = \"improved\"")],
-        0xd529c740dadbd566,
+        0xe165643a2b55d1ce,
     ),
     (
         "basic",
         &[("texture", "method = \"basic\"\norientations = 24")],
-        0x8ff9f57bdd1670b1,
+        0x9e7b248a89cea626,
     ),
     (
         "shadows",
         &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
-        0x304cc5a05a5726e3,
+        0x631efdc62b31dacc,
     ),
     (
         "geometry",
@@ -41,7 +41,7 @@ const GOLDEN: &[Golden] = &[
     (
         "blend",
         &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],
-        0x3890ce7ae5833602,
+        0xf42a245632caeedd,
     ),
 ];
 

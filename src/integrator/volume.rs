@@ -354,9 +354,17 @@ fn march(
                                 }
                             }
                         }
+                        _ if inst.blow_up > 1.0 => 0.0,
                         _ => self_depth(inst, g, inst.to_light),
                     };
-                    let lit = light.intensity * a.shadow * (-gamma * depth_to_light).exp();
+                    let self_light = if inst.blow_up > 1.0 {
+                        *inst
+                            .self_light
+                            .get_or_init(|| widened_self_light(scene, inst))
+                    } else {
+                        (-gamma * depth_to_light).exp()
+                    };
+                    let lit = light.intensity * a.shadow * self_light;
                     texture.shade(
                         &sample,
                         inst.to_light,
@@ -407,7 +415,13 @@ fn shadow_transmittance(
         let d = h.grid.dir;
         let speed = d.length();
         let len = (h.t_out - h.t_in) * speed;
-        depth += march_depth(other, h.grid.at(h.t_in), d / speed, len);
+        depth += march_depth(
+            other,
+            h.grid.at(h.t_in),
+            d / speed,
+            len,
+            other.density_scale,
+        );
         if gamma * depth > 30.0 {
             return 0.0;
         }
@@ -456,18 +470,86 @@ pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 
     (-gamma * depth).exp()
 }
 
-/// Summed `rho * length` (finest-voxel edges) from `g` to the grid's exit along `dir`.
+/// Summed `rho * length` (finest-voxel edges) from `g` to the grid's exit along `dir`,
+/// through the flake at its true size (a widened flake's light is attenuated as
+/// inside the flake it stands for, so its widening factor is left out).
 fn self_depth(inst: &Instance, g: Vec3, dir: Vec3) -> f32 {
     let n = inst.n as f32;
     let exit = crate::math::Bounds::new(Vec3::ZERO, Vec3::splat(n))
         .intersect(&Ray::new(g, dir), 0.0, f32::INFINITY)
         .map_or(0.0, |(_, t1)| t1);
-    march_depth(inst, g, dir, exit)
+    march_depth(inst, g, dir, exit, inst.density_scale / inst.widening)
+}
+
+/// For a widened flake: the light's transmittance through the flake itself, averaged
+/// over what the flake at its true size sends toward the camera (each sample weighted
+/// by its emission and its transmittance toward the eye). The widened flake is lit by
+/// this one value everywhere, so that, with its density factor
+/// ([`crate::texture::profile::widening_scale`]), it sends the same light as the flake it
+/// stands for (docs/method.md §10): the widened blob is thinner along the view than
+/// the flake, and a position-dependent self-shadow would weigh its lit and unlit
+/// sides differently. Found once per instance, along the direction from the camera
+/// to its centre, with 5 x 5 parallel rays through its grid.
+fn widened_self_light(scene: &Scene, inst: &Instance) -> f32 {
+    let gamma = scene.desc.shading.gamma;
+    let Some(texture) = &inst.texture else {
+        return 1.0;
+    };
+    if gamma == 0.0 {
+        return 1.0;
+    }
+    let n = inst.n as f32;
+    let centre = Vec3::splat(0.5 * n);
+    let eye = inst.grid_from_world.transform_point3(Vec3::ZERO);
+    let view = (centre - eye).normalize_or_zero();
+    if view == Vec3::ZERO {
+        return 1.0;
+    }
+    let (e1, e2) = view.any_orthonormal_pair();
+    let scale = inst.density_scale / inst.widening;
+    let mut weights = Vec::new();
+    texture.facing(-view, &mut weights);
+    // The one-voxel level's density spans one voxel around the centre on each axis.
+    const RAYS: i32 = 5;
+    const STEPS: u32 = 8;
+    let (half, depth_len) = (1.5f32, 2.0 * 3f32.sqrt());
+    let dt = depth_len / STEPS as f32;
+    let (mut lit, mut all) = (0.0f64, 0.0f64);
+    for i in 0..RAYS {
+        for j in 0..RAYS {
+            let u = half * (2.0 * (i as f32 + 0.5) / RAYS as f32 - 1.0);
+            let v = half * (2.0 * (j as f32 + 0.5) / RAYS as f32 - 1.0);
+            let start = centre + e1 * u + e2 * v - view * (0.5 * depth_len);
+            let mut transmittance = 1.0f32;
+            for k in 0..STEPS {
+                let p = start + view * ((k as f32 + 0.5) * dt);
+                if !texture.maybe_occupied(p) {
+                    continue;
+                }
+                let rho = texture.density(p, -view, &weights) * scale;
+                let d = gamma * rho * dt * inst.fine_per_voxel;
+                if d <= 0.0 {
+                    continue;
+                }
+                let sent = transmittance * (1.0 - (-d).exp());
+                let to_light = (-gamma * self_depth(inst, p, inst.to_light)).exp();
+                lit += (sent * to_light) as f64;
+                all += sent as f64;
+                transmittance *= (-d).exp();
+            }
+        }
+    }
+    if all > 0.0 {
+        (lit / all) as f32
+    } else {
+        1.0
+    }
 }
 
 /// Midpoint-rule `sum rho * length` in finest-voxel edges along a grid-space segment of
-/// `len` voxels from `start` along the unit `dir`, one voxel per step.
-fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
+/// `len` voxels from `start` along the unit `dir`, one voxel per step, the density
+/// multiplied by `scale`.
+fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32, scale: f32) -> f32 {
     if len <= 0.0 {
         return 0.0;
     }
@@ -485,7 +567,7 @@ fn march_depth(inst: &Instance, start: Vec3, dir: Vec3, len: f32) -> f32 {
             }
         }
     });
-    sum * dt * inst.fine_per_voxel * inst.density_scale
+    sum * dt * inst.fine_per_voxel * scale
 }
 
 #[cfg(test)]

@@ -33,6 +33,7 @@ pub mod clip;
 pub mod encode;
 pub mod improved;
 pub mod isotropic;
+pub mod profile;
 pub mod sparse;
 
 use std::time::{Duration, Instant};

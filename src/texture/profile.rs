@@ -1,0 +1,129 @@
+//! The projected optical depth of a one-voxel level along a view: the line integral
+//! of the level's density (in finest-voxel edges, at gamma 1) along each of a grid of
+//! parallel rays through it ([`depths_along`]). A flake drawn at its one-voxel level
+//! but smaller than a pixel is widened `k` times with its density scaled by `s`
+//! (docs/method.md §10); [`widening_scale`] finds the `s` that makes the widened blob
+//! absorb, and so send, the light of the flake at its true size, from the profile
+//! along the flake's own view direction (found per flake and frame: a table over
+//! directions, read by the nearest one, was measured 2-4 % off for the improved type's
+//! sharply direction-dependent density at gamma 10, against 0.6 % for this).
+
+use glam::Vec3;
+
+use super::Texture;
+
+/// Rays per side of the grid of parallel rays (`RAYS^2` in all).
+const RAYS: usize = 8;
+/// Half the side of that grid, in voxels of the level: the density's support, one
+/// voxel around the centre on each axis, projects within `sqrt(3)` of the centre.
+const HALF: f32 = 1.8;
+/// Midpoint steps along each ray, across the support's longest chord `2 sqrt(3)`.
+const STEPS: usize = 12;
+
+/// The optical depths of the one-voxel level `texture` along `RAYS^2` parallel rays
+/// in the unit direction `dir` (`weights`: a buffer for [`Texture::facing`]).
+pub fn depths_along(
+    texture: &Texture,
+    fine_per_voxel: f32,
+    dir: Vec3,
+    weights: &mut Vec<(u32, f32)>,
+) -> [f32; RAYS * RAYS] {
+    let n = texture.resolution() as f32;
+    let centre = Vec3::splat(0.5 * n);
+    let chord = 2.0 * 3f32.sqrt();
+    let dt = chord / STEPS as f32;
+    texture.facing(dir, weights);
+    let (e1, e2) = dir.any_orthonormal_pair();
+    let mut out = [0.0f32; RAYS * RAYS];
+    for (r, depth) in out.iter_mut().enumerate() {
+        let u = HALF * (2.0 * ((r % RAYS) as f32 + 0.5) / RAYS as f32 - 1.0);
+        let v = HALF * (2.0 * ((r / RAYS) as f32 + 0.5) / RAYS as f32 - 1.0);
+        let start = centre + e1 * u + e2 * v - dir * (0.5 * chord);
+        let mut sum = 0.0;
+        for s in 0..STEPS {
+            let p = start + dir * ((s as f32 + 0.5) * dt);
+            if texture.maybe_occupied(p) {
+                sum += texture.density(p, dir, weights);
+            }
+        }
+        *depth = sum * dt * fine_per_voxel;
+    }
+    out
+}
+
+/// The density factor `s` for a flake drawn `k > 1` times wider whose one-voxel level
+/// has the optical depths `depths` (at gamma 1) along parallel rays through it, seen
+/// along the view: the widened blob covers `k^2` times the area, so it must absorb
+/// `sum(1 - exp(-gamma s depth)) k^2 = sum(1 - exp(-gamma depth))` (and send the
+/// same light, emission being proportional to density). For a thin flake `s` tends to
+/// `1 / k^2`; a thick one needs less, since spread thinner the same mass absorbs more.
+/// Solved by Newton's method on `s`, kept inside a bracket that holds the root.
+pub fn widening_scale(depths: &[f32], gamma: f32, k: f32) -> f32 {
+    let k2 = (k as f64) * (k as f64);
+    let taus: Vec<f64> = depths
+        .iter()
+        .map(|&d| gamma as f64 * d as f64)
+        .filter(|t| *t > 0.0)
+        .collect();
+    let thin = 1.0 / k2.max(1.0);
+    let mass: f64 = taus.iter().sum();
+    if mass <= 1e-12 || k2 <= 1.0 {
+        return thin as f32;
+    }
+    let absorbed = |s: f64| taus.iter().map(|t| -(-s * t).exp_m1()).sum::<f64>();
+    let target = absorbed(1.0) / k2;
+    // absorbed(s) is increasing and concave in s, from 0 to the ray count.
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    let mut s = thin.min(hi);
+    for _ in 0..60 {
+        let f = absorbed(s) - target;
+        if f.abs() <= 1e-12 * target {
+            break;
+        }
+        if f > 0.0 {
+            hi = s;
+        } else {
+            lo = s;
+        }
+        let slope: f64 = taus.iter().map(|t| t * (-s * t).exp()).sum();
+        let step = if slope > 0.0 { s - f / slope } else { f64::NAN };
+        s = if step > lo && step < hi {
+            step
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    s as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_widened_blob_absorbs_what_the_flake_did() {
+        let depths: Vec<f32> = (0..64).map(|i| 0.05 * (i % 9) as f32).collect();
+        for gamma in [0.01f32, 1.0, 10.0, 1000.0] {
+            for k in [1.01f32, 2.0, 10.0, 1000.0] {
+                let s = widening_scale(&depths, gamma, k) as f64;
+                let absorbed = |s: f64| {
+                    depths
+                        .iter()
+                        .map(|&d| 1.0 - (-(gamma as f64) * s * d as f64).exp())
+                        .sum::<f64>()
+                };
+                let want = absorbed(1.0);
+                let got = (k as f64).powi(2) * absorbed(s);
+                assert!(
+                    (got / want - 1.0).abs() < 1e-6,
+                    "gamma {gamma} k {k}: {got} {want}"
+                );
+                assert!(s > 0.0 && s <= 1.0);
+                // Spread thinner, the same mass absorbs more: never above 1 / k^2.
+                assert!(s <= (1.0 / (k as f64).powi(2)) * (1.0 + 1e-6));
+            }
+        }
+        assert_eq!(widening_scale(&[0.0; 4], 1.0, 4.0), 1.0 / 16.0);
+        assert_eq!(widening_scale(&depths, 0.0, 4.0), 1.0 / 16.0);
+    }
+}
