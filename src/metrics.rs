@@ -9,6 +9,12 @@
 //!   channel. Normalising by the reference's flake pixels, not by the pixels either
 //!   image touches, keeps an image that smears a flake over many pixels from diluting
 //!   its error; it is the whole-image RMSE scaled by `sqrt(pixels / flake pixels)`.
+//! - `rmse_flake_box`: the same after averaging both images over 2 x 2, 4 x 4 and
+//!   8 x 8 blocks of pixels ([`BOXES`]; partial blocks at the right and bottom edges
+//!   average the pixels they have). Each block's mean error counts once per pixel it
+//!   covers, so an error that is the same over a block keeps its size while pixel
+//!   noise that averages out drops: it separates a renderer's per-pixel noise from its
+//!   bias at the scale a viewer sees.
 //! - `bias`: mean luminance of the image minus that of the reference, over every pixel.
 //! - `light_ratio`: the flakes' light in the image over theirs in the reference, each
 //!   summed over the image as luminance minus its background (1 = no bias; the
@@ -27,6 +33,9 @@ pub const PSNR_CAP: f64 = 150.0;
 /// A pixel differing from its background by more than this (linear, after exposure)
 /// in some channel is a flake pixel.
 pub const FLAKE_EPS: f32 = 1e-6;
+
+/// The block sizes of `ImageMetrics::rmse_flake_box`.
+pub const BOXES: [usize; 3] = [2, 4, 8];
 
 /// Rec. 709 luminance of linear RGB.
 pub fn luminance(c: Vec3) -> f64 {
@@ -55,6 +64,8 @@ pub struct ImageMetrics {
     pub psnr: f64,
     pub rmse_flake: f64,
     pub psnr_flake: f64,
+    /// `rmse_flake` after averaging both images over the blocks of [`BOXES`].
+    pub rmse_flake_box: [f64; 3],
     /// Pixels the reference's flakes touch.
     pub flake_pixels: usize,
     pub bias: f64,
@@ -71,6 +82,8 @@ pub struct ImageMetrics {
 pub struct Shot<'a> {
     pub pixels: &'a [Vec3],
     pub background: &'a [Vec3],
+    /// Pixels per row (the rows follow one another in `pixels`).
+    pub width: usize,
 }
 
 /// Summed luminance above the background.
@@ -107,7 +120,13 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
     }
     let mse = sq / (3 * n.max(1)) as f64;
     // No flake in the reference: the error per pixel of the image.
-    let mse_flake = sq / (3 * flake_pixels.max(1).min(n.max(1))) as f64;
+    let per_flake_pixel = (3 * flake_pixels.max(1).min(n.max(1))) as f64;
+    let mse_flake = sq / per_flake_pixel;
+    let rmse_flake_box = BOXES.map(|b| {
+        (block_squared_error(image.pixels, reference.pixels, image.width, b, exposure)
+            / per_flake_pixel)
+            .sqrt()
+    });
     let light = flake_light(image, exposure);
     let reference_light = flake_light(reference, exposure);
     let light_ratio = ratio(light, reference_light);
@@ -116,12 +135,54 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
         psnr: psnr(mse),
         rmse_flake: mse_flake.sqrt(),
         psnr_flake: psnr(mse_flake),
+        rmse_flake_box,
         flake_pixels,
         bias: bias / n.max(1) as f64,
         light_ratio,
         light,
         reference_light,
     }
+}
+
+/// The squared error of `image` against `reference` (after `exposure`, summed over
+/// the channels) once both are averaged over `b x b` blocks: each block's mean error,
+/// squared, counted once per pixel of the block. A `width` of 0 or one that does not
+/// divide the pixel count reads the pixels as one row.
+pub fn block_squared_error(
+    image: &[Vec3],
+    reference: &[Vec3],
+    width: usize,
+    b: usize,
+    exposure: f32,
+) -> f64 {
+    let n = image.len().min(reference.len());
+    let width = if width > 0 && n.is_multiple_of(width) {
+        width
+    } else {
+        n.max(1)
+    };
+    let height = n / width;
+    let b = b.max(1);
+    let mut sq = 0.0f64;
+    for by in (0..height).step_by(b) {
+        for bx in (0..width).step_by(b) {
+            let mut sum = [0.0f64; 3];
+            let mut count = 0usize;
+            for y in by..(by + b).min(height) {
+                for x in bx..(bx + b).min(width) {
+                    let i = y * width + x;
+                    let d = (image[i] - reference[i]) * exposure;
+                    for (c, s) in sum.iter_mut().enumerate() {
+                        *s += d[c] as f64;
+                    }
+                    count += 1;
+                }
+            }
+            let count = count.max(1) as f64;
+            sq += sum.iter().map(|s| (s / count) * (s / count)).sum::<f64>() * count;
+        }
+    }
+    sq
 }
 
 /// Temporal change of an animation against its reference's.
@@ -183,7 +244,57 @@ mod tests {
         Shot {
             pixels: p,
             background: b,
+            width: p.len(),
         }
+    }
+
+    #[test]
+    fn block_averaged_errors_separate_noise_from_bias() {
+        // An 8 x 8 image, every pixel a flake pixel of the reference (0.5 over 0).
+        let bg = vec![Vec3::ZERO; 64];
+        let reference = vec![Vec3::splat(0.5); 64];
+        fn at<'a>(p: &'a [Vec3], bg: &'a [Vec3]) -> Shot<'a> {
+            Shot {
+                pixels: p,
+                background: bg,
+                width: 8,
+            }
+        }
+        // A bias of +0.1 everywhere: the same error at every scale.
+        let biased: Vec<Vec3> = reference.iter().map(|v| *v + 0.1).collect();
+        let m = compare(at(&biased, &bg), at(&reference, &bg), 1.0);
+        assert!((m.rmse_flake - 0.1).abs() < 1e-6, "{m:?}");
+        for r in m.rmse_flake_box {
+            assert!((r - 0.1).abs() < 1e-6, "{m:?}");
+        }
+        // A checkerboard of +-0.1: 0.1 per pixel, 0 once averaged over 2 x 2 or more.
+        let checker: Vec<Vec3> = (0..64)
+            .map(|i| reference[i] + Vec3::splat(if (i % 8 + i / 8) % 2 == 0 { 0.1 } else { -0.1 }))
+            .collect();
+        let m = compare(at(&checker, &bg), at(&reference, &bg), 1.0);
+        assert!((m.rmse_flake - 0.1).abs() < 1e-6, "{m:?}");
+        assert!(m.rmse_flake_box.iter().all(|r| *r < 1e-6), "{m:?}");
+        // Stripes of two columns: averaged out by 4 x 4 and 8 x 8, not by 2 x 2.
+        let stripes: Vec<Vec3> = (0..64)
+            .map(|i| reference[i] + Vec3::splat(if (i % 8) / 2 % 2 == 0 { 0.1 } else { -0.1 }))
+            .collect();
+        let m = compare(at(&stripes, &bg), at(&reference, &bg), 1.0);
+        assert!((m.rmse_flake_box[0] - 0.1).abs() < 1e-6, "{m:?}");
+        assert!(
+            m.rmse_flake_box[1] < 1e-6 && m.rmse_flake_box[2] < 1e-6,
+            "{m:?}"
+        );
+        // One pixel off by 0.8 in an 8 x 8 block: 0.8 / 8 per pixel over the whole
+        // image at 8 x 8 (its block's mean error 0.8 / 64 over 64 pixels).
+        let mut one = reference.clone();
+        one[9] += Vec3::splat(0.8);
+        let m = compare(at(&one, &bg), at(&reference, &bg), 1.0);
+        assert!((m.rmse_flake - 0.1).abs() < 1e-6, "{m:?}");
+        assert!((m.rmse_flake_box[2] - 0.8 / 64.0).abs() < 1e-6, "{m:?}");
+        assert!(
+            (m.rmse_flake_box[0] - 0.8 / 4.0 / 4.0).abs() < 1e-6,
+            "{m:?}"
+        );
     }
 
     #[test]

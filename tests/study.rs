@@ -92,6 +92,9 @@ fn a_tiny_study_runs_end_to_end_and_resumes() {
         "rmse",
         "psnr",
         "rmse_flake",
+        "rmse_flake_2x2",
+        "rmse_flake_4x4",
+        "rmse_flake_8x8",
         "bias",
         "flicker",
         "render_ms",
@@ -147,6 +150,14 @@ fn a_tiny_study_runs_end_to_end_and_resumes() {
             &["memory built", "RMSE over flake pixels"][..],
         ),
         (
+            "error_vs_time_4x4",
+            &["RMSE over flake pixels, 4 x 4 averaged"][..],
+        ),
+        (
+            "error_vs_bytes_4x4",
+            &["RMSE over flake pixels, 4 x 4 averaged"][..],
+        ),
+        (
             "lod_light",
             &["distance of the tracked flake (m)", "light ratio"][..],
         ),
@@ -198,6 +209,25 @@ fn a_tiny_study_runs_end_to_end_and_resumes() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     // The report says what the study measured and found, and nothing about a goal.
     assert!(!report.contains("Goal"), "{report}");
+    for scale in ["2 x 2", "4 x 4", "8 x 8"] {
+        assert!(
+            report.contains(&format!("Averaged over {scale} pixels")),
+            "{report}"
+        );
+    }
+    // Averaging can only lower an error: no point's block errors exceed its
+    // per-pixel one.
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for row in &rows {
+        let f: Vec<f64> = row
+            .split(',')
+            .map(|v| v.parse().unwrap_or(f64::NAN))
+            .collect();
+        let pixel = f[col("rmse_flake")];
+        for scale in ["rmse_flake_2x2", "rmse_flake_4x4", "rmse_flake_8x8"] {
+            assert!(f[col(scale)] <= pixel * (1.0 + 1e-3), "{scale} in {row}");
+        }
+    }
     assert!(!report.contains("not met"), "{report}");
     for heading in [
         "## What this study measured",
@@ -253,6 +283,14 @@ fn bad_study_files_exit_2_and_write_nothing() {
             "[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [1, 1.0]\n",
             "twice",
         ),
+        (
+            "[study]\nscene = \"scene.toml\"\nerrors = [\"rmse\"]\n",
+            "study.errors",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\nerrors = [\"flicker\", \"flicker\"]\n",
+            "study.errors",
+        ),
         // Refused only when the scene is built (dense textures over the memory limit):
         // still before anything is written.
         (
@@ -295,10 +333,12 @@ fn against(a: &(Film, Film), r: &(Film, Film)) -> ImageMetrics {
         Shot {
             pixels: &ap,
             background: &ab,
+            width: a.0.width as usize,
         },
         Shot {
             pixels: &rp,
             background: &rb,
+            width: r.0.width as usize,
         },
         1.0,
     )

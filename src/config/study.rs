@@ -6,6 +6,7 @@
 //! scene = "quickstart.toml"   # relative to this file
 //! frames = "0..2"             # frames rendered at every point (Rust range, or K)
 //! repeats = 3                 # timed runs per point (the median is reported)
+//! errors = ["rmse_flake", "rmse_flake_4x4"]   # the errors plotted against time and bytes
 //!
 //! [reference]
 //! spp = 256                   # the geometry renderer's samples per pixel
@@ -34,7 +35,7 @@ use std::path::{Path, PathBuf};
 
 use toml::{Table, Value};
 
-use super::raw::{found, Float, Int, Name, Section};
+use super::raw::{found, Choice, Float, Int, Name, Section};
 use crate::error::{Error, Result};
 
 /// Which points an axis varies.
@@ -141,6 +142,32 @@ pub const AXES: &[Axis] = &[
     },
 ];
 
+/// An error a study plots against time and bytes (its Pareto fronts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorMeasure {
+    /// `rmse_flake`: per-pixel RMSE over the reference's flake pixels.
+    RmseFlake,
+    /// `rmse_flake` after averaging both images over 2 x 2, 4 x 4 or 8 x 8 pixels.
+    RmseFlake2,
+    RmseFlake4,
+    RmseFlake8,
+    /// `|light_ratio - 1|`: the bias of the flakes' light.
+    LightError,
+    /// `flicker`: the frame-to-frame change against the reference's (two frames or
+    /// more).
+    Flicker,
+}
+
+/// Every error measure by its name in a study file (`study.errors`).
+pub const ERROR_MEASURES: &[(&str, ErrorMeasure)] = &[
+    ("rmse_flake", ErrorMeasure::RmseFlake),
+    ("rmse_flake_2x2", ErrorMeasure::RmseFlake2),
+    ("rmse_flake_4x4", ErrorMeasure::RmseFlake4),
+    ("rmse_flake_8x8", ErrorMeasure::RmseFlake8),
+    ("light_error", ErrorMeasure::LightError),
+    ("flicker", ErrorMeasure::Flicker),
+];
+
 /// Most points a study may have (texture points plus geometry points).
 pub const MAX_POINTS: usize = 2000;
 
@@ -168,6 +195,9 @@ pub struct StudyDesc {
     pub lod_blend: Option<Vec<f32>>,
     /// `[gamma]`: the range searched for the best gamma per method and level.
     pub gamma_range: Option<(f32, f32)>,
+    /// `study.errors`: the errors plotted against time and bytes, each its own pair
+    /// of plots.
+    pub errors: Vec<ErrorMeasure>,
 }
 
 /// Reads and validates the study file at `path` and the scene it names. Every point's
@@ -204,6 +234,22 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     }
     let frames_text = s.get("frames", "0".to_string(), &super::raw::Text)?;
     let repeats = s.get("repeats", 3, &Int::range(1, 100))? as u32;
+    let errors = s.list(
+        "errors",
+        vec![ErrorMeasure::RmseFlake, ErrorMeasure::RmseFlake4],
+        ERROR_MEASURES.len(),
+        &Choice(ERROR_MEASURES),
+    )?;
+    if let Some(i) = (1..errors.len()).find(|&i| errors[..i].contains(&errors[i])) {
+        let name = ERROR_MEASURES
+            .iter()
+            .find(|(_, e)| *e == errors[i])
+            .map_or("?", |(n, _)| n);
+        return Err(s.error(
+            "errors",
+            format!("lists \"{name}\" twice; allowed: each error at most once"),
+        ));
+    }
     s.finish()?;
 
     let mut r = root.section("reference")?;
@@ -329,6 +375,7 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         geometry_spp,
         lod_blend,
         gamma_range,
+        errors,
     };
     // Every point must be a valid scene: checked now, before anything runs. The count
     // first, without making the points (a product of long axes overflows memory).

@@ -99,6 +99,7 @@ impl PointResult {
         ] {
             *v = canonical(*v);
         }
+        m.rmse_flake_box = m.rmse_flake_box.map(canonical);
         m.light = 0.0;
         m.reference_light = 0.0;
         self.flicker = self.flicker.map(|(a, b)| (canonical(a), canonical(b)));
@@ -169,7 +170,7 @@ pub fn image_names(labels: &[String]) -> Vec<String> {
 
 /// Bumped whenever what a study measures or how changes, so that a rerun after an
 /// upgrade measures again instead of keeping results of the old definitions.
-const MEASURE_VERSION: u32 = 2;
+const MEASURE_VERSION: u32 = 3;
 
 /// What a run's results depend on besides `desc`: the program, the thread count (the
 /// times do) and the bytes of every mesh file the scene reads (`desc` holds only
@@ -291,10 +292,12 @@ fn sequence_metrics(
                 Shot {
                     pixels: &f.pixels,
                     background: &b.pixels,
+                    width: f.width as usize,
                 },
                 Shot {
                     pixels: &r.pixels,
                     background: &rb.pixels,
+                    width: r.width as usize,
                 },
                 exposure,
             )
@@ -307,6 +310,17 @@ fn sequence_metrics(
     // per-frame definition, pooled).
     let flake_px: usize = per.iter().map(|m| m.flake_pixels).sum();
     let mse_flake = mse * n * pixels / (flake_px.max(1) as f64).min(n * pixels);
+    // The block-averaged errors pooled the same way: each frame's squared error over
+    // its own flake pixels, weighted back by them.
+    let weight = |m: &ImageMetrics| (m.flake_pixels.max(1) as f64).min(pixels);
+    let weights: f64 = per.iter().map(weight).sum::<f64>().max(1.0);
+    let rmse_flake_box = [0, 1, 2].map(|b| {
+        (per.iter()
+            .map(|m| m.rmse_flake_box[b] * m.rmse_flake_box[b] * weight(m))
+            .sum::<f64>()
+            / weights)
+            .sqrt()
+    });
     let light: f64 = per.iter().map(|m| m.light).sum();
     let reference_light: f64 = per.iter().map(|m| m.reference_light).sum();
     let light_ratio = if reference_light.abs() > 1e-12 {
@@ -319,6 +333,7 @@ fn sequence_metrics(
         psnr: crate::metrics::psnr(mse),
         rmse_flake: mse_flake.sqrt(),
         psnr_flake: crate::metrics::psnr(mse_flake),
+        rmse_flake_box,
         flake_pixels: (flake_px as f64 / n).round() as usize,
         bias: per.iter().map(|m| m.bias).sum::<f64>() / n,
         light_ratio,
@@ -777,10 +792,12 @@ fn per_frame(
             Shot {
                 pixels: &film.pixels,
                 background: &bg.pixels,
+                width: film.width as usize,
             },
             Shot {
                 pixels: &reference.films[j].pixels,
                 background: &reference.backgrounds[j].pixels,
+                width: reference.films[j].width as usize,
             },
             exposure,
         );

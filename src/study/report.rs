@@ -7,7 +7,7 @@ use std::path::Path;
 use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
 use super::plot;
 use super::{PointResult, StudyOutcome};
-use crate::config::study::{Applies, Point, StudyDesc, AXES};
+use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES, ERROR_MEASURES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
 use crate::error::Result;
 use crate::film::write_atomically;
@@ -26,6 +26,9 @@ const TAIL: &[&str] = &[
     "psnr",
     "rmse_flake",
     "psnr_flake",
+    "rmse_flake_2x2",
+    "rmse_flake_4x4",
+    "rmse_flake_8x8",
     "bias",
     "light_ratio",
     "flake_pixels",
@@ -161,6 +164,9 @@ pub fn write_csv(path: &Path, results: &[PointResult], with_flicker: bool) -> Re
                 m.psnr,
                 m.rmse_flake,
                 m.psnr_flake,
+                m.rmse_flake_box[0],
+                m.rmse_flake_box[1],
+                m.rmse_flake_box[2],
                 m.bias,
                 m.light_ratio,
                 m.flake_pixels as f64,
@@ -257,6 +263,11 @@ pub fn read_csv(path: &Path) -> Vec<PointResult> {
                 psnr: num("psnr"),
                 rmse_flake: num("rmse_flake"),
                 psnr_flake: num("psnr_flake"),
+                rmse_flake_box: [
+                    num("rmse_flake_2x2"),
+                    num("rmse_flake_4x4"),
+                    num("rmse_flake_8x8"),
+                ],
                 flake_pixels: num("flake_pixels") as usize,
                 bias: num("bias"),
                 light_ratio: num("light_ratio"),
@@ -490,8 +501,48 @@ fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
 /// The points' error against `x` (a series per family, geometry joined in spp
 /// order, the Pareto front dashed); the front's and the geometry points' settings
 /// written beside them.
+/// A point's value of the error `e` (NaN where it has none: flicker of one frame).
+fn error_of(e: ErrorMeasure, r: &PointResult) -> f64 {
+    let m = &r.metrics;
+    match e {
+        ErrorMeasure::RmseFlake => m.rmse_flake,
+        ErrorMeasure::RmseFlake2 => m.rmse_flake_box[0],
+        ErrorMeasure::RmseFlake4 => m.rmse_flake_box[1],
+        ErrorMeasure::RmseFlake8 => m.rmse_flake_box[2],
+        ErrorMeasure::LightError => (m.light_ratio - 1.0).abs(),
+        ErrorMeasure::Flicker => r.flicker.map_or(f64::NAN, |f| f.0),
+    }
+}
+
+/// The y axis title of the error `e`.
+fn error_title(e: ErrorMeasure) -> &'static str {
+    match e {
+        ErrorMeasure::RmseFlake => "RMSE over flake pixels (linear radiance)",
+        ErrorMeasure::RmseFlake2 => "RMSE over flake pixels, 2 x 2 averaged",
+        ErrorMeasure::RmseFlake4 => "RMSE over flake pixels, 4 x 4 averaged",
+        ErrorMeasure::RmseFlake8 => "RMSE over flake pixels, 8 x 8 averaged",
+        ErrorMeasure::LightError => "|light ratio - 1| (bias of the flakes' light)",
+        ErrorMeasure::Flicker => "flicker against the reference (RMS)",
+    }
+}
+
+/// The file stem suffix of the error `e`'s plots (none for `rmse_flake`).
+fn error_suffix(e: ErrorMeasure) -> String {
+    match e {
+        ErrorMeasure::RmseFlake => String::new(),
+        _ => {
+            let name = ERROR_MEASURES
+                .iter()
+                .find(|(_, m)| *m == e)
+                .map_or("error", |(n, _)| n);
+            format!("_{}", name.trim_start_matches("rmse_flake_"))
+        }
+    }
+}
+
 fn error_figure(
     results: &[PointResult],
+    error: ErrorMeasure,
     x: impl Fn(&PointResult) -> f64,
     title: &str,
     x_title: &str,
@@ -506,10 +557,7 @@ fn error_figure(
             families.push(f);
         }
     }
-    let xy: Vec<(f64, f64)> = results
-        .iter()
-        .map(|r| (x(r), r.metrics.rmse_flake))
-        .collect();
+    let xy: Vec<(f64, f64)> = results.iter().map(|r| (x(r), error_of(error, r))).collect();
     let on_front = pareto(&xy);
     // Labels on the front's points and the geometry points only: a label per point
     // of a large sweep would cover the plot.
@@ -539,7 +587,7 @@ fn error_figure(
             colour: COLOURS[i % COLOURS.len()],
             marker: Some(MARKERS[i % MARKERS.len()]),
             line: if geometry { Line::Solid } else { Line::None },
-            points: pts.iter().map(|r| (x(r), r.metrics.rmse_flake)).collect(),
+            points: pts.iter().map(|r| (x(r), error_of(error, r))).collect(),
             point_labels: pts
                 .iter()
                 .map(|r| {
@@ -556,7 +604,7 @@ fn error_figure(
         title: title.into(),
         x: Axis::new(x_title, spans_decades(xy.iter().map(|p| p.0)), x_unit),
         y: Axis::new(
-            "RMSE over flake pixels (linear radiance)",
+            error_title(error),
             spans_decades(xy.iter().map(|p| p.1)),
             Unit::Plain,
         ),
@@ -639,22 +687,27 @@ fn fmt_bytes(v: f64) -> String {
 pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     let out = &o.out_dir;
     let results = &o.results;
-    error_figure(
-        results,
-        |r| r.frame_ms(),
-        "Error against time per frame",
-        "time per frame (ms, prepare + render)",
-        Unit::Ms,
-    )
-    .write(out, "error_vs_time")?;
-    error_figure(
-        results,
-        |r| r.bytes,
-        "Error against memory",
-        "memory built (textures; polygon models for geometry)",
-        Unit::Bytes,
-    )
-    .write(out, "error_vs_bytes")?;
+    for &error in &study.errors {
+        let suffix = error_suffix(error);
+        error_figure(
+            results,
+            error,
+            |r| r.frame_ms(),
+            "Error against time per frame",
+            "time per frame (ms, prepare + render)",
+            Unit::Ms,
+        )
+        .write(out, &format!("error_vs_time{suffix}"))?;
+        error_figure(
+            results,
+            error,
+            |r| r.bytes,
+            "Error against memory",
+            "memory built (textures; polygon models for geometry)",
+            Unit::Bytes,
+        )
+        .write(out, &format!("error_vs_bytes{suffix}"))?;
+    }
 
     // The comparison image: the reference, then the time front's points (up to 7),
     // each beside its heat map.
@@ -698,9 +751,18 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     let _ = writeln!(md, "# Study `{}`\n", study.name);
     write_measured(&mut md, study, o);
     write_found(&mut md, results);
+    let plots: Vec<String> = study
+        .errors
+        .iter()
+        .map(|&e| {
+            let s = error_suffix(e);
+            format!("`error_vs_time{s}.png`, `error_vs_bytes{s}.png`")
+        })
+        .collect();
     let _ = writeln!(
         md,
-        "Files: `points.csv` (every point), `error_vs_time.png`, `error_vs_bytes.png` (the Pareto front dashed; each plot also as `.svg`), `compare.png` (the reference and the front's images beside their error heat maps), `images/` and `heat/` (each point's first frame and heat map, named from its label){}{}.\n",
+        "Files: `points.csv` (every point), {} (the Pareto front dashed; each plot also as `.svg`), `compare.png` (the reference and the front's images beside their error heat maps), `images/` and `heat/` (each point's first frame and heat map, named from its label){}{}.\n",
+        plots.join(", "),
         if o.lod.is_some() { ", `lod.csv`, `lod_light.png`, `lod_levels.png` (and `.svg`)" } else { "" },
         if o.gamma.is_some() { ", `gamma.csv`" } else { "" }
     );
@@ -719,6 +781,7 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
         &[
             "point",
             "rmse (flake px)",
+            "rmse 2x2 / 4x4 / 8x8",
             "PSNR (flake px)",
             "bias",
             "light ratio",
@@ -732,9 +795,12 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
         let r = &results[i];
         let _ = writeln!(
             md,
-            "| {} | {:.3e} | {:.1} dB | {:+.2e} | {:.3} | {} | {} | {} | {} |",
+            "| {} | {:.3e} | {:.2e} / {:.2e} / {:.2e} | {:.1} dB | {:+.2e} | {:.3} | {} | {} | {} | {} |",
             r.label,
             r.metrics.rmse_flake,
+            r.metrics.rmse_flake_box[0],
+            r.metrics.rmse_flake_box[1],
+            r.metrics.rmse_flake_box[2],
             r.metrics.psnr_flake,
             r.metrics.bias,
             r.metrics.light_ratio,
@@ -1136,6 +1202,52 @@ fn write_found(md: &mut String, results: &[PointResult]) {
                         gp.metrics.rmse_flake
                     ),
                 };
+            }
+            // The same against geometry's 16-spp point (or its most sampled one) at
+            // the block scales, where per-pixel noise has averaged out.
+            let target = geo.iter().find(|r| r.spp == 16).or(geo.last());
+            for (b, name) in [(0, "2 x 2"), (1, "4 x 4"), (2, "8 x 8")] {
+                let Some(gp) = target else { break };
+                let e = |r: &PointResult| r.metrics.rmse_flake_box[b];
+                let values = geo
+                    .iter()
+                    .map(|r| format!("{} spp {:.3e}", r.spp, e(r)))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                let fastest = textures
+                    .iter()
+                    .filter(|r| e(r) <= e(gp))
+                    .min_by(|a, b| a.frame_ms().total_cmp(&b.frame_ms()));
+                let found = match fastest {
+                    Some(r) => format!(
+                        "the fastest texture point at or below geometry's {}-spp error is {}: {:.3e} in {} ({:.1}x geometry's time)",
+                        gp.spp,
+                        r.label,
+                        e(r),
+                        fmt_ms(r.frame_ms()),
+                        r.frame_ms() / gp.frame_ms().max(1e-9)
+                    ),
+                    None => {
+                        let best = textures.iter().min_by(|a, b| e(a).total_cmp(&e(b)));
+                        let best = best.map_or(String::new(), |r| {
+                            format!(
+                                "; the most accurate texture point there is {}: {:.3e} in {}",
+                                r.label,
+                                e(r),
+                                fmt_ms(r.frame_ms())
+                            )
+                        });
+                        format!(
+                            "no texture point reaches geometry's {}-spp error{best}",
+                            gp.spp
+                        )
+                    }
+                };
+                let _ = writeln!(
+                    md,
+                    "- Averaged over {name} pixels, {geometry_lower}'s error is {values}; {found}.",
+                    geometry_lower = geometry_.to_lowercase()
+                );
             }
         }
     }
