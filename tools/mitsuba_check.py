@@ -1,0 +1,315 @@
+#!/usr/bin/env python3
+"""Cross-check snowfall's geometry renderer against Mitsuba 3 on one exported frame.
+
+    pip install mitsuba numpy
+    python3 tools/mitsuba_check.py CONFIG --frame K [--spp N] [--no-ambient]
+                                   [--snowfall PATH] [--out DIR] [--variant V]
+
+Steps:
+1. Writes a copy of the scene CONFIG with the terms a diffuse BSDF cannot model
+   switched off: `shading.c_iso = 0` (light-dependent isotropic scattering) and
+   `shading.c_specular = 0` (Phong specular), `light.shadows = true` (every flake
+   shadows the others, as in Mitsuba), and with `--no-ambient` also
+   `light.ambient = 0`. Everything else is the user's scene.
+2. `snowfall export` of frame K of that copy (world-space OBJ + MTL, scene.json).
+3. Converts scene.json and the meshes into a Mitsuba scene and renders it with direct
+   light only (`direct` integrator), K's camera, `--spp` independent samples per pixel.
+4. `snowfall render --renderer geometry --spp N` of the same frame of the copy.
+5. Compares the two in linear radiance after the exposure, over the pixels that a
+   flake covers in the Mitsuba image, and prints the RMSE, the mean flake radiance
+   and their ratio. Exit code 0 when the ratio is at most `--tolerance` (default
+   0.01), 1 when it is larger, 2 for bad input.
+
+The mapping (snowfall's surface shading, with c_iso = c_specular = 0, is
+`albedo (I Kd C_d cos(theta) + I_a C_d Kd)` on the side facing the eye):
+- each OBJ material becomes a `twosided` BSDF of two `diffuse` BSDFs, front
+  reflectance `albedo C_d Kd` and back `albedo C_d Kd_back`;
+- the light becomes a `directional` emitter along `light.direction` with irradiance
+  `pi I` (a diffuse BSDF of reflectance rho reflects `rho E cos(theta) / pi`);
+- the ambient term `I_a C_d Kd` becomes a `constant` environment of radiance `I_a`,
+  hidden from the camera (`hide_emitters`). Mitsuba occludes it where the geometry
+  hides the sky; snowfall does not (its ambient is never shadowed): use
+  `--no-ambient` to compare what both model;
+- the sky that camera rays see is snowfall's screen-space gradient
+  (`top + (bottom - top) (y + 0.5) / height` per pixel row), laid under the Mitsuba
+  image with its alpha, since it is not an environment;
+- the camera is a pinhole at `camera.position` looking at `camera.target` with
+  `camera.up`, vertical field of view `camera.fov_y_deg`, `width` x `height`;
+- Mitsuba's pixels are multiplied by the exposure and clipped to [0, 1], as
+  snowfall's PNG frames are; snowfall's PNG is decoded from sRGB to linear.
+"""
+
+import argparse
+import glob
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import tomllib
+
+
+def fail(message):
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    raise ValueError(f"cannot write {v!r} as TOML")
+
+
+def toml_text(doc):
+    """A TOML document for the tables of a scene file (one level of sections, the
+    array of tables [[object]], inline tables below that)."""
+    lines = []
+    for name, value in doc.items():
+        if isinstance(value, dict):
+            lines.append(f"[{name}]")
+            lines += [f"{k} = {toml_value(v)}" for k, v in value.items()]
+        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            for item in value:
+                lines.append(f"[[{name}]]")
+                lines += [f"{k} = {toml_value(v)}" for k, v in item.items()]
+        else:
+            lines.insert(0, f"{name} = {toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def comparable_config(config, out_dir, ambient):
+    """The scene with the terms a diffuse BSDF cannot model switched off, written to
+    out_dir (mesh paths made absolute)."""
+    try:
+        with open(config, "rb") as f:
+            doc = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        fail(f"{config}: {e}")
+    base = os.path.dirname(os.path.abspath(config))
+    for obj in doc.get("object", []):
+        if "path" in obj:
+            obj["path"] = os.path.join(base, obj["path"])
+    shading = doc.setdefault("shading", {})
+    shading["c_iso"] = 0.0
+    shading["c_specular"] = 0.0
+    # Mitsuba's light is shadowed by every flake, as snowfall's with shadows on.
+    doc.setdefault("light", {})["shadows"] = True
+    if not ambient:
+        doc["light"]["ambient"] = 0.0
+    stem = os.path.splitext(os.path.basename(config))[0]
+    doc.setdefault("scene", {}).setdefault("name", stem.replace(".", "_"))
+    path = os.path.join(out_dir, "scene.toml")
+    with open(path, "w") as f:
+        f.write(toml_text(doc))
+    return path
+
+
+def run(cmd):
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        fail(f"{' '.join(cmd)} exited {r.returncode}: {r.stderr.strip()}")
+    return r
+
+
+def read_materials(path):
+    """name -> (Kd, Kd_back) from an MTL file written by snowfall export."""
+    out, name = {}, None
+    with open(path) as f:
+        for line in f:
+            p = line.split()
+            if not p or p[0].startswith("#"):
+                continue
+            if p[0] == "newmtl":
+                name = p[1]
+                out[name] = [[1.0] * 3, [1.0] * 3]
+            elif p[0] == "Kd" and name:
+                out[name][0] = [float(x) for x in p[1:4]]
+            elif p[0] == "Kd_back" and name:
+                out[name][1] = [float(x) for x in p[1:4]]
+    return out
+
+
+def split_by_material(obj_path, out_dir):
+    """One OBJ file per material (the faces that use it, with every vertex), so that
+    Mitsuba can give each its own BSDF. Faces without a material are snow."""
+    verts, faces = [], {}
+    current = "snow"
+    with open(obj_path) as f:
+        for line in f:
+            if line.startswith("v "):
+                verts.append(line)
+            elif line.startswith("usemtl"):
+                current = line.split()[1]
+            elif line.startswith("f "):
+                faces.setdefault(current, []).append(line)
+    files = {}
+    for name, fs in faces.items():
+        path = os.path.join(out_dir, f"mesh_{name}.obj")
+        with open(path, "w") as f:
+            f.writelines(verts)
+            f.writelines(fs)
+        files[name] = path
+    return files
+
+
+def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant):
+    import mitsuba as mi
+    import numpy as np
+
+    mi.set_variant(variant)
+    with open(scene_json) as f:
+        s = json.load(f)
+    cam, light, sky, sh = s["camera"], s["light"], s["sky"], s["shading"]
+    albedo = sh["albedo"]
+    cd = sh["c_diffuse"]
+    materials = read_materials(os.path.join(mesh_dir, s["mesh"]["materials"]))
+    meshes = split_by_material(os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir)
+    scene = {
+        "type": "scene",
+        # BSDF samples estimate the constant environment with little noise (for a
+        # diffuse surface, without any); the directional light takes the emitter
+        # sample.
+        "integrator": {
+            "type": "direct",
+            "hide_emitters": True,
+            "emitter_samples": 1,
+            "bsdf_samples": 4,
+        },
+        "sensor": {
+            "type": "perspective",
+            "fov": cam["fov_y_deg"],
+            "fov_axis": "y",
+            "near_clip": 1e-4,
+            "far_clip": 1e4,
+            "to_world": mi.ScalarTransform4f.look_at(
+                origin=cam["position"], target=cam["target"], up=cam["up"]
+            ),
+            "film": {
+                "type": "hdrfilm",
+                "width": cam["width"],
+                "height": cam["height"],
+                "pixel_format": "rgba",
+                "rfilter": {"type": "box"},
+            },
+            "sampler": {"type": "independent", "sample_count": spp},
+        },
+        "light": {
+            "type": "directional",
+            "direction": light["direction"],
+            "irradiance": {"type": "rgb", "value": [math.pi * light["intensity"]] * 3},
+        },
+    }
+    if ambient and light["ambient"] > 0:
+        scene["sky"] = {
+            "type": "constant",
+            "radiance": {"type": "rgb", "value": [light["ambient"]] * 3},
+        }
+    for i, (name, path) in enumerate(sorted(meshes.items())):
+        front, back = materials.get(name, [[1.0] * 3, [1.0] * 3])
+        rho = lambda kd: [min(1.0, albedo[c] * cd * kd[c]) for c in range(3)]
+        scene[f"mesh_{i}"] = {
+            "type": "obj",
+            "filename": path,
+            "face_normals": True,
+            "bsdf": {
+                "type": "twosided",
+                "front": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(front)}},
+                "back": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(back)}},
+            },
+        }
+    img = np.array(mi.render(mi.load_dict(scene)), dtype=np.float64)
+    rgb, alpha = img[..., :3], img[..., 3:4]
+    if "sky" in scene:
+        # With an environment every ray counts as covered in the alpha channel:
+        # the flakes' coverage comes from the same scene without it.
+        del scene["sky"]
+        alpha = np.array(mi.render(mi.load_dict(scene)), dtype=np.float64)[..., 3:4]
+    h = cam["height"]
+    v = (np.arange(h, dtype=np.float64) + 0.5) / h
+    top, bottom = np.array(sky["top"]), np.array(sky["bottom"])
+    sky_rows = top[None, :] + (bottom - top)[None, :] * v[:, None]
+    out = rgb + (1.0 - alpha) * sky_rows[:, None, :]
+    exposure = sh["exposure"]
+    return np.clip(out * exposure, 0.0, 1.0), alpha[..., 0]
+
+
+def snowfall_image(path, variant):
+    import mitsuba as mi
+    import numpy as np
+
+    mi.set_variant(variant)
+    bmp = mi.Bitmap(path).convert(
+        mi.Bitmap.PixelFormat.RGB, mi.Struct.Type.Float32, srgb_gamma=False
+    )
+    return np.array(bmp, dtype=np.float64)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("config")
+    ap.add_argument("--frame", type=int, default=0)
+    ap.add_argument("--spp", type=int, default=256)
+    ap.add_argument("--no-ambient", action="store_true")
+    ap.add_argument("--snowfall", default="target/release/snowfall")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--variant", default="scalar_rgb")
+    ap.add_argument("--tolerance", type=float, default=0.01)
+    a = ap.parse_args()
+    if a.spp < 1:
+        fail("--spp: allowed: a whole number >= 1")
+    if not os.path.isfile(a.config):
+        fail(f"{a.config}: no such file")
+    if not os.access(a.snowfall, os.X_OK):
+        fail(f"--snowfall: {a.snowfall} is not an executable (build it: cargo build --release)")
+    try:
+        import mitsuba  # noqa: F401
+        import numpy  # noqa: F401
+    except ImportError as e:
+        fail(f"{e.name} is not installed: pip install mitsuba numpy")
+    out = a.out or tempfile.mkdtemp(prefix="mitsuba-check-")
+    os.makedirs(out, exist_ok=True)
+    ambient = not a.no_ambient
+    config = comparable_config(a.config, out, ambient)
+    export = os.path.join(out, "export")
+    run([a.snowfall, "export", config, "--frame", str(a.frame), "--out", export, "--quiet"])
+    frames = os.path.join(out, "frames")
+    run([a.snowfall, "render", config, "--renderer", "geometry", "--spp", str(a.spp),
+         "--frames", str(a.frame), "--out", frames, "--force", "--quiet"])
+    pngs = sorted(glob.glob(os.path.join(frames, "frame_*.png")))
+    if len(pngs) != 1:
+        fail(f"expected one frame in {frames}, found {len(pngs)}")
+    ours = snowfall_image(pngs[0], a.variant)
+    theirs, alpha = mitsuba_image(os.path.join(export, "scene.json"), export, a.spp,
+                                  ambient, a.variant)
+    import numpy as np
+
+    flake = alpha > 0.5
+    n = int(flake.sum())
+    if n == 0:
+        fail("no flake pixel in the Mitsuba image: nothing to compare")
+    d = (ours - theirs)[flake]
+    rmse = float(np.sqrt(np.mean(d * d)))
+    mean = float(np.mean(theirs[flake]))
+    bias = float(np.mean(ours[flake]) - mean)
+    ratio = rmse / max(mean, 1e-12)
+    print(f"frame {a.frame} of {a.config}: {n} flake pixels, {a.spp} spp, "
+          f"ambient {'on' if ambient else 'off'}")
+    print(f"mean flake radiance (Mitsuba, after exposure): {mean:.5f}")
+    print(f"RMSE snowfall - Mitsuba: {rmse:.5f} ({100 * ratio:.2f} % of the mean), "
+          f"bias {bias:+.5f}")
+    np.save(os.path.join(out, "difference.npy"), ours - theirs)
+    print(f"files: {out}")
+    sys.exit(0 if ratio <= a.tolerance else 1)
+
+
+if __name__ == "__main__":
+    main()
