@@ -168,6 +168,16 @@ pub const ERROR_MEASURES: &[(&str, ErrorMeasure)] = &[
     ("flicker", ErrorMeasure::Flicker),
 ];
 
+impl ErrorMeasure {
+    /// The name of the measure in a study file (and the CSV).
+    pub fn name(self) -> &'static str {
+        ERROR_MEASURES
+            .iter()
+            .find(|(_, e)| *e == self)
+            .map_or("error", |(n, _)| n)
+    }
+}
+
 /// Most points a study may have (texture points plus geometry points).
 pub const MAX_POINTS: usize = 2000;
 
@@ -241,13 +251,12 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         &Choice(ERROR_MEASURES),
     )?;
     if let Some(i) = (1..errors.len()).find(|&i| errors[..i].contains(&errors[i])) {
-        let name = ERROR_MEASURES
-            .iter()
-            .find(|(_, e)| *e == errors[i])
-            .map_or("?", |(n, _)| n);
         return Err(s.error(
             "errors",
-            format!("lists \"{name}\" twice; allowed: each error at most once"),
+            format!(
+                "lists \"{}\" twice; allowed: each error at most once",
+                errors[i].name()
+            ),
         ));
     }
     s.finish()?;

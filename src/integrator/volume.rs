@@ -30,6 +30,7 @@ use glam::Vec3;
 use super::level_colour;
 use crate::math::Ray;
 use crate::scene::{Frame, Instance, Scene};
+use crate::texture::profile::BlobRays;
 
 /// What a sample emits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -499,27 +500,22 @@ fn widened_self_light(scene: &Scene, inst: &Instance) -> f32 {
         return 1.0;
     }
     let n = inst.n as f32;
-    let centre = Vec3::splat(0.5 * n);
     let eye = inst.grid_from_world.transform_point3(Vec3::ZERO);
-    let view = (centre - eye).normalize_or_zero();
+    let view = (Vec3::splat(0.5 * n) - eye).normalize_or_zero();
     if view == Vec3::ZERO {
         return 1.0;
     }
-    let (e1, e2) = view.any_orthonormal_pair();
     let scale = inst.density_scale / inst.widening;
     let mut weights = Vec::new();
     texture.facing(-view, &mut weights);
-    // The one-voxel level's density spans one voxel around the centre on each axis.
-    const RAYS: i32 = 5;
+    const RAYS: usize = 5;
     const STEPS: u32 = 8;
-    let (half, depth_len) = (1.5f32, 2.0 * 3f32.sqrt());
-    let dt = depth_len / STEPS as f32;
+    let grid = BlobRays::new(n, view, RAYS, 1.5);
+    let dt = BlobRays::chord() / STEPS as f32;
     let (mut lit, mut all) = (0.0f64, 0.0f64);
     for i in 0..RAYS {
         for j in 0..RAYS {
-            let u = half * (2.0 * (i as f32 + 0.5) / RAYS as f32 - 1.0);
-            let v = half * (2.0 * (j as f32 + 0.5) / RAYS as f32 - 1.0);
-            let start = centre + e1 * u + e2 * v - view * (0.5 * depth_len);
+            let start = grid.start(i, j);
             let mut transmittance = 1.0f32;
             for k in 0..STEPS {
                 let p = start + view * ((k as f32 + 0.5) * dt);

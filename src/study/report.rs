@@ -7,7 +7,7 @@ use std::path::Path;
 use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
 use super::plot;
 use super::{PointResult, StudyOutcome};
-use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES, ERROR_MEASURES};
+use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
 use crate::error::Result;
 use crate::film::write_atomically;
@@ -530,13 +530,7 @@ fn error_title(e: ErrorMeasure) -> &'static str {
 fn error_suffix(e: ErrorMeasure) -> String {
     match e {
         ErrorMeasure::RmseFlake => String::new(),
-        _ => {
-            let name = ERROR_MEASURES
-                .iter()
-                .find(|(_, m)| *m == e)
-                .map_or("error", |(n, _)| n);
-            format!("_{}", name.trim_start_matches("rmse_flake_"))
-        }
+        _ => format!("_{}", e.name().trim_start_matches("rmse_flake_")),
     }
 }
 

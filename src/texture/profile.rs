@@ -14,11 +14,52 @@ use super::Texture;
 
 /// Rays per side of the grid of parallel rays (`RAYS^2` in all).
 const RAYS: usize = 8;
-/// Half the side of that grid, in voxels of the level: the density's support, one
-/// voxel around the centre on each axis, projects within `sqrt(3)` of the centre.
+/// Half the side of that grid, in voxels of the level: the density's support projects
+/// within `sqrt(3)` of the centre.
 const HALF: f32 = 1.8;
 /// Midpoint steps along each ray, across the support's longest chord `2 sqrt(3)`.
 const STEPS: usize = 12;
+
+/// A square of `rays x rays` parallel rays along the unit `dir` through a one-voxel
+/// level of `n` voxels per edge (halo included), centred on the level's centre and
+/// `half` voxels to each side, each crossing the density's support (one voxel around
+/// the centre on each axis, longest chord [`BlobRays::chord`]). Ray `(i, j)` starts at
+/// `centre + u e1 + v e2 - dir chord / 2`, `u = half (2 (i + 1/2) / rays - 1)` (`v`
+/// likewise with `j`), `(e1, e2)` the orthonormal pair of `dir`.
+pub struct BlobRays {
+    centre: Vec3,
+    dir: Vec3,
+    e1: Vec3,
+    e2: Vec3,
+    rays: usize,
+    half: f32,
+}
+
+impl BlobRays {
+    pub fn new(n: f32, dir: Vec3, rays: usize, half: f32) -> BlobRays {
+        let (e1, e2) = dir.any_orthonormal_pair();
+        BlobRays {
+            centre: Vec3::splat(0.5 * n),
+            dir,
+            e1,
+            e2,
+            rays,
+            half,
+        }
+    }
+
+    /// The support's longest chord, `2 sqrt(3)` voxels: every ray's length.
+    pub fn chord() -> f32 {
+        2.0 * 3f32.sqrt()
+    }
+
+    /// Where ray `(i, j)` starts.
+    pub fn start(&self, i: usize, j: usize) -> Vec3 {
+        let offset = |k: usize| self.half * (2.0 * (k as f32 + 0.5) / self.rays as f32 - 1.0);
+        self.centre + self.e1 * offset(i) + self.e2 * offset(j)
+            - self.dir * (0.5 * BlobRays::chord())
+    }
+}
 
 /// The optical depths of the one-voxel level `texture` along `RAYS^2` parallel rays
 /// in the unit direction `dir` (`weights`: a buffer for [`Texture::facing`]).
@@ -28,17 +69,12 @@ pub fn depths_along(
     dir: Vec3,
     weights: &mut Vec<(u32, f32)>,
 ) -> [f32; RAYS * RAYS] {
-    let n = texture.resolution() as f32;
-    let centre = Vec3::splat(0.5 * n);
-    let chord = 2.0 * 3f32.sqrt();
-    let dt = chord / STEPS as f32;
+    let grid = BlobRays::new(texture.resolution() as f32, dir, RAYS, HALF);
+    let dt = BlobRays::chord() / STEPS as f32;
     texture.facing(dir, weights);
-    let (e1, e2) = dir.any_orthonormal_pair();
     let mut out = [0.0f32; RAYS * RAYS];
     for (r, depth) in out.iter_mut().enumerate() {
-        let u = HALF * (2.0 * ((r % RAYS) as f32 + 0.5) / RAYS as f32 - 1.0);
-        let v = HALF * (2.0 * ((r / RAYS) as f32 + 0.5) / RAYS as f32 - 1.0);
-        let start = centre + e1 * u + e2 * v - dir * (0.5 * chord);
+        let start = grid.start(r % RAYS, r / RAYS);
         let mut sum = 0.0;
         for s in 0..STEPS {
             let p = start + dir * ((s as f32 + 0.5) * dt);
