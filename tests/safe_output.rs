@@ -290,8 +290,13 @@ fn a_killed_run_leaves_only_complete_frames_and_resume_finishes_it_byte_for_byte
         .spawn()
         .unwrap();
     let start = Instant::now();
+    // Names only while the child runs: a `.partial` may be renamed between
+    // listing the folder and reading it.
     let first = loop {
-        let present = frames(&out).len();
+        let present = common::files(&out)
+            .iter()
+            .filter(|n| n.starts_with("frame_") && n.ends_with(".png"))
+            .count();
         if present > 0 {
             break present;
         }
