@@ -13,9 +13,10 @@ use std::time::{Duration, Instant};
 
 use rayon::prelude::*;
 
-use crate::config::{Method, ShadingDesc, TextureDesc};
+use crate::config::{Calibration as CalibrationMode, Method, ShadingDesc, TextureDesc};
 use crate::flake::Prototype;
 use crate::texture::basic::{BasicLevel, SphereDirs};
+use crate::texture::calibrate::{self, Calibration};
 use crate::texture::improved::ImprovedLevel;
 use crate::texture::{voxelize_with, GridFrame, Texture, Voxelization};
 
@@ -45,6 +46,14 @@ pub struct TextureCache {
     /// The basic type's direction sets by orientation count, with their build time.
     directions: Mutex<HashMap<u32, (Arc<SphereDirs>, Duration)>>,
     records: Mutex<Vec<BuildRecord>>,
+    /// `texture.calibration = "coverage"`: what each prototype's finest level absorbs
+    /// along the calibration's directions, and its mean self-transmittances (the level built for it if no frame uses
+    /// it, and dropped after).
+    targets: Vec<OnceLock<Arc<calibrate::Targets>>>,
+    /// The calibration of each built coarse level.
+    calibrations: Mutex<HashMap<(u32, u32), Arc<Calibration>>>,
+    /// Time spent calibrating: the finest levels' targets and every coarse level.
+    calibration_time: Mutex<Duration>,
 }
 
 impl TextureCache {
@@ -60,6 +69,7 @@ impl TextureCache {
             .map(|p| GridFrame::for_mesh(&p.mesh, texture.resolution))
             .collect();
         let voxelizations = prototypes.iter().map(|_| OnceLock::new()).collect();
+        let targets = prototypes.iter().map(|_| OnceLock::new()).collect();
         TextureCache {
             method: texture.method,
             texture: texture.clone(),
@@ -70,6 +80,9 @@ impl TextureCache {
             levels: Mutex::new(HashMap::new()),
             directions: Mutex::new(HashMap::new()),
             records: Mutex::new(Vec::new()),
+            targets,
+            calibrations: Mutex::new(HashMap::new()),
+            calibration_time: Mutex::new(Duration::ZERO),
         }
     }
 
@@ -185,12 +198,88 @@ impl TextureCache {
                 ((p, level), Arc::new(tex), record)
             })
             .collect();
+        let calibrated: Vec<((u32, u32), Arc<Calibration>)> = if self.texture.calibration
+            != CalibrationMode::None
+        {
+            let start = Instant::now();
+            let fine = |p: u32| built.iter().find(|b| b.0 == (p, 0)).map(|b| b.1.clone());
+            let mut protos: Vec<u32> = missing.iter().filter(|k| k.1 > 0).map(|k| k.0).collect();
+            protos.dedup();
+            protos.par_iter().for_each(|&p| {
+                self.targets(p, fine(p));
+            });
+            let out = built
+                .par_iter()
+                .filter(|b| b.0 .1 > 0)
+                .map(|((p, level), tex, _)| {
+                    let targets = self.targets(*p, None);
+                    let fine_per_voxel = (1u64 << level) as f32;
+                    let c = calibrate::calibrate(tex, fine_per_voxel, &self.shading, &targets);
+                    ((*p, *level), Arc::new(c))
+                })
+                .collect();
+            *self
+                .calibration_time
+                .lock()
+                .unwrap_or_else(|e| e.into_inner()) += start.elapsed();
+            out
+        } else {
+            Vec::new()
+        };
+        self.calibrations
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend(calibrated);
         let mut levels = self.levels.lock().unwrap_or_else(|e| e.into_inner());
         let mut records = self.records.lock().unwrap_or_else(|e| e.into_inner());
         for (key, tex, record) in built {
             levels.insert(key, tex);
             records.push(record);
         }
+    }
+
+    /// What prototype `p`'s finest level absorbs along the calibration's directions,
+    /// computed on first use from `fine` (just built) or the cached finest level, or
+    /// from one built for it and dropped.
+    fn targets(&self, p: u32, fine: Option<Arc<Texture>>) -> Arc<calibrate::Targets> {
+        self.targets[p as usize]
+            .get_or_init(|| {
+                let cached = || {
+                    self.levels
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .get(&(p, 0))
+                        .cloned()
+                };
+                let fine = fine
+                    .or_else(cached)
+                    .unwrap_or_else(|| Arc::new(self.build(p, 0)));
+                Arc::new(calibrate::targets(
+                    &fine,
+                    self.shading.gamma,
+                    &self.shading,
+                    self.texture.calibration == CalibrationMode::Shadow,
+                ))
+            })
+            .clone()
+    }
+
+    /// The calibration of coarse level `level` of prototype `p` (`None` for the
+    /// finest level, with calibration off, or before the level is built).
+    pub fn calibration(&self, p: u32, level: u32) -> Option<Arc<Calibration>> {
+        self.calibrations
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&(p, level))
+            .cloned()
+    }
+
+    /// Time spent calibrating coarse levels so far.
+    pub fn calibration_time(&self) -> Duration {
+        *self
+            .calibration_time
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
     }
 
     /// The texture of (prototype, level), building it if needed.

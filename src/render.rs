@@ -32,6 +32,8 @@ pub struct RunSummary {
     pub total: Duration,
     pub textures: Vec<BuildRecord>,
     pub voxelizations: Vec<(u32, usize, usize, Duration)>,
+    /// Time spent calibrating coarse levels (`texture.calibration`), 0 when off.
+    pub calibration: Duration,
     pub out_dir: PathBuf,
     /// Camera rays traced (pixels times samples per pixel, over all frames; shadow
     /// rays not counted).
@@ -168,6 +170,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     }
     summary.textures = scene.cache.records();
     summary.voxelizations = scene.cache.voxelization_records();
+    summary.calibration = scene.cache.calibration_time();
     summary.total = start.elapsed();
     Ok(summary)
 }
@@ -257,6 +260,12 @@ impl RunSummary {
                 bytes as f64 / 1024.0 / records.len() as f64,
                 time.as_secs_f64() * 1e3,
                 protos.join(", ")
+            );
+        }
+        if !self.calibration.is_zero() {
+            s += &format!(
+                "\n  calibrated against the finest levels in {}",
+                secs(self.calibration)
             );
         }
         s += "\n";

@@ -166,6 +166,10 @@ pub struct Instance {
     pub self_light: std::sync::OnceLock<f32>,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
+    /// `texture.calibration = "coverage"`: the factor on the direct light reaching
+    /// this coarse level's samples that matches the finest level's self-shadowing
+    /// ([`crate::texture::calibrate`]); 1 otherwise.
+    pub light_calibration: f32,
     /// What a density lookup toward the light needs ([`Texture::facing`]), made by
     /// the first lookup that needs it.
     pub light_weights: std::sync::OnceLock<Vec<(u32, f32)>>,
@@ -610,10 +614,21 @@ impl Scene {
         let ext = abs * Vec3::splat(half_m);
         // A widened flake's density factor, from the optical depths its level shows
         // along the view: the direction from the camera to its centre, in grid space.
-        let density_scale = match &texture {
+        // A calibrated coarse level's factor along the same view (docs/method.md §10),
+        // applied before the widening so that the widened blob absorbs what the
+        // calibrated level does.
+        let view = (rotation.inverse() * rel).normalize_or_zero();
+        let to_light = rotation.inverse() * self.to_light;
+        let (calibration, light_calibration) = match &texture {
+            Some(_) => self.cache.calibration(p, level).map_or((1.0, 1.0), |c| {
+                (c.factor(view), c.light_factor(-view, to_light))
+            }),
+            None => (1.0, 1.0),
+        };
+        let widening = match &texture {
             Some(t) if k > 1.0 => {
-                let view = (rotation.inverse() * rel).normalize_or_zero();
-                let depths = depths_along(t, (1u64 << level) as f32, view, &mut Vec::new());
+                let mut depths = depths_along(t, (1u64 << level) as f32, view, &mut Vec::new());
+                depths.iter_mut().for_each(|d| *d *= calibration);
                 widening_scale(&depths, self.desc.shading.gamma, k)
             }
             _ => 1.0,
@@ -632,12 +647,13 @@ impl Scene {
             .inverse(),
             n,
             fine_per_voxel: (1u64 << level) as f32,
-            density_scale,
-            widening: density_scale,
+            density_scale: calibration * widening,
+            widening,
             blow_up: k,
             shadow: std::sync::OnceLock::new(),
             self_light: std::sync::OnceLock::new(),
-            to_light: rotation.inverse() * self.to_light,
+            to_light,
+            light_calibration,
             light_weights: std::sync::OnceLock::new(),
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),

@@ -76,6 +76,7 @@ fn texture_desc(method: Method) -> TextureDesc {
         step: 0.5,
         level: None,
         lod_blend: 0.0,
+        calibration: snowfall::config::Calibration::None,
         memory_budget: 8 << 30,
     }
 }

@@ -251,6 +251,20 @@ pub enum Interpolation {
     Source,
 }
 
+/// How coarse levels are matched to the finest (docs/method.md §10).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Calibration {
+    /// The source's plain block averages.
+    None,
+    /// Each coarse level's density scaled, per view direction, to absorb what the
+    /// finest level absorbs.
+    Coverage,
+    /// `Coverage`, and the direct light reaching each coarse level's samples scaled,
+    /// per pair of eye and light directions, to match the finest level's
+    /// self-shadowing.
+    Shadow,
+}
+
 /// The improved type's data reduction (§6, equations (24) and (25)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReductionDesc {
@@ -296,6 +310,8 @@ pub struct TextureDesc {
     /// a flake is drawn as a blend of both (0: hard switches; 1: always blending the
     /// two nearest levels).
     pub lod_blend: f32,
+    /// How coarse levels are matched to the finest.
+    pub calibration: Calibration,
     /// Most bytes the texture cache may need (`texture.memory_budget_mib`, or
     /// `--memory-budget`): a scene whose textures could exceed it is refused before
     /// any is built.

@@ -71,6 +71,13 @@ pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
     ("source", Interpolation::Source),
 ];
 
+/// The level calibrations by name.
+pub const CALIBRATIONS: &[(&str, Calibration)] = &[
+    ("none", Calibration::None),
+    ("coverage", Calibration::Coverage),
+    ("shadow", Calibration::Shadow),
+];
+
 /// Most orientations the basic type accepts per level (direction sets cost `O(n^2)`
 /// to build: 0.3 s at 4096).
 pub const MAX_ORIENTATIONS: i64 = 8192;
@@ -447,6 +454,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
             None
         },
         lod_blend: s.get("lod_blend", 0.0, &Float::closed(0.0, 1.0).unit("levels"))?,
+        calibration: s.get("calibration", Calibration::None, &Choice(CALIBRATIONS))?,
         memory_budget: s.get(
             "memory_budget_mib",
             DEFAULT_MEMORY_BUDGET_MIB,

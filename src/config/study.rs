@@ -93,6 +93,12 @@ pub const AXES: &[Axis] = &[
         meaning: "the level blending band",
     },
     Axis {
+        name: "calibration",
+        key: "texture.calibration",
+        applies: Applies::Volume,
+        meaning: "the level calibration",
+    },
+    Axis {
         name: "orientations",
         key: "texture.orientations",
         applies: Applies::Basic,

@@ -248,6 +248,7 @@ fn full_file_sets_every_field() {
             step: 0.25,
             level: None,
             lod_blend: 0.0,
+            calibration: Calibration::None,
             memory_budget: 8 << 30,
         },
         render: RenderDesc {

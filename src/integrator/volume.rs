@@ -365,7 +365,7 @@ fn march(
                     } else {
                         (-gamma * depth_to_light).exp()
                     };
-                    let lit = light.intensity * a.shadow * self_light;
+                    let lit = light.intensity * a.shadow * self_light * inst.light_calibration;
                     texture.shade(
                         &sample,
                         inst.to_light,

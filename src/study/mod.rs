@@ -627,6 +627,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 .map(|r| r.time)
                 .sum::<Duration>()
                 + voxelization
+                + scene.cache.calibration_time()
                 + scene
                     .cache
                     .direction_records()

@@ -461,6 +461,7 @@ pub(crate) mod tests {
             step: 0.5,
             level: None,
             lod_blend: 0.0,
+            calibration: crate::config::Calibration::None,
             memory_budget: 8 << 30,
         }
     }

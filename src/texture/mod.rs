@@ -29,6 +29,7 @@
 
 pub mod aniso;
 pub mod basic;
+pub mod calibrate;
 pub mod clip;
 pub mod encode;
 pub mod improved;
@@ -436,11 +437,7 @@ impl Texture {
     /// ones the eye sees face-on. The isotropic method stores `T`; the anisotropic ones
     /// form it from their entries (improved) or shading-sphere points (basic).
     pub fn normal(&self, g: Vec3, to_eye: Vec3) -> Option<Vec3> {
-        let t = match self {
-            Texture::Isotropic(t) => t.lookup(g).tensor,
-            Texture::Basic(t) => t.normal_tensor(g),
-            Texture::Improved(t) => t.normal_tensor(g),
-        };
+        let t = self.normal_tensor(g);
         let e = to_eye;
         let v = Vec3::new(
             t[0] * e.x + t[3] * e.y + t[4] * e.z,
@@ -449,6 +446,16 @@ impl Texture {
         );
         let n = v.normalize_or_zero();
         (n != Vec3::ZERO).then_some(n)
+    }
+
+    /// The area-weighted tensor `T = sum S n n^T` of the normals around grid point `g`
+    /// (trilinear; `[xx, yy, zz, xy, xz, yz]`), as [`Texture::normal`] reads it.
+    pub fn normal_tensor(&self, g: Vec3) -> [f32; 6] {
+        match self {
+            Texture::Isotropic(t) => t.lookup(g).tensor,
+            Texture::Basic(t) => t.normal_tensor(g),
+            Texture::Improved(t) => t.normal_tensor(g),
+        }
     }
 
     /// The largest voxel density of this level (along any direction).
