@@ -124,12 +124,44 @@ impl FlakeBvh {
     }
 }
 
-/// An obvhs ray. A direction component of -0.0 is made +0.0: obvhs takes the
-/// traversal octant from the sign bits but inverts -0.0 to a positive value, and such a
-/// ray (e.g. exactly along -z) misses every node.
+/// obvhs' wide-BVH node test (`cwbvh::node::EPSILON`) clamps the entry of every
+/// child box to at least 1e-4 of the ray's parameter, whatever the ray's `tmin`: a
+/// box that the ray leaves before that is never opened. The parameter of the rays
+/// traced here is world metres (flake-space directions have length 1000), so without
+/// a remedy every triangle within 0.1 mm of a ray's origin is lost: a shadow ray from
+/// one plate missed the plate crossing it near their common line, and a camera ray
+/// the triangles just inside the bound it enters at (issue 11, item 7).
+const NODE_EPSILON: f32 = 1e-4;
+
+/// How far back along the ray the traversal starts, in the ray's parameter: every
+/// box the ray meets at a parameter `>= 0` is met at `>= SHIFT > NODE_EPSILON` from
+/// the shifted origin. The primitives are still tested against the caller's ray.
+const SHIFT: f32 = 4.0 * NODE_EPSILON;
+
+/// The obvhs ray that traverses for `origin + t dir`, `t` in `[t_min, t_max]`: its
+/// origin moved back by [`SHIFT`] (so its parameter is `t + SHIFT`). A direction
+/// component of -0.0 is made +0.0: obvhs takes the traversal octant from the sign
+/// bits but inverts -0.0 to a positive value, and such a ray (e.g. exactly along -z)
+/// misses every node.
 fn obvhs_ray(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> obvhs::ray::Ray {
     let dir = dir + Vec3::ZERO;
-    obvhs::ray::Ray::new(Vec3A::from(origin), Vec3A::from(dir), t_min, t_max)
+    obvhs::ray::Ray::new(
+        Vec3A::from(origin - dir * SHIFT),
+        Vec3A::from(dir),
+        t_min + SHIFT,
+        t_max + SHIFT,
+    )
+}
+
+/// The caller's ray, which the primitives are tested against (`tmin`, `tmax` in its
+/// own parameter).
+fn exact_ray(origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> obvhs::ray::Ray {
+    obvhs::ray::Ray::new(
+        Vec3A::from(origin),
+        Vec3A::from(dir + Vec3::ZERO),
+        t_min,
+        t_max,
+    )
 }
 
 /// Möller-Trumbore: `t` in the ray's `[tmin, tmax]` where it crosses `tri`, else
@@ -216,15 +248,24 @@ impl TriangleBvh {
         if self.tris.is_empty() {
             return None;
         }
-        let ray = obvhs_ray(origin, dir, t_min, t_max);
+        let exact = exact_ray(origin, dir, t_min, t_max);
+        let mut best: Option<(f32, u32)> = None;
         let mut hit = RayHit::none();
-        let found = self.cwbvh.ray_traverse(ray, &mut hit, |r, slot| {
-            if Some(self.slot_tri[slot]) == skip {
-                return f32::INFINITY;
-            }
-            intersect(&self.tris[slot], r)
-        });
-        found.then(|| (hit.t, self.slot_tri[hit.primitive_id as usize]))
+        self.cwbvh
+            .ray_traverse(obvhs_ray(origin, dir, t_min, t_max), &mut hit, |_, slot| {
+                let id = self.slot_tri[slot];
+                if Some(id) == skip {
+                    return f32::INFINITY;
+                }
+                let t = intersect(&self.tris[slot], &exact);
+                if t < best.map_or(f32::INFINITY, |b| b.0) {
+                    best = Some((t, id));
+                }
+                // The traversal's own parameter, to prune the boxes beyond the hit
+                // (rounded up: a box is never pruned before the hit).
+                best.map_or(f32::INFINITY, |b| (b.0 + SHIFT).next_up())
+            });
+        best
     }
 
     /// Whether any triangle but `skip` is hit with `t` in `[t_min, t_max]`.
@@ -238,13 +279,20 @@ impl TriangleBvh {
         if self.tris.is_empty() {
             return false;
         }
-        let ray = obvhs_ray(origin, dir, t_min, t_max);
-        !self.cwbvh.ray_traverse_miss(ray, |r, slot| {
-            if Some(self.slot_tri[slot]) == skip {
-                return f32::INFINITY;
-            }
-            intersect(&self.tris[slot], r)
-        })
+        let exact = exact_ray(origin, dir, t_min, t_max);
+        // Any hit of the caller's ray ends the traversal: 0 is below every `tmax`.
+        !self
+            .cwbvh
+            .ray_traverse_miss(obvhs_ray(origin, dir, t_min, t_max), |_, slot| {
+                if Some(self.slot_tri[slot]) == skip {
+                    return f32::INFINITY;
+                }
+                if intersect(&self.tris[slot], &exact).is_finite() {
+                    0.0
+                } else {
+                    f32::INFINITY
+                }
+            })
     }
 
     /// Triangles held.
@@ -331,6 +379,43 @@ mod tests {
         assert!(TriangleBvh::new(&[])
             .closest(o, Vec3::Z, (0.0, 1.0), None)
             .is_none());
+    }
+
+    #[test]
+    fn triangles_and_boxes_right_at_the_origin_are_found() {
+        // obvhs opens no box that the ray leaves within 1e-4 of its parameter: a
+        // plate 1e-5 ahead of the origin along a direction of length 1000 (flake mm
+        // per world metre, as the geometry renderer traces) is found all the same.
+        let tris = [
+            [
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(1.0, -1.0, 0.0),
+                Vec3::new(1.0, 1.0, 0.0),
+            ],
+            [
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(-1.0, 1.0, 0.0),
+            ],
+        ];
+        let bvh = TriangleBvh::new(&tris);
+        let dir = Vec3::new(0.0, 0.0, 1000.0);
+        for gap in [1e-2, 1e-3, 1e-5] {
+            let o = Vec3::new(0.2, 0.1, -gap);
+            let (t, _) = bvh
+                .closest(o, dir, (0.0, f32::INFINITY), None)
+                .unwrap_or_else(|| panic!("plate {gap} mm ahead missed"));
+            assert!((t * 1000.0 - gap).abs() < 1e-3 * gap, "{t} {gap}");
+            assert!(bvh.occluded(o, dir, (0.0, f32::INFINITY), None));
+            assert!(!bvh.occluded(o, -dir, (0.0, f32::INFINITY), None));
+        }
+        // A box the ray leaves 1e-5 after its origin is reported.
+        let mut flakes = FlakeBvh::new();
+        flakes.build(&[Bounds::new(Vec3::splat(-1.0), Vec3::splat(1.0))]);
+        let ray = Ray::new(Vec3::new(0.0, 0.0, 1.0 - 1e-5), Vec3::Z);
+        let mut n = 0;
+        flakes.candidates(&ray, f32::INFINITY, |_| n += 1);
+        assert_eq!(n, 1);
     }
 
     #[test]
