@@ -4,6 +4,7 @@
     pip install mitsuba numpy
     python3 tools/mitsuba_check.py CONFIG --frame K [--spp N] [--no-ambient]
                                    [--snowfall PATH] [--out DIR] [--variant V]
+                                   [--sampler stratified|independent] [--noise-floor]
 
 Steps:
 1. Writes a copy of the scene CONFIG with the terms a diffuse BSDF cannot model
@@ -13,11 +14,15 @@ Steps:
    `light.ambient = 0`. Everything else is the user's scene.
 2. `snowfall export` of frame K of that copy (world-space OBJ + MTL, scene.json).
 3. Converts scene.json and the meshes into a Mitsuba scene and renders it with direct
-   light only (`direct` integrator), K's camera, `--spp` independent samples per pixel.
+   light only (`direct` integrator), K's camera, `--spp` samples per pixel (the
+   `stratified` sampler by default, jittered in an m x m grid as snowfall's geometry
+   renderer when spp = m^2; `--sampler independent` for uniform ones) and a box
+   pixel filter (Mitsuba's default `gaussian` would blur across pixels).
 4. `snowfall render --renderer geometry --spp N` of the same frame of the copy.
 5. Compares the two in linear radiance after the exposure, over the pixels that a
    flake covers in the Mitsuba image, and prints the RMSE, the mean flake radiance
-   and their ratio. Exit code 0 when the ratio is at most `--tolerance` (default
+   and their ratio; with `--noise-floor` also Mitsuba against itself with another
+   seed (the error that sampling alone gives). Exit code 0 when the ratio is at most `--tolerance` (default
    0.01), 1 when it is larger, 2 for bad input.
 
 The mapping (snowfall's surface shading, with c_iso = c_specular = 0, is
@@ -35,6 +40,10 @@ The mapping (snowfall's surface shading, with c_iso = c_specular = 0, is
   image with its alpha, since it is not an environment;
 - the camera is a pinhole at `camera.position` looking at `camera.target` with
   `camera.up`, vertical field of view `camera.fov_y_deg`, `width` x `height`;
+- Mitsuba's scene is written in millimetres about the centre of the flakes' bounding
+  box (`mitsuba_frame`): Mitsuba starts its shadow rays `(1 + max |p|) 8.9e-5` scene
+  units off the surface, 0.09 mm in world metres, through which light leaked between
+  close crystals and at the line where two plates cross;
 - Mitsuba's pixels are multiplied by the exposure and clipped to [0, 1], as
   snowfall's PNG frames are; snowfall's PNG is decoded from sRGB to linear.
 """
@@ -138,30 +147,74 @@ def read_materials(path):
     return out
 
 
-def split_by_material(obj_path, out_dir):
-    """One OBJ file per material (the faces that use it, with every vertex), so that
-    Mitsuba can give each its own BSDF. Faces without a material are snow."""
+def read_obj(obj_path):
+    """Vertices (world metres, as floats) and faces per material of an OBJ file
+    written by snowfall export. Faces without a material are snow."""
     verts, faces = [], {}
     current = "snow"
     with open(obj_path) as f:
         for line in f:
             if line.startswith("v "):
-                verts.append(line)
+                verts.append([float(x) for x in line.split()[1:4]])
             elif line.startswith("usemtl"):
                 current = line.split()[1]
             elif line.startswith("f "):
                 faces.setdefault(current, []).append(line)
+    return verts, faces
+
+
+def mitsuba_frame(verts):
+    """The frame the Mitsuba scene is written in: `(p - centre) * MM`, the centre
+    that of the flakes' bounding box. Mitsuba 3's scalar variants trace in float32
+    and start every shadow ray `(1 + max |p|) * 8.9e-5` scene units off the surface
+    (`math::RayEpsilon`): in world metres that is 0.09 mm, a sizeable part of a
+    flake, and the light leaked through every gap below it (between the crystals of
+    an aggregate, at the line where two plates cross) and moved shadow edges. In
+    millimetres about the flakes' centre the offset is `8.9e-5` of the distance from
+    that centre, plus 0.09 um. Radiance does not change with the unit."""
+    if not verts:
+        return [0.0, 0.0, 0.0]
+    lo = [min(v[i] for v in verts) for i in range(3)]
+    hi = [max(v[i] for v in verts) for i in range(3)]
+    return [0.5 * (a + b) for a, b in zip(lo, hi)]
+
+
+MM = 1000.0
+
+
+def to_mitsuba(p, centre):
+    return [(p[i] - centre[i]) * MM for i in range(3)]
+
+
+def split_by_material(obj_path, out_dir):
+    """One OBJ file per material (the faces that use it, with every vertex, in the
+    frame of `mitsuba_frame`), so that Mitsuba can give each its own BSDF. Returns
+    the files and the frame's centre (world metres)."""
+    verts, faces = read_obj(obj_path)
+    centre = mitsuba_frame(verts)
+    lines = ["v %.17g %.17g %.17g\n" % tuple(to_mitsuba(v, centre)) for v in verts]
     files = {}
     for name, fs in faces.items():
         path = os.path.join(out_dir, f"mesh_{name}.obj")
         with open(path, "w") as f:
-            f.writelines(verts)
+            f.writelines(lines)
             f.writelines(fs)
         files[name] = path
-    return files
+    return files, centre
 
 
-def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant):
+def sampler_dict(sampler, spp, seed):
+    """Mitsuba's pixel sampler. `stratified` (the default) jitters one sample in each
+    cell of an m x m grid of the pixel when spp = m^2, as snowfall's geometry renderer
+    does, so that the two converge alike at the edges; `independent` draws uniform
+    positions (its noise on a partly covered pixel is 2-4x snowfall's at 256 spp)."""
+    d = {"type": sampler, "sample_count": spp, "seed": seed}
+    if sampler == "stratified":
+        d["jitter"] = True
+    return d
+
+
+def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratified", seed=0):
     import mitsuba as mi
     import numpy as np
 
@@ -172,7 +225,7 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant):
     albedo = sh["albedo"]
     cd = sh["c_diffuse"]
     materials = read_materials(os.path.join(mesh_dir, s["mesh"]["materials"]))
-    meshes = split_by_material(os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir)
+    meshes, centre = split_by_material(os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir)
     scene = {
         "type": "scene",
         # BSDF samples estimate the constant environment with little noise (for a
@@ -188,10 +241,12 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant):
             "type": "perspective",
             "fov": cam["fov_y_deg"],
             "fov_axis": "y",
-            "near_clip": 1e-4,
-            "far_clip": 1e4,
+            "near_clip": 1e-4 * MM,
+            "far_clip": 1e4 * MM,
             "to_world": mi.ScalarTransform4f.look_at(
-                origin=cam["position"], target=cam["target"], up=cam["up"]
+                origin=to_mitsuba(cam["position"], centre),
+                target=to_mitsuba(cam["target"], centre),
+                up=cam["up"],
             ),
             "film": {
                 "type": "hdrfilm",
@@ -200,7 +255,7 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant):
                 "pixel_format": "rgba",
                 "rfilter": {"type": "box"},
             },
-            "sampler": {"type": "independent", "sample_count": spp},
+            "sampler": sampler_dict(sampler, spp, seed),
         },
         "light": {
             "type": "directional",
@@ -253,6 +308,19 @@ def snowfall_image(path, variant):
     return np.array(bmp, dtype=np.float64)
 
 
+def block_ratio(a, b, flake, k=4):
+    """RMSE of the k x k block means of a - b over the blocks holding a flake pixel,
+    as a share of b's mean there: sampling noise falls about k-fold, an error that
+    moves light across pixels does not."""
+    import numpy as np
+
+    h, w = (flake.shape[0] // k) * k, (flake.shape[1] // k) * k
+    blocks = lambda x: x[:h, :w].reshape(h // k, k, w // k, k, -1).mean(axis=(1, 3))
+    keep = flake[:h, :w].reshape(h // k, k, w // k, k).any(axis=(1, 3))
+    d = (blocks(a) - blocks(b))[keep]
+    return float(np.sqrt(np.mean(d * d)) / max(float(np.mean(blocks(b)[keep])), 1e-12))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("config")
@@ -263,6 +331,10 @@ def main():
     ap.add_argument("--out", default=None)
     ap.add_argument("--variant", default="scalar_rgb")
     ap.add_argument("--tolerance", type=float, default=0.01)
+    ap.add_argument("--sampler", default="stratified", choices=["stratified", "independent"])
+    ap.add_argument("--noise-floor", action="store_true",
+                    help="also render Mitsuba with another seed and print the RMSE "
+                         "of Mitsuba against itself")
     a = ap.parse_args()
     if a.spp < 1:
         fail("--spp: allowed: a whole number >= 1")
@@ -288,8 +360,8 @@ def main():
     if len(pngs) != 1:
         fail(f"expected one frame in {frames}, found {len(pngs)}")
     ours = snowfall_image(pngs[0], a.variant)
-    theirs, alpha = mitsuba_image(os.path.join(export, "scene.json"), export, a.spp,
-                                  ambient, a.variant)
+    scene_json = os.path.join(export, "scene.json")
+    theirs, alpha = mitsuba_image(scene_json, export, a.spp, ambient, a.variant, a.sampler, 0)
     import numpy as np
 
     flake = alpha > 0.5
@@ -306,6 +378,14 @@ def main():
     print(f"mean flake radiance (Mitsuba, after exposure): {mean:.5f}")
     print(f"RMSE snowfall - Mitsuba: {rmse:.5f} ({100 * ratio:.2f} % of the mean), "
           f"bias {bias:+.5f}")
+    print(f"after 4 x 4 averaging: {100 * block_ratio(ours, theirs, flake):.2f} % of the mean")
+    if a.noise_floor:
+        again, _ = mitsuba_image(scene_json, export, a.spp, ambient, a.variant, a.sampler, 1)
+        e = (again - theirs)[flake]
+        floor = float(np.sqrt(np.mean(e * e)))
+        print(f"noise floor: Mitsuba against itself (another seed) {floor:.5f} "
+              f"({100 * floor / max(mean, 1e-12):.2f} % of the mean; after 4 x 4 averaging "
+              f"{100 * block_ratio(again, theirs, flake):.2f} %)")
     np.save(os.path.join(out, "difference.npy"), ours - theirs)
     print(f"files: {out}")
     sys.exit(0 if ratio <= a.tolerance else 1)
