@@ -131,6 +131,11 @@ pub struct LightDesc {
     pub ambient: f32,
     /// Whether flakes shadow one another (self-shadowing inside a flake is always on).
     pub shadows: bool,
+    /// Whether the ambient term is multiplied by the sky's visibility (issue 11,
+    /// item 8): the geometry renderer casts `occlusion_rays` cosine-distributed rays.
+    pub ambient_occlusion: bool,
+    /// Occlusion rays per hit of the geometry renderer.
+    pub occlusion_rays: u32,
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -273,6 +273,8 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         intensity: s.get("intensity", 1.0, &Float::closed(0.0, 1e6))?,
         ambient: s.get("ambient", 0.25, &Float::closed(0.0, 1e6))?,
         shadows: s.get("shadows", false, &Bool)?,
+        ambient_occlusion: s.get("ambient_occlusion", false, &Bool)?,
+        occlusion_rays: s.get("occlusion_rays", 16, &Int::range(1, 4096))? as u32,
     };
     s.finish()?;
 

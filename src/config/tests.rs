@@ -190,6 +190,8 @@ fn full_file_sets_every_field() {
             intensity: 3.0,
             ambient: 0.5,
             shadows: true,
+            ambient_occlusion: false,
+            occlusion_rays: 16,
         },
         shading: ShadingDesc {
             c_iso: 0.2,
@@ -345,6 +347,8 @@ const BROKEN: &[(&str, &str, &str)] = &[
     ("[texture]\nresolution = 4\n[reduction]\nmax_entries = [1, 2, 3, 4]\n", "reduction.max_entries", "an array of 4 values; allowed: an integer from 0 to 1048576, or an array of 1 to 3 of them"),
     ("[[object]]\nlevel = 7\n", "object[0].level", "7 is out of range; allowed: an integer from 0 to 6"),
     ("[light]\nshadows = 1\n", "light.shadows", "expected true or false, found an integer (1)"),
+    ("[light]\nambient_occlusion = \"yes\"\n", "light.ambient_occlusion", "expected true or false, found a string"),
+    ("[light]\nocclusion_rays = 0\n", "light.occlusion_rays", "0 is out of range; allowed: an integer from 1 to 4096"),
     ("camera = 3\n", "camera", "expected a table, found an integer (3)"),
     ("[camera]\nup = \"y\"\n", "camera.up", "found a string (\"y\")"),
     ("[camera]\nposition = [0, \"a\", 0]\n", "camera.position", "found y = a string (\"a\")"),

@@ -32,6 +32,14 @@
 //! triangles do too. The triangle hit never shadows itself, so light reaching a side
 //! from behind still feeds its isotropic term `C_i`, as in (17).
 //!
+//! # Sky visibility
+//! With `[light] ambient_occlusion = true` the ambient term is multiplied by the share
+//! of `[light] occlusion_rays` cosine-distributed rays about `N_s` that leave the hit
+//! free (the flake's own triangles always, the others' with `shadows`; see
+//! [`sky_visibility`]), which is what a constant sky of radiance `I_a` gives a
+//! diffuse surface of reflectance `C_d Kd`. Off (the default), the ambient is never
+//! occluded, as in (17).
+//!
 //! # Background and views
 //! Rays that hit nothing see the sky gradient, as in the volume integrator. With
 //! `[output] view = "level"` a hit shows its flake's level colour over black.
@@ -151,11 +159,16 @@ fn shade(scene: &Scene, frame: &Frame, ray: &Ray, hit: SurfaceHit, shadow: &mut 
     let to_light = inst.to_light;
     let cos_beta = to_eye.dot(n_s);
     let cos_theta = to_light.dot(n_s);
-    // Step 2: the light reaching the point.
+    // Step 2: the light reaching the point, and the sky it sees.
     let lit = if light.intensity > 0.0 && !in_shadow(scene, frame, ray, hit, shadow) {
         light.intensity
     } else {
         0.0
+    };
+    let ambient = if light.ambient_occlusion && light.ambient > 0.0 {
+        light.ambient * sky_visibility(scene, frame, ray, hit, n_s, shadow)
+    } else {
+        light.ambient
     };
     // Step 3: (20)'s terms for one side of unit projected area.
     let mut sample = AnisoSample::default();
@@ -168,7 +181,66 @@ fn shade(scene: &Scene, frame: &Frame, ray: &Ray, hit: SurfaceHit, shadow: &mut 
         side,
         shading,
     );
-    sample.emission(lit, light.ambient) * shading.albedo
+    sample.emission(lit, ambient) * shading.albedo
+}
+
+/// The share of `light.occlusion_rays` cosine-distributed rays about the seen side's
+/// normal `n_s` (flake space) that leave the hit without meeting a triangle: the
+/// flake's own always, every other flake's with `light.shadows`. The rays are
+/// stratified in `cos^2 theta` and spread in azimuth by the golden angle, the whole
+/// set shifted by two draws from the stream keyed by (frame, instance, triangle,
+/// hit distance), so a hit's visibility does not depend on threads.
+fn sky_visibility(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    hit: SurfaceHit,
+    n_s: Vec3,
+    shadow: &mut Vec<u32>,
+) -> f32 {
+    let inst = &frame.instances[hit.instance as usize];
+    let geo = scene.geometry(inst.prototype);
+    let world = ray.at(hit.t);
+    let p = inst.flake_from_world.transform_point3(world);
+    let eps = 1e-5 * scene.prototypes[inst.prototype as usize].size_mm.max(1e-3);
+    let world_from_flake = inst.flake_from_world.inverse();
+    let (t, b) = crate::math::basis(n_s);
+    let n = scene.desc.light.occlusion_rays.max(1);
+    let mut r = rng(
+        scene.desc.seed,
+        Stream::Occlusion,
+        &[
+            frame.index as u64,
+            hit.instance as u64,
+            hit.triangle as u64,
+            hit.t.to_bits() as u64,
+        ],
+    );
+    let (s0, s1): (f32, f32) = (r.random(), r.random());
+    const GOLDEN: f32 = 0.618_034;
+    let mut open = 0u32;
+    for i in 0..n {
+        let u = ((i as f32 + s0) / n as f32).min(1.0);
+        let v = (i as f32 * GOLDEN + s1).fract();
+        let (sin_phi, cos_phi) = (std::f32::consts::TAU * v).sin_cos();
+        let radial = u.sqrt();
+        let d =
+            (n_s * (1.0 - u).max(0.0).sqrt() + (t * cos_phi + b * sin_phi) * radial).normalize();
+        if geo
+            .bvh
+            .occluded(p, d, (eps, f32::INFINITY), Some(hit.triangle))
+        {
+            continue;
+        }
+        if scene.desc.light.shadows {
+            let dir = world_from_flake.transform_vector3(d).normalize();
+            if blocked_by_others(scene, frame, &Ray::new(world, dir), hit.instance, shadow) {
+                continue;
+            }
+        }
+        open += 1;
+    }
+    open as f32 / n as f32
 }
 
 /// Whether the light is blocked from the hit: by the flake's own other triangles
@@ -196,17 +268,34 @@ fn in_shadow(
         return false;
     }
     // Step 2: every other flake whose bound the shadow ray crosses.
-    let sray = Ray::new(world, scene.to_light);
+    blocked_by_others(
+        scene,
+        frame,
+        &Ray::new(world, scene.to_light),
+        hit.instance,
+        shadow,
+    )
+}
+
+/// Whether `sray` (camera-relative world, unit direction) meets a triangle of a flake
+/// other than `instance`.
+fn blocked_by_others(
+    scene: &Scene,
+    frame: &Frame,
+    sray: &Ray,
+    instance: u32,
+    shadow: &mut Vec<u32>,
+) -> bool {
     shadow.clear();
-    frame.bvh.candidates(&sray, f32::INFINITY, |j| {
-        if j != hit.instance {
+    frame.bvh.candidates(sray, f32::INFINITY, |j| {
+        if j != instance {
             shadow.push(j);
         }
     });
     shadow.sort_unstable();
     shadow.iter().any(|&j| {
         let other = &frame.instances[j as usize];
-        let Some((t0, t1)) = other.bounds.intersect(&sray, 0.0, f32::INFINITY) else {
+        let Some((t0, t1)) = other.bounds.intersect(sray, 0.0, f32::INFINITY) else {
             return false;
         };
         let o = other.flake_from_world.transform_point3(sray.at(t0));

@@ -133,6 +133,9 @@ pub enum Stream {
     Aggregate = 6,
     /// Sample positions in a pixel (geometry renderer), keyed by (frame, x, y).
     Sample = 7,
+    /// Sky-visibility rays at a surface hit (geometry renderer, `light.ambient_occlusion`),
+    /// keyed by (frame, instance, triangle, hit distance bits).
+    Occlusion = 8,
 }
 
 /// A random generator for `(seed, purpose, ids...)`; the same key always gives the
