@@ -5,13 +5,14 @@
     python3 tools/mitsuba_check.py CONFIG --frame K [--spp N] [--no-ambient]
                                    [--snowfall PATH] [--out DIR] [--variant V]
                                    [--sampler stratified|independent] [--noise-floor]
+                                   [--occlusion]
 
 Steps:
 1. Writes a copy of the scene CONFIG with the terms a diffuse BSDF cannot model
    switched off: `shading.c_iso = 0` (light-dependent isotropic scattering) and
    `shading.c_specular = 0` (Phong specular), `light.shadows = true` (every flake
-   shadows the others, as in Mitsuba), and with `--no-ambient` also
-   `light.ambient = 0`. Everything else is the user's scene.
+   shadows the others, as in Mitsuba), with `--no-ambient` also
+   `light.ambient = 0`, with `--occlusion` `light.ambient_occlusion = true`. Everything else is the user's scene.
 2. `snowfall export` of frame K of that copy (world-space OBJ + MTL, scene.json).
 3. Converts scene.json and the meshes into a Mitsuba scene and renders it with direct
    light only (`direct` integrator), K's camera, `--spp` samples per pixel (the
@@ -33,8 +34,8 @@ The mapping (snowfall's surface shading, with c_iso = c_specular = 0, is
   `pi I` (a diffuse BSDF of reflectance rho reflects `rho E cos(theta) / pi`);
 - the ambient term `I_a C_d Kd` becomes a `constant` environment of radiance `I_a`,
   hidden from the camera (`hide_emitters`). Mitsuba occludes it where the geometry
-  hides the sky; snowfall does not (its ambient is never shadowed): use
-  `--no-ambient` to compare what both model;
+  hides the sky; snowfall only with `light.ambient_occlusion` (`--occlusion` sets
+  it in the copy): use `--no-ambient` or `--occlusion` to compare what both model;
 - the sky that camera rays see is snowfall's screen-space gradient
   (`top + (bottom - top) (y + 0.5) / height` per pixel row), laid under the Mitsuba
   image with its alpha, since it is not an environment;
@@ -95,7 +96,7 @@ def toml_text(doc):
     return "\n".join(lines) + "\n"
 
 
-def comparable_config(config, out_dir, ambient):
+def comparable_config(config, out_dir, ambient, occlusion=False):
     """The scene with the terms a diffuse BSDF cannot model switched off, written to
     out_dir (mesh paths made absolute)."""
     try:
@@ -114,6 +115,13 @@ def comparable_config(config, out_dir, ambient):
     doc.setdefault("light", {})["shadows"] = True
     if not ambient:
         doc["light"]["ambient"] = 0.0
+    if occlusion:
+        doc["light"]["ambient_occlusion"] = True
+    # One image: the geometry renderer reads no texture, but a list of methods would
+    # still name one frame per method.
+    method = doc.get("texture", {}).get("method")
+    if isinstance(method, list) and method:
+        doc["texture"]["method"] = method[0]
     stem = os.path.splitext(os.path.basename(config))[0]
     doc.setdefault("scene", {}).setdefault("name", stem.replace(".", "_"))
     path = os.path.join(out_dir, "scene.toml")
@@ -332,6 +340,9 @@ def main():
     ap.add_argument("--variant", default="scalar_rgb")
     ap.add_argument("--tolerance", type=float, default=0.01)
     ap.add_argument("--sampler", default="stratified", choices=["stratified", "independent"])
+    ap.add_argument("--occlusion", action="store_true",
+                    help="snowfall's ambient term occluded as Mitsuba's sky "
+                         "(light.ambient_occlusion = true)")
     ap.add_argument("--noise-floor", action="store_true",
                     help="also render Mitsuba with another seed and print the RMSE "
                          "of Mitsuba against itself")
@@ -350,10 +361,12 @@ def main():
     out = a.out or tempfile.mkdtemp(prefix="mitsuba-check-")
     os.makedirs(out, exist_ok=True)
     ambient = not a.no_ambient
-    config = comparable_config(a.config, out, ambient)
+    config = comparable_config(a.config, out, ambient, a.occlusion)
     export = os.path.join(out, "export")
     run([a.snowfall, "export", config, "--frame", str(a.frame), "--out", export, "--quiet"])
     frames = os.path.join(out, "frames")
+    for old in glob.glob(os.path.join(frames, "frame_*.png")):
+        os.remove(old)  # a previous run's frames in the same --out
     run([a.snowfall, "render", config, "--renderer", "geometry", "--spp", str(a.spp),
          "--frames", str(a.frame), "--out", frames, "--force", "--quiet"])
     pngs = sorted(glob.glob(os.path.join(frames, "frame_*.png")))
