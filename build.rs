@@ -20,12 +20,15 @@ fn main() {
     let commit = git(&["rev-parse", "--short=12", "HEAD"]);
     // Build again when HEAD moves: the HEAD file, the branch it names and the packed
     // refs, those of them that exist (cargo reruns a script on every build while a
-    // path it watches is missing).
-    if let Some(dir) = git(&["rev-parse", "--git-dir"]) {
-        let dir = PathBuf::from(dir);
-        let mut watched = vec![dir.join("HEAD"), dir.join("packed-refs")];
+    // path it watches is missing). `--git-path` finds each where git keeps it: in a
+    // linked worktree HEAD is the worktree's own, the branches and packed refs are
+    // the main repository's.
+    let path = |name: &str| git(&["rev-parse", "--git-path", name]).map(PathBuf::from);
+    if let Some(head_file) = path("HEAD") {
+        let mut watched = vec![head_file];
+        watched.extend(path("packed-refs"));
         if let Some(head) = git(&["symbolic-ref", "-q", "HEAD"]) {
-            watched.push(dir.join(head));
+            watched.extend(path(&head));
         }
         for path in watched.iter().filter(|p| p.is_file()) {
             println!("cargo:rerun-if-changed={}", path.display());
