@@ -24,6 +24,15 @@
 //!   consecutive frames (0 when the image changes exactly as the reference does);
 //!   `flicker_ratio` is RMS(`d_image`) / RMS(`d_reference`) (1 = as much change as the
 //!   reference, above 1 = flickers more).
+//! - Level buckets ([`BUCKETS`], [`bucket_of_level`], [`BucketErrors`]): every pixel
+//!   is given to at most one bucket (near, mid, far) by the study, once per frame and
+//!   the same for every image compared; a bucket's `rmse_flake` is the squared error
+//!   of its pixels per reference flake pixel among them, as `rmse_flake` is of the
+//!   whole image.
+//! - The reference's own error ([`Moments`], [`ReferenceError`]): per pixel and
+//!   channel the variance of its sample mean, `s^2 / n`; its RMS over the image per
+//!   flake pixel (normalised as `rmse_flake`) is what the reference's noise adds to
+//!   every `rmse_flake` measured against it, in quadrature.
 
 use glam::Vec3;
 
@@ -75,6 +84,9 @@ pub struct ImageMetrics {
     pub light: f64,
     /// Flake light of the reference.
     pub reference_light: f64,
+    /// `rmse_flake` per level bucket ([`BUCKETS`]; `None` where the bucket has no
+    /// reference flake pixel, or when no buckets were given: [`compare`] gives none).
+    pub rmse_bucket: [Option<f64>; 3],
 }
 
 /// An image with its background: the same frame rendered with no flake.
@@ -112,11 +124,7 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
         let d = p - r;
         sq += (d * d).to_array().iter().map(|&v| v as f64).sum::<f64>();
         bias += luminance(p) - luminance(r);
-        let touched = ((reference.pixels[i] - reference.background[i]) * exposure)
-            .abs()
-            .max_element()
-            > FLAKE_EPS;
-        flake_pixels += touched as usize;
+        flake_pixels += is_flake_pixel(reference, i, exposure) as usize;
     }
     let mse = sq / (3 * n.max(1)) as f64;
     // No flake in the reference: the error per pixel of the image.
@@ -141,6 +149,7 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
         light_ratio,
         light,
         reference_light,
+        rmse_bucket: [None; 3],
     }
 }
 
@@ -183,6 +192,188 @@ pub fn block_squared_error(
         }
     }
     sq
+}
+
+/// The level buckets, by name (`rmse_flake_near`, ... in a study's CSV).
+pub const BUCKETS: [&str; 3] = ["near", "mid", "far"];
+
+/// A pixel in no bucket (no flake owns it).
+pub const NO_BUCKET: u8 = u8::MAX;
+
+/// The bucket of a flake drawn at `level` of a texture with `levels` levels
+/// (`widened`: a sub-pixel flake at the one-voxel level, drawn larger): 0 (near)
+/// for levels 0 and 1, where a flake spans about `2^(levels - 1)` and half that many
+/// pixels and shows its arms; 2 (far) for the two coarsest levels (from level 2 on)
+/// and every widened flake, a few pixels or less; 1 (mid) for the levels between.
+/// At 64^3 (seven levels): near 0-1, mid 2-4, far 5-6 and widened.
+pub fn bucket_of_level(level: u32, levels: u32, widened: bool) -> u8 {
+    let far_from = levels.saturating_sub(2).max(2);
+    if widened || level >= far_from {
+        2
+    } else if level <= 1 {
+        0
+    } else {
+        1
+    }
+}
+
+/// The levels bucket `b` holds with `levels` levels, as text (`"5-6 and widened"`),
+/// or `None` if it holds none (and no widened flake).
+pub fn bucket_levels(b: usize, levels: u32) -> Option<String> {
+    let ls: Vec<u32> = (0..levels)
+        .filter(|&l| bucket_of_level(l, levels, false) as usize == b)
+        .collect();
+    let span = match (ls.first(), ls.last()) {
+        (Some(a), Some(z)) if a == z => format!("{a}"),
+        (Some(a), Some(z)) => format!("{a}-{z}"),
+        _ => String::new(),
+    };
+    match (b, span.is_empty()) {
+        (2, true) => Some("widened".into()),
+        (2, false) => Some(format!("{span} and widened")),
+        (_, true) => None,
+        (_, false) => Some(span),
+    }
+}
+
+/// Squared errors and reference flake pixels per bucket, summed over frames.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BucketErrors {
+    /// Squared error over the bucket's pixels, summed over the channels.
+    pub squared: [f64; 3],
+    /// Reference flake pixels (as [`compare`] counts them) in the bucket.
+    pub flake_pixels: [usize; 3],
+}
+
+impl BucketErrors {
+    /// Adds one frame: `buckets` holds each pixel's bucket (or [`NO_BUCKET`]).
+    pub fn add(&mut self, image: &[Vec3], reference: Shot, buckets: &[u8], exposure: f32) {
+        for (i, &b) in buckets.iter().enumerate() {
+            if b >= 3 {
+                continue;
+            }
+            let b = b as usize;
+            let d = (image[i] - reference.pixels[i]) * exposure;
+            self.squared[b] += (d * d).to_array().iter().map(|&v| v as f64).sum::<f64>();
+            self.flake_pixels[b] += is_flake_pixel(reference, i, exposure) as usize;
+        }
+    }
+
+    /// Bucket `b`'s RMSE per reference flake pixel, `None` if it has none.
+    pub fn rmse(&self, b: usize) -> Option<f64> {
+        (self.flake_pixels[b] > 0)
+            .then(|| (self.squared[b] / (3 * self.flake_pixels[b]) as f64).sqrt())
+    }
+}
+
+/// Whether pixel `i` of `shot` shows a flake: it differs from its background by more
+/// than [`FLAKE_EPS`] in some channel (after `exposure`).
+pub fn is_flake_pixel(shot: Shot, i: usize, exposure: f32) -> bool {
+    ((shot.pixels[i] - shot.background[i]) * exposure)
+        .abs()
+        .max_element()
+        > FLAKE_EPS
+}
+
+/// Running sample moments of one pixel's samples, per channel (Welford's update, in
+/// f64).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Moments {
+    n: u32,
+    mean: [f64; 3],
+    m2: [f64; 3],
+}
+
+impl Moments {
+    pub fn push(&mut self, v: Vec3) {
+        self.n += 1;
+        let n = self.n as f64;
+        for c in 0..3 {
+            let x = v[c] as f64;
+            let d = x - self.mean[c];
+            self.mean[c] += d / n;
+            self.m2[c] += d * (x - self.mean[c]);
+        }
+    }
+
+    /// Samples pushed.
+    pub fn count(&self) -> u32 {
+        self.n
+    }
+
+    /// The unbiased sample variance `s^2` per channel (0 below two samples).
+    pub fn variance(&self) -> [f64; 3] {
+        if self.n < 2 {
+            return [0.0; 3];
+        }
+        self.m2.map(|m| m / (self.n - 1) as f64)
+    }
+
+    /// The estimated variance of the samples' mean, `s^2 / n`, per channel: the
+    /// standard error squared.
+    pub fn variance_of_mean(&self) -> Vec3 {
+        let n = self.n.max(1) as f64;
+        let v = self.variance().map(|s| (s / n) as f32);
+        Vec3::from_array(v)
+    }
+}
+
+/// The reference's own standard error, summed over frames ([`ReferenceError::add`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ReferenceError {
+    /// The variance of the mean over every pixel and channel (after exposure).
+    pub variance: f64,
+    /// Reference flake pixels.
+    pub flake_pixels: usize,
+    /// Over the flake pixels: the sum and the largest of the per-pixel standard error
+    /// (the RMS over the channels of each channel's).
+    pub se_sum: f64,
+    pub se_max: f64,
+    /// The variance of the mean over each bucket's pixels, and its flake pixels.
+    pub bucket_variance: [f64; 3],
+    pub bucket_flake_pixels: [usize; 3],
+}
+
+impl ReferenceError {
+    /// Adds one frame of the reference: `variance` per pixel and channel (before
+    /// exposure, [`Moments::variance_of_mean`]), `buckets` per pixel.
+    pub fn add(&mut self, reference: Shot, variance: &[Vec3], buckets: &[u8], exposure: f32) {
+        let e2 = (exposure as f64) * (exposure as f64);
+        for (i, v) in variance.iter().enumerate() {
+            let v: f64 = v.to_array().iter().map(|&c| c as f64).sum::<f64>() * e2;
+            self.variance += v;
+            let flake = is_flake_pixel(reference, i, exposure);
+            if flake {
+                self.flake_pixels += 1;
+                let se = (v / 3.0).sqrt();
+                self.se_sum += se;
+                self.se_max = self.se_max.max(se);
+            }
+            if let Some(&b) = buckets.get(i).filter(|&&b| b < 3) {
+                self.bucket_variance[b as usize] += v;
+                self.bucket_flake_pixels[b as usize] += flake as usize;
+            }
+        }
+    }
+
+    /// The RMS standard error per flake pixel, normalised as `rmse_flake` (the
+    /// image's whole variance over 3 x the flake pixels): an image equal to the
+    /// truth would measure about this `rmse_flake` against the reference.
+    pub fn rms(&self) -> f64 {
+        (self.variance / (3 * self.flake_pixels.max(1)) as f64).sqrt()
+    }
+
+    /// The mean per-pixel standard error over the flake pixels.
+    pub fn mean(&self) -> f64 {
+        self.se_sum / self.flake_pixels.max(1) as f64
+    }
+
+    /// [`ReferenceError::rms`] over bucket `b`'s pixels, `None` if it has no flake
+    /// pixel.
+    pub fn bucket_rms(&self, b: usize) -> Option<f64> {
+        (self.bucket_flake_pixels[b] > 0)
+            .then(|| (self.bucket_variance[b] / (3 * self.bucket_flake_pixels[b]) as f64).sqrt())
+    }
 }
 
 /// Temporal change of an animation against its reference's.
@@ -294,6 +485,124 @@ mod tests {
         assert!(
             (m.rmse_flake_box[0] - 0.8 / 4.0 / 4.0).abs() < 1e-6,
             "{m:?}"
+        );
+    }
+
+    #[test]
+    fn the_standard_error_estimate_is_right_on_known_samples() {
+        // By hand: 1, 2, 3, 4 has s^2 = 5/3, so the mean's variance is 5/12.
+        let mut m = Moments::default();
+        for v in [1.0, 2.0, 3.0, 4.0] {
+            m.push(Vec3::new(v, 2.0 * v, 7.0));
+        }
+        let v = m.variance_of_mean();
+        assert!((v.x as f64 - 5.0 / 12.0).abs() < 1e-6, "{v}");
+        assert!((v.y as f64 - 4.0 * 5.0 / 12.0).abs() < 1e-6, "{v}");
+        assert_eq!(v.z, 0.0);
+        let mut one = Moments::default();
+        one.push(Vec3::ONE);
+        assert_eq!(one.variance_of_mean(), Vec3::ZERO);
+        // Uniform on [0, 1): sigma^2 = 1/12. Over 4000 means of 256 samples, the
+        // estimated variance of a mean averages 1/(12 * 256), and matches the spread
+        // the means really have (within 5 %: the spread of 4000 means is known to
+        // about 2.2 %).
+        use rand::Rng;
+        let mut r = crate::math::rng(1, crate::math::Stream::Sample, &[99]);
+        let (trials, n) = (4000, 256);
+        let (mut est, mut means) = (0.0f64, Vec::new());
+        for _ in 0..trials {
+            let mut m = Moments::default();
+            for _ in 0..n {
+                let x: f32 = r.random();
+                m.push(Vec3::splat(x));
+            }
+            est += m.variance_of_mean().x as f64 / trials as f64;
+            means.push(m.mean[0]);
+        }
+        let truth = 1.0 / 12.0 / n as f64;
+        assert!((est / truth - 1.0).abs() < 0.01, "{est} against {truth}");
+        let mu = means.iter().sum::<f64>() / trials as f64;
+        let spread = means.iter().map(|x| (x - mu) * (x - mu)).sum::<f64>() / (trials - 1) as f64;
+        assert!((spread / est - 1.0).abs() < 0.05, "{spread} against {est}");
+    }
+
+    #[test]
+    fn the_reference_error_is_pooled_per_flake_pixel() {
+        // 4 pixels; pixels 0 and 1 are flake pixels. Variances of the mean per
+        // channel: 0.01 (pixel 0), 0.04 (pixel 1), 0.0003 (pixel 2, sky), 0.
+        let bg = vec![Vec3::splat(0.1); 4];
+        let mut reference = bg.clone();
+        reference[0] = Vec3::splat(0.5);
+        reference[1] = Vec3::splat(0.3);
+        let var = [
+            Vec3::splat(0.01),
+            Vec3::splat(0.04),
+            Vec3::splat(0.0003),
+            Vec3::ZERO,
+        ];
+        let buckets = [0, 2, 2, NO_BUCKET];
+        let mut e = ReferenceError::default();
+        e.add(shot(&reference, &bg), &var, &buckets, 1.0);
+        assert_eq!(e.flake_pixels, 2);
+        // Every pixel's variance over the flake pixels: (0.03 + 0.12 + 0.0009) / 6.
+        assert!((e.rms() - (0.1509f64 / 6.0).sqrt()).abs() < 1e-6, "{e:?}");
+        assert!((e.mean() - 0.15).abs() < 1e-6 && (e.se_max - 0.2).abs() < 1e-6);
+        assert!((e.bucket_rms(0).unwrap() - 0.1).abs() < 1e-6);
+        assert!((e.bucket_rms(2).unwrap() - (0.1209f64 / 3.0).sqrt()).abs() < 1e-6);
+        assert_eq!(e.bucket_rms(1), None);
+        // Exposure scales the standard error linearly.
+        let mut e2 = ReferenceError::default();
+        e2.add(shot(&reference, &bg), &var, &buckets, 2.0);
+        assert!((e2.rms() - 2.0 * e.rms()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn buckets_follow_the_level_count_and_split_the_error() {
+        // Seven levels (64^3): near 0-1, mid 2-4, far 5-6 and every widened flake.
+        let seven: Vec<u8> = (0..7).map(|l| bucket_of_level(l, 7, false)).collect();
+        assert_eq!(seven, [0, 0, 1, 1, 1, 2, 2]);
+        assert_eq!(bucket_of_level(6, 7, true), 2);
+        assert_eq!(bucket_of_level(0, 7, true), 2);
+        assert_eq!(
+            (0..3).map(|b| bucket_levels(b, 7)).collect::<Vec<_>>(),
+            [
+                Some("0-1".to_string()),
+                Some("2-4".to_string()),
+                Some("5-6 and widened".to_string())
+            ]
+        );
+        // Five levels (16^3): near 0-1, mid 2, far 3-4; three: no mid.
+        let five: Vec<u8> = (0..5).map(|l| bucket_of_level(l, 5, false)).collect();
+        assert_eq!(five, [0, 0, 1, 2, 2]);
+        let three: Vec<u8> = (0..3).map(|l| bucket_of_level(l, 3, false)).collect();
+        assert_eq!(three, [0, 0, 2]);
+        assert_eq!(bucket_levels(1, 3), None);
+        assert_eq!(bucket_levels(2, 1), Some("widened".to_string()));
+        // A hand-made frame of 6 pixels: flake pixels 0, 1, 2, 3 (reference 0.5 over
+        // 0.1); pixel 4 is sky in the near bucket (a flake's bound covers it), pixel
+        // 5 in none. The image is off by 0.1 at 0, 0.2 at 2, 0.3 at 4, 0.4 at 5.
+        let bg = vec![Vec3::splat(0.1); 6];
+        let mut reference = bg.clone();
+        for p in reference.iter_mut().take(4) {
+            *p = Vec3::splat(0.5);
+        }
+        let mut image = reference.clone();
+        for (i, d) in [(0, 0.1), (2, 0.2), (4, 0.3), (5, 0.4)] {
+            image[i] += Vec3::splat(d);
+        }
+        let buckets = [0, 0, 2, 2, 0, NO_BUCKET];
+        let mut e = BucketErrors::default();
+        e.add(&image, shot(&reference, &bg), &buckets, 1.0);
+        assert_eq!(e.flake_pixels, [2, 0, 2]);
+        // Near: (0.1^2 + 0.3^2) x 3 channels over 2 flake pixels x 3 channels.
+        assert!(
+            (e.rmse(0).unwrap() - (0.1f64 / 2.0).sqrt()).abs() < 1e-6,
+            "{e:?}"
+        );
+        assert_eq!(e.rmse(1), None);
+        assert!(
+            (e.rmse(2).unwrap() - (0.04f64 / 2.0).sqrt()).abs() < 1e-6,
+            "{e:?}"
         );
     }
 

@@ -53,6 +53,43 @@ pub struct RunSummary {
 
 /// Renders one prepared frame into a film.
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
+    render_pixels(scene, frame, integrator, 0, false).0
+}
+
+/// [`render_frame`] with the geometry renderer's sample positions drawn from another
+/// stream, and each pixel's sampling variance.
+///
+/// `stream` 0 is [`render_frame`]'s (the same bytes); any other value draws every
+/// pixel's jitter from the seed `mix_seed([seed, SAMPLE_STREAM_SALT, stream])` in
+/// place of the scene's seed, so its samples are independent of stream 0's (the
+/// study's reference against the geometry points it judges). The flakes, their
+/// motion and everything else keep the scene's seed.
+///
+/// With `variance`, the second film holds per pixel and channel the variance of the
+/// pixel's mean, `s^2 / n` with `s^2` the unbiased sample variance of its `n` samples
+/// (Welford's update in f64; 0 where `n < 2`; before the exposure). The sampler
+/// stratifies the pixel, whose estimator has at most the variance of `n` independent
+/// samples, so `s^2 / n` is an upper estimate of the mean's true variance.
+pub fn render_frame_stream(
+    scene: &Scene,
+    frame: &Frame,
+    integrator: Integrator,
+    stream: u64,
+    variance: bool,
+) -> (Film, Option<Vec<glam::Vec3>>) {
+    render_pixels(scene, frame, integrator, stream, variance)
+}
+
+/// Mixed into the seed of a sample stream other than 0 ([`render_frame_stream`]).
+pub const SAMPLE_STREAM_SALT: u64 = 0x5EED_5A3F_11E5_0001;
+
+fn render_pixels(
+    scene: &Scene,
+    frame: &Frame,
+    integrator: Integrator,
+    stream: u64,
+    variance: bool,
+) -> (Film, Option<Vec<glam::Vec3>>) {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let mut film = Film::new(w, h);
     if let Integrator::Geometry { .. } = integrator {
@@ -67,13 +104,24 @@ pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Fil
         }
     }
     let spp = integrator.samples_per_pixel();
-    let seed = scene.desc.seed;
+    let seed = if stream == 0 {
+        scene.desc.seed
+    } else {
+        crate::math::mix_seed(&[scene.desc.seed, SAMPLE_STREAM_SALT, stream])
+    };
+    let mut var = vec![glam::Vec3::ZERO; if variance { film.pixels.len() } else { 0 }];
+    let mut var_rows: Vec<&mut [glam::Vec3]> = if variance {
+        var.chunks_mut(w as usize).collect()
+    } else {
+        (0..h).map(|_| &mut [][..]).collect()
+    };
     film.pixels
         .par_chunks_mut(w as usize)
+        .zip(var_rows.par_iter_mut())
         .enumerate()
         .for_each_init(
             || (Scratch::default(), Vec::new()),
-            |(scratch, offsets), (y, row)| {
+            |(scratch, offsets), (y, (row, var_row))| {
                 for (x, px) in row.iter_mut().enumerate() {
                     if spp == 1 {
                         let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
@@ -88,15 +136,23 @@ pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Fil
                         offsets,
                     );
                     let mut sum = glam::Vec3::ZERO;
+                    let mut moments = crate::metrics::Moments::default();
                     for &(u, v) in offsets.iter() {
                         let ray = scene.camera.ray(x as f32 + u, y as f32 + v);
-                        sum += integrator.radiance(scene, frame, &ray, scratch);
+                        let l = integrator.radiance(scene, frame, &ray, scratch);
+                        sum += l;
+                        if variance {
+                            moments.push(l);
+                        }
                     }
                     *px = sum / spp as f32;
+                    if variance {
+                        var_row[x] = moments.variance_of_mean();
+                    }
                 }
             },
         );
-    film
+    (film, variance.then_some(var))
 }
 
 /// Renders frame `index` from scratch (prepare and render), e.g. for tests.

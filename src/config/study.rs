@@ -9,7 +9,9 @@
 //! errors = ["rmse_flake", "rmse_flake_4x4"]   # the errors plotted against time and bytes
 //!
 //! [reference]
-//! spp = 256                   # the geometry renderer's samples per pixel
+//! spp = 1024                  # the geometry renderer's samples per pixel, or "auto"
+//! standard_error_fraction = 0.25   # the bound on the reference's own error
+//! # start_spp = 256, max_spp = 4096: where "auto" starts doubling, and its cap
 //!
 //! [base]                      # keys of the scene file, overriding it for every point
 //! output = { width = 160, height = 90 }
@@ -156,6 +158,11 @@ pub enum ErrorMeasure {
     /// `flicker`: the frame-to-frame change against the reference's (two frames or
     /// more).
     Flicker,
+    /// `rmse_flake` over the pixels of one level bucket ([`crate::metrics::BUCKETS`]:
+    /// near, mid, far).
+    RmseNear,
+    RmseMid,
+    RmseFar,
 }
 
 /// Every error measure by its name in a study file (`study.errors`).
@@ -166,6 +173,9 @@ pub const ERROR_MEASURES: &[(&str, ErrorMeasure)] = &[
     ("rmse_flake_8x8", ErrorMeasure::RmseFlake8),
     ("light_error", ErrorMeasure::LightError),
     ("flicker", ErrorMeasure::Flicker),
+    ("rmse_flake_near", ErrorMeasure::RmseNear),
+    ("rmse_flake_mid", ErrorMeasure::RmseMid),
+    ("rmse_flake_far", ErrorMeasure::RmseFar),
 ];
 
 impl ErrorMeasure {
@@ -177,6 +187,9 @@ impl ErrorMeasure {
             .map_or("error", |(n, _)| n)
     }
 }
+
+/// `reference.spp` when the study file does not set it.
+pub const DEFAULT_REFERENCE_SPP: u32 = 1024;
 
 /// Most points a study may have (texture points plus geometry points).
 pub const MAX_POINTS: usize = 2000;
@@ -195,8 +208,19 @@ pub struct StudyDesc {
     pub frames: Range<u32>,
     /// Timed runs per point.
     pub repeats: u32,
-    /// Samples per pixel of the reference (geometry renderer).
+    /// Samples per pixel of the reference (geometry renderer); with
+    /// `reference_auto`, the count it starts from.
     pub reference_spp: u32,
+    /// `reference.spp = "auto"`: the reference's spp is doubled until its RMS
+    /// standard error over flake pixels is at most `standard_error_fraction` of the
+    /// smallest `rmse_flake` compared with it (or `reference_max_spp` is reached).
+    pub reference_auto: bool,
+    /// `reference.max_spp`: the most `"auto"` doubles to.
+    pub reference_max_spp: u32,
+    /// `reference.standard_error_fraction`: the bound on the reference's RMS standard
+    /// error, as a share of the smallest error compared (checked and reported in
+    /// both modes; `"auto"` renders until it holds).
+    pub standard_error_fraction: f64,
     /// Swept axes with their values, in [`AXES`] order; absent axes are not listed.
     pub sweep: Vec<(Axis, Vec<Value>)>,
     /// Samples per pixel of the geometry points (none: no geometry points).
@@ -262,7 +286,44 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     s.finish()?;
 
     let mut r = root.section("reference")?;
-    let reference_spp = r.get("spp", 256, &Int::range(1, super::MAX_SPP as i64))? as u32;
+    let spp_range = Int::range(2, super::MAX_SPP as i64);
+    let reference_auto = matches!(r.raw("spp"), Some(Value::String(a)) if a == "auto");
+    let reference_spp = if reference_auto {
+        r.get("start_spp", 256, &spp_range)? as u32
+    } else {
+        if r.has("spp") && !matches!(r.raw("spp"), Some(Value::Integer(_))) {
+            let v = r.raw("spp").map_or(String::new(), found);
+            return Err(r.error(
+                "spp",
+                format!(
+                    "expected an integer from 2 to {} or \"auto\", found {v}",
+                    super::MAX_SPP
+                ),
+            ));
+        }
+        for key in ["start_spp", "max_spp"] {
+            if r.has(key) {
+                return Err(r.error(key, "allowed only with spp = \"auto\""));
+            }
+        }
+        r.get("spp", DEFAULT_REFERENCE_SPP as i64, &spp_range)? as u32
+    };
+    let reference_max_spp = if reference_auto {
+        r.get("max_spp", super::MAX_SPP as i64, &spp_range)? as u32
+    } else {
+        super::MAX_SPP
+    };
+    if reference_auto && reference_max_spp < reference_spp {
+        return Err(r.error(
+            "max_spp",
+            format!("{reference_max_spp} is below start_spp ({reference_spp}); allowed: at least start_spp"),
+        ));
+    }
+    let standard_error_fraction = r.get(
+        "standard_error_fraction",
+        0.25,
+        &Float::open_closed(0.0, 1.0),
+    )? as f64;
     r.finish()?;
 
     // The scene, then [base] over it.
@@ -380,6 +441,9 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         frames,
         repeats,
         reference_spp,
+        reference_auto,
+        reference_max_spp,
+        standard_error_fraction,
         sweep,
         geometry_spp,
         lod_blend,
@@ -754,8 +818,52 @@ shadows = [false, true]
         );
         assert!(g.light.shadows);
         let r = s.reference_desc(&points[1]).unwrap();
-        assert_eq!(r.render.spp, 256);
+        assert_eq!(r.render.spp, DEFAULT_REFERENCE_SPP);
         assert!(r.light.shadows);
+        assert!(!s.reference_auto && s.standard_error_fraction == 0.25);
+    }
+
+    #[test]
+    fn the_reference_is_a_count_or_auto() {
+        let s = study("[study]\nscene = \"scene.toml\"\n[reference]\nspp = \"auto\"\nstart_spp = 16\nmax_spp = 256\nstandard_error_fraction = 0.1\n").unwrap();
+        assert!(s.reference_auto);
+        assert_eq!((s.reference_spp, s.reference_max_spp), (16, 256));
+        assert!((s.standard_error_fraction - 0.1).abs() < 1e-7);
+        let s = study("[study]\nscene = \"scene.toml\"\n[reference]\nspp = \"auto\"\n").unwrap();
+        assert_eq!(
+            (s.reference_spp, s.reference_max_spp),
+            (256, crate::config::MAX_SPP)
+        );
+        for (text, key) in [
+            ("spp = \"many\"", "reference.spp"),
+            ("spp = 1", "reference.spp"),
+            ("spp = 2.5", "reference.spp"),
+            ("spp = 64\nmax_spp = 128", "reference.max_spp"),
+            (
+                "spp = \"auto\"\nstart_spp = 512\nmax_spp = 256",
+                "reference.max_spp",
+            ),
+            (
+                "standard_error_fraction = 0",
+                "reference.standard_error_fraction",
+            ),
+            (
+                "standard_error_fracton = 0.5",
+                "did you mean `standard_error_fraction`",
+            ),
+        ] {
+            let e = study(&format!(
+                "[study]\nscene = \"scene.toml\"\n[reference]\n{text}\n"
+            ))
+            .unwrap_err();
+            assert!(e.to_string().contains(key), "{text}: {e}");
+            assert_eq!(e.exit_code(), 2);
+        }
+        let s = study(
+            "[study]\nscene = \"scene.toml\"\nerrors = [\"rmse_flake_far\", \"rmse_flake_near\"]\n",
+        )
+        .unwrap();
+        assert_eq!(s.errors, [ErrorMeasure::RmseFar, ErrorMeasure::RmseNear]);
     }
 
     #[test]

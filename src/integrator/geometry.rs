@@ -85,6 +85,12 @@ pub fn radiance(
     shade(scene, frame, ray, hit, &mut scratch.shadow)
 }
 
+/// The index in `frame.instances` of the flake whose triangles `ray` meets first, if
+/// any (the study's level buckets: which flake a pixel shows).
+pub fn first_hit(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Option<u32> {
+    nearest_hit(scene, frame, ray, &mut scratch.candidates).map(|h| h.instance)
+}
+
 /// The nearest triangle hit over every flake whose bound the ray crosses.
 fn nearest_hit(
     scene: &Scene,

@@ -31,8 +31,8 @@ use crate::config::{Method, Renderer, SceneDesc};
 use crate::error::{Error, Result};
 use crate::film::Film;
 use crate::integrator::Integrator;
-use crate::metrics::{compare, flicker, ImageMetrics, Shot};
-use crate::render::render_frame;
+use crate::metrics::{compare, flicker, BucketErrors, ImageMetrics, ReferenceError, Shot};
+use crate::render::{render_frame, render_frame_stream};
 use crate::scene::{Frame, PrepareTimes, Scene};
 
 /// How a study runs.
@@ -100,6 +100,7 @@ impl PointResult {
             *v = canonical(*v);
         }
         m.rmse_flake_box = m.rmse_flake_box.map(canonical);
+        m.rmse_bucket = m.rmse_bucket.map(|b| b.map(canonical));
         m.light = 0.0;
         m.reference_light = 0.0;
         self.flicker = self.flicker.map(|(a, b)| (canonical(a), canonical(b)));
@@ -116,8 +117,168 @@ impl PointResult {
 struct Reference {
     films: Vec<Film>,
     backgrounds: Vec<Film>,
+    /// Per frame, per pixel and channel: the variance of the pixel's sample mean
+    /// (before the exposure).
+    variance: Vec<Vec<Vec3>>,
+    /// Per frame, per pixel: its level bucket ([`pixel_buckets`]).
+    buckets: Vec<Vec<u8>>,
+    /// Its own standard error over the study's frames.
+    error: ReferenceError,
     frame_ms: f64,
     spp: u32,
+}
+
+/// The sample stream of the study's reference ([`render_frame_stream`]): the
+/// geometry points draw stream 0, so the reference's samples are independent of
+/// every point it judges.
+pub const REFERENCE_STREAM: u64 = 1;
+
+/// What a study records of a reference (`references.csv`, the report, the summary).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceRecord {
+    pub shadows: bool,
+    /// Prepare plus render, ms per frame.
+    pub frame_ms: f64,
+    pub spp: u32,
+    /// Its RMS standard error per flake pixel ([`ReferenceError::rms`]), the mean
+    /// and the largest per-pixel standard error over the flake pixels, and the RMS
+    /// per level bucket.
+    pub rms_se: f64,
+    pub mean_se: f64,
+    pub max_se: f64,
+    pub bucket_se: [Option<f64>; 3],
+}
+
+impl Reference {
+    fn record(&self, shadows: bool) -> ReferenceRecord {
+        let c = canonical;
+        ReferenceRecord {
+            shadows,
+            frame_ms: self.frame_ms,
+            spp: self.spp,
+            rms_se: c(self.error.rms()),
+            mean_se: c(self.error.mean()),
+            max_se: c(self.error.se_max),
+            bucket_se: [0, 1, 2].map(|b| self.error.bucket_rms(b).map(c)),
+        }
+    }
+}
+
+/// Each pixel's level bucket in one frame of the reference's scene, the same for
+/// every point compared: the flake whose triangles the pixel's centre ray meets
+/// first, else (an edge pixel the centre ray misses, or light a renderer spreads
+/// beside a flake) the nearest flake whose projected bound, one pixel wider, covers
+/// the pixel; else none ([`crate::metrics::NO_BUCKET`]). A flake's bucket is
+/// [`crate::metrics::bucket_of_level`] of the level [`Scene::pick_level`] gives it at
+/// its distance with the reference scene's settings (the study's scene with
+/// `[base]`), widened flakes in the far bucket.
+fn pixel_buckets(scene: &Scene, frame: &Frame) -> Vec<u8> {
+    use crate::metrics::{bucket_of_level, NO_BUCKET};
+    let cam = &scene.camera;
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let bucket: Vec<u8> = frame
+        .instances
+        .iter()
+        .map(|i| {
+            let g = scene.cache.frame(i.prototype);
+            let (level, k) = scene.pick_level(g.fine_voxel() * 1e-3, g.levels(), i.distance);
+            bucket_of_level(level, g.levels(), k > 1.0)
+        })
+        .collect();
+    // The bound rule: farthest first, so the nearest flake's bound wins.
+    let mut owner = vec![u32::MAX; w * h];
+    let mut order: Vec<usize> = (0..frame.instances.len()).collect();
+    order.sort_by(|&a, &b| {
+        frame.instances[b]
+            .distance
+            .total_cmp(&frame.instances[a].distance)
+            .then(b.cmp(&a))
+    });
+    for i in order {
+        if let Some((x0, y0, x1, y1)) = cam.window(&frame.instances[i].bounds, 1) {
+            for y in y0 as usize..y1 as usize {
+                owner[y * w + x0 as usize..y * w + x1 as usize].fill(i as u32);
+            }
+        }
+    }
+    let mut scratch = crate::integrator::Scratch::default();
+    (0..w * h)
+        .map(|p| {
+            let ray = cam.ray((p % w) as f32 + 0.5, (p / w) as f32 + 0.5);
+            let hit =
+                crate::integrator::geometry::first_hit(scene, frame, &ray, &mut scratch.geometry);
+            match hit.or((owner[p] != u32::MAX).then_some(owner[p])) {
+                Some(i) => bucket[i as usize],
+                None => NO_BUCKET,
+            }
+        })
+        .collect()
+}
+
+/// Renders the reference `desc` (the geometry renderer) at `spp` over the study's
+/// frames from [`REFERENCE_STREAM`], with its variance and its pixels' buckets.
+fn render_reference(
+    study: &StudyDesc,
+    desc: &SceneDesc,
+    spp: u32,
+    exposure: f32,
+) -> Result<Reference> {
+    let mut desc = desc.clone();
+    desc.render.spp = spp;
+    let scene = Scene::new(&desc).map_err(|e| e.in_file(&study.scene_file))?;
+    let integrator = Integrator::for_scene(&desc);
+    let mut times = PrepareTimes::default();
+    let mut render = Duration::ZERO;
+    let mut bvh = FlakeBvh::new();
+    let mut r = Reference {
+        films: Vec::new(),
+        backgrounds: Vec::new(),
+        variance: Vec::new(),
+        buckets: Vec::new(),
+        error: ReferenceError::default(),
+        frame_ms: 0.0,
+        spp,
+    };
+    for k in study.frames.clone() {
+        let frame = scene.prepare(k, bvh, &mut times);
+        let mut protos: Vec<u32> = frame.instances.iter().map(|i| i.prototype).collect();
+        protos.sort_unstable();
+        protos.dedup();
+        for p in protos {
+            scene.geometry(p);
+        }
+        let t = Instant::now();
+        let (film, variance) =
+            render_frame_stream(&scene, &frame, integrator, REFERENCE_STREAM, true);
+        render += t.elapsed();
+        let variance = variance.unwrap_or_default();
+        let mut empty = FlakeBvh::new();
+        empty.build(&[]);
+        let nothing = Frame {
+            index: k,
+            instances: Vec::new(),
+            bvh: empty,
+        };
+        let bg = render_frame_stream(&scene, &nothing, integrator, REFERENCE_STREAM, false).0;
+        let buckets = pixel_buckets(&scene, &frame);
+        r.error.add(
+            Shot {
+                pixels: &film.pixels,
+                background: &bg.pixels,
+                width: film.width as usize,
+            },
+            &variance,
+            &buckets,
+            exposure,
+        );
+        r.films.push(film);
+        r.backgrounds.push(bg);
+        r.variance.push(variance);
+        r.buckets.push(buckets);
+        bvh = frame.bvh;
+    }
+    r.frame_ms = canonical(ms(render + times.fall + times.bvh) / study.frames.len().max(1) as f64);
+    Ok(r)
 }
 
 /// `pixels` times `exposure`: what the PNG encodes, before sRGB.
@@ -170,7 +331,7 @@ pub fn image_names(labels: &[String]) -> Vec<String> {
 
 /// Bumped whenever what a study measures or how changes, so that a rerun after an
 /// upgrade measures again instead of keeping results of the old definitions.
-const MEASURE_VERSION: u32 = 3;
+const MEASURE_VERSION: u32 = 4;
 
 /// What a run's results depend on besides `desc`: the program, the thread count (the
 /// times do) and the bytes of every mesh file the scene reads (`desc` holds only
@@ -197,8 +358,28 @@ fn run_key(study: &StudyDesc, desc: &SceneDesc) -> String {
         setting(desc),
         study.frames,
         study.repeats,
-        study.reference_spp
+        reference_setting(study)
     ))
+}
+
+/// What the reference is, as the keys of the runs compared with it see it.
+fn reference_setting(study: &StudyDesc) -> String {
+    let spp = if study.reference_auto {
+        format!(
+            "auto from {} to {} spp",
+            study.reference_spp, study.reference_max_spp
+        )
+    } else {
+        format!("{} spp", study.reference_spp)
+    };
+    if study.reference_auto {
+        format!(
+            "{spp}, stream {REFERENCE_STREAM}, bound {}",
+            study.standard_error_fraction
+        )
+    } else {
+        format!("{spp}, stream {REFERENCE_STREAM}")
+    }
 }
 
 /// The same frame with no flake: what each pixel shows behind the flakes, from the
@@ -339,6 +520,27 @@ fn sequence_metrics(
         light_ratio,
         light,
         reference_light,
+        rmse_bucket: [None; 3],
+    };
+    let mut buckets = BucketErrors::default();
+    for (j, f) in films.iter().enumerate() {
+        let (Some(r), Some(rb), Some(b)) = (
+            reference.films.get(j),
+            reference.backgrounds.get(j),
+            reference.buckets.get(j),
+        ) else {
+            continue;
+        };
+        let shot = Shot {
+            pixels: &r.pixels,
+            background: &rb.pixels,
+            width: r.width as usize,
+        };
+        buckets.add(&f.pixels, shot, b, exposure);
+    }
+    let pooled = ImageMetrics {
+        rmse_bucket: [0, 1, 2].map(|b| buckets.rmse(b)),
+        ..pooled
     };
     let images: Vec<&[Vec3]> = films.iter().map(|f| f.pixels.as_slice()).collect();
     let refs: Vec<&[Vec3]> = reference
@@ -367,7 +569,9 @@ pub struct StudyOutcome {
     pub results: Vec<PointResult>,
     /// Points measured now (the others came from a previous run).
     pub measured: usize,
-    pub references: Vec<(bool, f64, u32)>,
+    pub references: Vec<ReferenceRecord>,
+    /// One line per reference: spp, time, its standard error and its bound.
+    pub reference_summary: Vec<String>,
     pub lod: Option<report::LodTables>,
     pub gamma: Option<Vec<report::GammaRow>>,
     /// Keys of the LOD tables and the gamma fit (their CSVs' first column).
@@ -415,13 +619,6 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let exposure = descs.first().map_or(1.0, |d| d.output.exposure);
 
     let nframes = study.frames.len() as u64;
-    let done_before = |i: usize| {
-        previous.iter().any(|r| r.key == keys[i])
-            && ["images", "heat"]
-                .iter()
-                .all(|d| out.join(d).join(format!("{}.png", names[i])).is_file())
-    };
-    let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
     let methods = study_methods(&descs);
     // The LOD tables and the gamma fit start from the study's own scene (the scene
     // file with [base] and the single-valued axes), drawn with each method in turn.
@@ -439,6 +636,37 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     }
     shadow_modes.sort_unstable();
     shadow_modes.dedup();
+    let reference_of = |shadows: bool| -> Result<SceneDesc> {
+        let p = points
+            .iter()
+            .zip(&descs)
+            .find(|(_, d)| d.light.shadows == shadows)
+            .map(|(p, _)| p.clone())
+            .unwrap_or_else(|| study.base_point());
+        study.reference_desc(&p)
+    };
+    let reference_keys: Vec<(bool, String)> = shadow_modes
+        .iter()
+        .map(|&s| Ok((s, run_key(study, &reference_of(s)?))))
+        .collect::<Result<_>>()?;
+    // The references a previous run recorded. With "auto" a kept result is valid
+    // only against the reference it was compared with: the one recorded, which this
+    // run starts from.
+    let recorded = if opts.fresh {
+        Vec::new()
+    } else {
+        report::read_references(&out.join("references.csv"), &reference_keys)
+    };
+    let recorded_spp =
+        |s: bool| -> Option<u32> { recorded.iter().find(|r| r.shadows == s).map(|r| r.spp) };
+    let done_before = |i: usize| {
+        previous.iter().any(|r| r.key == keys[i])
+            && ["images", "heat"]
+                .iter()
+                .all(|d| out.join(d).join(format!("{}.png", names[i])).is_file())
+            && (!study.reference_auto || recorded_spp(descs[i].light.shadows).is_some())
+    };
+    let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
     let levels = base
         .as_ref()
         .map_or(0, |b| b.texture.resolution.trailing_zeros() as u64 + 1);
@@ -461,13 +689,14 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 "{}|{what}|{b:?}|{methods:?}|{setting_of}|{:?}|{}",
                 setting(b),
                 study.frames,
-                study.reference_spp
+                reference_setting(study)
             ))
         })
     };
     let lod_key = base_key("lod", format!("{lod_blends:?}"));
     let gamma_key = base_key("gamma", format!("{:?}", study.gamma_range));
-    let (lod_cached, gamma_cached) = if opts.fresh {
+    let (lod_cached, gamma_cached) = if opts.fresh || (study.reference_auto && recorded.is_empty())
+    {
         (None, None)
     } else {
         (
@@ -488,19 +717,6 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         .sum::<u64>()
         + if lod_todo { lod_units } else { 0 }
         + if gamma_todo { gamma_units } else { 0 };
-    let reference_of = |shadows: bool| -> Result<SceneDesc> {
-        let p = points
-            .iter()
-            .zip(&descs)
-            .find(|(_, d)| d.light.shadows == shadows)
-            .map(|(p, _)| p.clone())
-            .unwrap_or_else(|| study.base_point());
-        study.reference_desc(&p)
-    };
-    let reference_keys: Vec<(bool, String)> = shadow_modes
-        .iter()
-        .map(|&s| Ok((s, run_key(study, &reference_of(s)?))))
-        .collect::<Result<_>>()?;
 
     // Every scene the run will build is built once now, before anything is written:
     // the checks of Scene::new (memory, flake count, meshes) fail here, not after
@@ -534,68 +750,82 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     bar.set_prefix(study.name.clone());
     let start = Instant::now();
     let mut references: BTreeMap<bool, Reference> = BTreeMap::new();
-    let mut reference_times = if opts.fresh {
-        Vec::new()
-    } else {
-        report::read_references(&out.join("references.csv"), &reference_keys)
-    };
     for &shadows in shadow_modes.iter().filter(|_| need_references) {
-        bar.set_message(format!("reference ({} spp)", study.reference_spp));
-        let desc = reference_of(shadows)?;
-        let scene = Scene::new(&desc).map_err(|e| e.in_file(&study.scene_file))?;
-        let run = run_once(&scene, study.frames.clone());
-        let integrator = Integrator::for_scene(&desc);
-        let backgrounds = study
-            .frames
-            .clone()
-            .map(|k| background(&scene, k, integrator))
-            .collect();
+        let spp = match recorded_spp(shadows) {
+            Some(n) if study.reference_auto => n,
+            _ => study.reference_spp,
+        };
+        bar.set_message(format!("reference ({spp} spp)"));
+        let r = render_reference(study, &reference_of(shadows)?, spp, exposure)?;
         bar.inc(nframes);
-        references.insert(
-            shadows,
-            Reference {
-                frame_ms: canonical(ms(run.render + run.prepare) / nframes as f64),
-                films: run.films,
-                backgrounds,
-                spp: study.reference_spp,
-            },
-        );
-    }
-    if need_references {
-        reference_times = references
-            .iter()
-            .map(|(&s, r)| (s, r.frame_ms, r.spp))
-            .collect();
-        report::write_references(
-            &out.join("references.csv"),
-            &reference_keys,
-            &reference_times,
-        )?;
+        references.insert(shadows, r);
     }
     phases.push(("references", start.elapsed()));
+    let write_references = |references: &BTreeMap<bool, Reference>| -> Result<()> {
+        let records: Vec<ReferenceRecord> = references.iter().map(|(&s, r)| r.record(s)).collect();
+        report::write_references(&out.join("references.csv"), &reference_keys, &records)?;
+        report::write_reference_error(
+            &out.join("reference_error.csv"),
+            references.iter().map(|(&s, r)| {
+                (
+                    s,
+                    r.films.as_slice(),
+                    r.backgrounds.as_slice(),
+                    r.variance.as_slice(),
+                    r.buckets.as_slice(),
+                )
+            }),
+            study.frames.start,
+            exposure,
+        )?;
+        if let Some(r) = references.values().next() {
+            let first = &r.films[0];
+            plot::write_png(
+                &plot::film_image(&first.pixels, first.width, first.height, exposure),
+                &out.join("images").join("reference.png"),
+            )?;
+        }
+        Ok(())
+    };
+    if need_references {
+        write_references(&references)?;
+    }
     // The heat maps share one scale: a quarter of the brightest flake pixel of the
     // first reference frame above its background.
-    let heat_max = references
-        .values()
-        .next()
-        .map(|r| {
-            r.films[0]
-                .pixels
-                .iter()
-                .zip(&r.backgrounds[0].pixels)
-                .map(|(p, b)| crate::metrics::luminance((*p - *b).abs() * exposure))
-                .fold(0.0f64, f64::max)
-                * 0.25
-        })
-        .unwrap_or(0.1)
-        .max(1e-6) as f32;
-    if let Some(r) = references.values().next() {
-        let first = &r.films[0];
+    let heat_scale = |references: &BTreeMap<bool, Reference>| {
+        references
+            .values()
+            .next()
+            .map(|r| {
+                r.films[0]
+                    .pixels
+                    .iter()
+                    .zip(&r.backgrounds[0].pixels)
+                    .map(|(p, b)| crate::metrics::luminance((*p - *b).abs() * exposure))
+                    .fold(0.0f64, f64::max)
+                    * 0.25
+            })
+            .unwrap_or(0.1)
+            .max(1e-6) as f32
+    };
+    let mut heat_max = heat_scale(&references);
+    // A point's first frame and its heat map against the reference.
+    let write_images = |i: usize, first: &Film, reference: &Reference, heat_max: f32| {
         plot::write_png(
             &plot::film_image(&first.pixels, first.width, first.height, exposure),
-            &out.join("images").join("reference.png"),
+            &out.join("images").join(format!("{}.png", names[i])),
         )?;
-    }
+        plot::write_png(
+            &plot::heat_map(
+                &scaled(&reference.films[0].pixels, exposure),
+                &scaled(&first.pixels, exposure),
+                first.width,
+                first.height,
+                heat_max,
+            ),
+            &out.join("heat").join(format!("{}.png", names[i])),
+        )
+    };
 
     // Step 3: every point not measured before.
     let start = Instant::now();
@@ -653,21 +883,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             .collect();
         let reference = &references[&desc.light.shadows];
         let (metrics, fl) = sequence_metrics(&last.films, &backgrounds, reference, exposure);
-        let first = &last.films[0];
-        plot::write_png(
-            &plot::film_image(&first.pixels, first.width, first.height, exposure),
-            &out.join("images").join(format!("{}.png", names[i])),
-        )?;
-        plot::write_png(
-            &plot::heat_map(
-                &scaled(&reference.films[0].pixels, exposure),
-                &scaled(&first.pixels, exposure),
-                first.width,
-                first.height,
-                heat_max,
-            ),
-            &out.join("heat").join(format!("{}.png", names[i])),
-        )?;
+        write_images(i, &last.films[0], reference, heat_max)?;
         results[i] = Some(
             PointResult {
                 key: keys[i].clone(),
@@ -694,9 +910,101 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         let done: Vec<PointResult> = results.iter().flatten().cloned().collect();
         report::write_csv(&csv_path, &done, nframes >= 2)?;
     }
+    phases.push(("points", start.elapsed()));
+
+    // Step 3b, `reference.spp = "auto"`: while a reference's RMS standard error is
+    // above its bound (a share of the smallest rmse_flake compared with it), its spp
+    // grows by the power of two the spp^-1/2 law asks for (at least doubled, at most
+    // reference.max_spp); it is rendered again and every point compared with it is
+    // rendered once more (untimed: the images are the same bits) and compared anew.
+    let start = Instant::now();
+    let mut reference_changed = false;
+    // Each pass at least doubles a reference's spp up to its cap, so a few passes end
+    // it; the count only bounds the loop.
+    let auto = study.reference_auto && need_references;
+    for _ in 0..if auto { 64 } else { 0 } {
+        let mut grow = Vec::new();
+        for (&s, r) in &references {
+            let smallest = results
+                .iter()
+                .zip(&descs)
+                .filter(|(p, d)| p.is_some() && d.light.shadows == s)
+                .filter_map(|(p, _)| p.as_ref().map(|p| p.metrics.rmse_flake))
+                .fold(f64::INFINITY, f64::min);
+            if !smallest.is_finite() || r.spp >= study.reference_max_spp {
+                continue;
+            }
+            let bound = study.standard_error_fraction * smallest;
+            let rms = r.error.rms();
+            if rms <= bound {
+                continue;
+            }
+            let factor = (rms / bound.max(1e-12)).powi(2);
+            let mut spp = r.spp * 2;
+            while (spp as f64) < r.spp as f64 * factor && spp < study.reference_max_spp {
+                spp *= 2;
+            }
+            grow.push((s, spp.min(study.reference_max_spp)));
+        }
+        if grow.is_empty() {
+            break;
+        }
+        reference_changed = true;
+        for &(s, spp) in &grow {
+            bar.set_message(format!("reference ({spp} spp)"));
+            bar.inc_length(nframes);
+            let r = render_reference(study, &reference_of(s)?, spp, exposure)?;
+            bar.inc(nframes);
+            references.insert(s, r);
+        }
+        write_references(&references)?;
+        heat_max = heat_scale(&references);
+        for i in 0..points.len() {
+            let desc = &descs[i];
+            if results[i].is_none() || !grow.iter().any(|&(s, _)| s == desc.light.shadows) {
+                continue;
+            }
+            bar.set_message(format!("again: {}", labels[i]));
+            bar.inc_length(nframes);
+            let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
+            let run = run_once(&scene, study.frames.clone());
+            let integrator = Integrator::for_scene(desc);
+            let backgrounds: Vec<Film> = study
+                .frames
+                .clone()
+                .map(|k| background(&scene, k, integrator))
+                .collect();
+            let reference = &references[&desc.light.shadows];
+            let (metrics, fl) = sequence_metrics(&run.films, &backgrounds, reference, exposure);
+            write_images(i, &run.films[0], reference, heat_max)?;
+            if let Some(r) = results[i].take() {
+                results[i] = Some(
+                    PointResult {
+                        metrics,
+                        flicker: fl,
+                        ..r
+                    }
+                    .canonical(),
+                );
+            }
+            bar.inc(nframes);
+        }
+    }
+    if reference_changed {
+        phases.push(("reference doubling", start.elapsed()));
+    }
     let results: Vec<PointResult> = results.into_iter().flatten().collect();
     report::write_csv(&csv_path, &results, nframes >= 2)?;
-    phases.push(("points", start.elapsed()));
+    let reference_records: Vec<ReferenceRecord> = if need_references {
+        references.iter().map(|(&s, r)| r.record(s)).collect()
+    } else {
+        recorded
+    };
+    let (lod_cached, gamma_cached) = if reference_changed {
+        (None, None)
+    } else {
+        (lod_cached, gamma_cached)
+    };
 
     // Step 4: the level-of-detail tables and the gamma fit.
     let start = Instant::now();
@@ -737,10 +1045,12 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
 
     // Step 5: plots, images and the report.
     let start = Instant::now();
+    let reference_summary = report::reference_lines(study, &results, &reference_records);
     let outcome = StudyOutcome {
         results,
         measured,
-        references: reference_times,
+        reference_summary,
+        references: reference_records,
         lod,
         gamma,
         lod_key,
@@ -1028,6 +1338,10 @@ impl StudyOutcome {
             .map(|(n, d)| format!("{n} {:.2} s", d.as_secs_f64()))
             .collect();
         s += &format!("phases: {}\n", phases.join(", "));
+        for line in &self.reference_summary {
+            s += line;
+            s += "\n";
+        }
         s += &format!("report: {}", self.out_dir.join("report.md").display());
         s
     }

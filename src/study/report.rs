@@ -6,12 +6,13 @@ use std::path::Path;
 
 use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
 use super::plot;
-use super::{PointResult, StudyOutcome};
+use super::{PointResult, ReferenceRecord, StudyOutcome};
 use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
 use crate::error::Result;
-use crate::film::write_atomically;
+use crate::film::{write_atomically, Film};
 use crate::metrics::ImageMetrics;
+use glam::Vec3;
 
 /// The CSV columns before the axes and after them.
 const HEAD: &[&str] = &["key", "label", "renderer", "method"];
@@ -32,6 +33,9 @@ const TAIL: &[&str] = &[
     "bias",
     "light_ratio",
     "flake_pixels",
+    "rmse_flake_near",
+    "rmse_flake_mid",
+    "rmse_flake_far",
 ];
 const FLICKER: &[&str] = &["flicker", "flicker_ratio"];
 const FRONT: &[&str] = &["front_time", "front_bytes"];
@@ -173,6 +177,7 @@ pub fn write_csv(path: &Path, results: &[PointResult], with_flicker: bool) -> Re
             ]
             .map(g),
         );
+        row.extend(m.rmse_bucket.map(|b| b.map_or("-".to_string(), g)));
         if with_flicker {
             let (f, fr) = r.flicker.unwrap_or((0.0, 1.0));
             row.push(g(f));
@@ -273,6 +278,10 @@ pub fn read_csv(path: &Path) -> Vec<PointResult> {
                 light_ratio: num("light_ratio"),
                 light: 0.0,
                 reference_light: 0.0,
+                rmse_bucket: crate::metrics::BUCKETS.map(|b| {
+                    let v = f[col(&format!("rmse_flake_{b}"))].parse::<f64>();
+                    v.ok().filter(|v| v.is_finite())
+                }),
             },
             flicker: with_flicker.then(|| (num("flicker"), num("flicker_ratio"))),
         };
@@ -511,6 +520,9 @@ fn error_of(e: ErrorMeasure, r: &PointResult) -> f64 {
         ErrorMeasure::RmseFlake8 => m.rmse_flake_box[2],
         ErrorMeasure::LightError => (m.light_ratio - 1.0).abs(),
         ErrorMeasure::Flicker => r.flicker.map_or(f64::NAN, |f| f.0),
+        ErrorMeasure::RmseNear => m.rmse_bucket[0].unwrap_or(f64::NAN),
+        ErrorMeasure::RmseMid => m.rmse_bucket[1].unwrap_or(f64::NAN),
+        ErrorMeasure::RmseFar => m.rmse_bucket[2].unwrap_or(f64::NAN),
     }
 }
 
@@ -523,6 +535,9 @@ fn error_title(e: ErrorMeasure) -> &'static str {
         ErrorMeasure::RmseFlake8 => "RMSE over flake pixels, 8 x 8 averaged",
         ErrorMeasure::LightError => "|light ratio - 1| (bias of the flakes' light)",
         ErrorMeasure::Flicker => "flicker against the reference (RMS)",
+        ErrorMeasure::RmseNear => "RMSE over flake pixels, near bucket (levels 0-1)",
+        ErrorMeasure::RmseMid => "RMSE over flake pixels, mid bucket",
+        ErrorMeasure::RmseFar => "RMSE over flake pixels, far bucket (coarsest levels, widened)",
     }
 }
 
@@ -714,7 +729,8 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     let mut tiles = Vec::new();
     if let Some(r) = load(&out.join("images").join("reference.png")) {
         let blank = image::RgbImage::from_pixel(r.width(), r.height(), image::Rgb([0, 0, 0]));
-        tiles.push((format!("reference ({} spp)", study.reference_spp), r));
+        let spp = o.references.first().map_or(study.reference_spp, |r| r.spp);
+        tiles.push((format!("reference ({spp} spp)"), r));
         tiles.push(("error (heat map)".to_string(), blank));
     }
     let mut chosen: Vec<usize> = front.iter().copied().take(7).collect();
@@ -845,6 +861,7 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
         );
     }
 
+    write_buckets(&mut md, study, results);
     write_geometry_comparison(&mut md, results);
     write_marginals(&mut md, study, results);
     if let Some(lod) = &o.lod {
@@ -1051,13 +1068,21 @@ fn write_measured(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
     };
     let _ = writeln!(
         md,
-        "Scene `{}` (with the study's `[base]`) at {size}, frames {}..{} ({} frame(s)), {} timed run(s) per point (the median kept), against the geometry renderer at {} samples per pixel. Swept: {}. {} point(s): {} measured in this run, {} kept from a previous one; {took} on {} thread(s).\n",
+        "Scene `{}` (with the study's `[base]`) at {size}, frames {}..{} ({} frame(s)), {} timed run(s) per point (the median kept), against the geometry renderer at {} samples per pixel (its own sample stream). Swept: {}. {} point(s): {} measured in this run, {} kept from a previous one; {took} on {} thread(s).\n",
         study.scene_file.display(),
         study.frames.start,
         study.frames.end,
         study.frames.len(),
         study.repeats,
-        study.reference_spp,
+        {
+            let mut spp: Vec<String> = o.references.iter().map(|r| r.spp.to_string()).collect();
+            spp.dedup();
+            if spp.is_empty() {
+                study.reference_spp.to_string()
+            } else {
+                spp.join(" / ")
+            }
+        },
         if swept.is_empty() { "nothing (one point per renderer)".to_string() } else { swept.join("; ") },
         o.results.len(),
         o.measured,
@@ -1068,15 +1093,108 @@ fn write_measured(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
         md,
         "Errors are on linear radiance after the exposure (1 = white) over the pixels a flake touches (`rmse_flake`); times are per frame on this machine (prepare + render).\n"
     );
-    for (shadows, frame_ms, spp) in &o.references {
-        let _ = writeln!(
-            md,
-            "- reference (shadows {shadows}): {} per frame at {spp} spp",
-            fmt_ms(*frame_ms)
-        );
+    for line in reference_lines(study, &o.results, &o.references) {
+        let _ = writeln!(md, "- {line}");
     }
     if !o.references.is_empty() {
         let _ = writeln!(md);
+    }
+    write_reference(md, study, o);
+}
+
+/// "The reference's own error": per reference its standard error, overall and per
+/// level bucket, against its bound.
+fn write_reference(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
+    let _ = writeln!(md, "## The reference's own error\n");
+    let mode = if study.reference_auto {
+        format!(
+            "`reference.spp = \"auto\"`: from {} spp, doubled (by the power of two the spp^-1/2 law asks for) until its RMS standard error is at most {} of the smallest error compared, at most {} spp",
+            study.reference_spp, study.standard_error_fraction, study.reference_max_spp
+        )
+    } else {
+        format!(
+            "`reference.spp = {}`; the bound checked: its RMS standard error at most {} of the smallest error compared",
+            study.reference_spp, study.standard_error_fraction
+        )
+    };
+    let _ = writeln!(
+        md,
+        "The reference is the geometry renderer, its sample positions drawn from a stream of their own (independent of every geometry point's): {mode}. Each pixel's standard error per channel is estimated from the sample variance of its samples, `s / sqrt(n)` (an upper estimate: the sampler stratifies the pixel). The RMS is taken over the whole image per flake pixel, as `rmse_flake` is, so it is what the reference's noise adds (in quadrature) to every `rmse_flake` measured against it; mean and max are over the flake pixels. `reference_error.csv` holds every flake pixel's.\n"
+    );
+    table_head(
+        md,
+        &[
+            "reference",
+            "spp",
+            "time per frame",
+            "RMS SE",
+            "mean / max SE",
+            "RMS SE near / mid / far",
+            "smallest error compared",
+            "bound",
+            "holds",
+        ],
+    );
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2e}"));
+    for r in &o.references {
+        let (smallest, bound, holds) = match reference_bound(study, &o.results, r) {
+            Some((e, p, b, h)) => (
+                format!("{e:.3e} ({})", p.label),
+                format!("{b:.3e}"),
+                if h { "yes" } else { "no" }.to_string(),
+            ),
+            None => ("-".into(), "-".into(), "-".into()),
+        };
+        let _ = writeln!(
+            md,
+            "| shadows {} | {} | {} | {:.3e} | {:.2e} / {:.2e} | {} / {} / {} | {smallest} | {bound} | {holds} |",
+            r.shadows,
+            r.spp,
+            fmt_ms(r.frame_ms),
+            r.rms_se,
+            r.mean_se,
+            r.max_se,
+            opt(r.bucket_se[0]),
+            opt(r.bucket_se[1]),
+            opt(r.bucket_se[2]),
+        );
+    }
+    let _ = writeln!(md);
+}
+
+/// "Errors per level bucket": the buckets, and every point's error in each.
+fn write_buckets(md: &mut String, study: &StudyDesc, results: &[PointResult]) {
+    let levels = study
+        .point_desc(&study.base_point())
+        .map_or(7, |d| d.texture.resolution.trailing_zeros() + 1);
+    let names: Vec<String> = (0..3)
+        .map(|b| {
+            let what = crate::metrics::bucket_levels(b, levels)
+                .map_or("no level".to_string(), |l| format!("levels {l}"));
+            format!("{} ({what})", crate::metrics::BUCKETS[b])
+        })
+        .collect();
+    let _ = writeln!(md, "\n## Errors per level bucket\n");
+    let _ = writeln!(
+        md,
+        "Each pixel of each frame belongs to the bucket of the flake the reference shows there: the flake its centre ray meets first, else the nearest flake whose projected bound (one pixel wider) covers it; that flake's bucket is the level the footprint rule gives it at its distance with the study's base settings ({levels} levels here): {}. Every point is scored on the same pixels: its squared error over a bucket's pixels per reference flake pixel among them (`rmse_flake_near`, `rmse_flake_mid`, `rmse_flake_far` in `points.csv`; `-` where a bucket has no flake pixel).\n",
+        names.join(", ")
+    );
+    let mut order: Vec<&PointResult> = results.iter().collect();
+    order.sort_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake));
+    table_head(md, &["point", "rmse (flake px)", "near", "mid", "far"]);
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3e}"));
+    for r in order {
+        let b = r.metrics.rmse_bucket;
+        let _ = writeln!(
+            md,
+            "| {} | {:.3e} | {} | {} | {} |",
+            r.label,
+            r.metrics.rmse_flake,
+            opt(b[0]),
+            opt(b[1]),
+            opt(b[2])
+        );
     }
 }
 
@@ -1850,27 +1968,40 @@ pub fn read_gamma(path: &Path, key: &str) -> Option<Vec<GammaRow>> {
         .collect()
 }
 
-const REFERENCE_HEADER: &str = "key,shadows,spp,frame_ms";
+const REFERENCE_HEADER: &str =
+    "key,shadows,spp,frame_ms,rms_se,mean_se,max_se,se_near,se_mid,se_far";
 
-/// The references' times (shadows, ms per frame, spp).
+/// `references.csv`: per reference its key, shadow setting, spp, time per frame and
+/// its own standard error ([`ReferenceRecord`]).
 pub fn write_references(
     path: &Path,
     keys: &[(bool, String)],
-    times: &[(bool, f64, u32)],
+    records: &[ReferenceRecord],
 ) -> Result<()> {
     let mut csv = format!("{REFERENCE_HEADER}\n");
-    for (shadows, ms, spp) in times {
+    for r in records {
         let key = keys
             .iter()
-            .find(|(s, _)| s == shadows)
+            .find(|(s, _)| *s == r.shadows)
             .map_or("", |(_, k)| k.as_str());
-        let _ = writeln!(csv, "{key},{shadows},{spp},{}", g(*ms));
+        let buckets = r.bucket_se.map(|b| b.map_or("-".to_string(), g));
+        let _ = writeln!(
+            csv,
+            "{key},{},{},{},{},{},{},{}",
+            r.shadows,
+            r.spp,
+            g(r.frame_ms),
+            g(r.rms_se),
+            g(r.mean_se),
+            g(r.max_se),
+            buckets.join(",")
+        );
     }
     write_atomically(path, csv.as_bytes())
 }
 
-/// The references' times a previous run wrote, for the references still planned.
-pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<(bool, f64, u32)> {
+/// The references a previous run recorded, for the references still planned.
+pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<ReferenceRecord> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Vec::new();
     };
@@ -1881,11 +2012,127 @@ pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<(bool, f64, 
     lines
         .filter_map(|l| {
             let f = split_csv(l);
-            let shadows = f.get(1)? == "true";
+            if f.len() != 10 {
+                return None;
+            }
+            let shadows = f[1] == "true";
             keys.iter()
                 .any(|(s, k)| *s == shadows && *k == f[0])
                 .then_some(())?;
-            Some((shadows, f.get(3)?.parse().ok()?, f.get(2)?.parse().ok()?))
+            let num = |i: usize| f[i].parse::<f64>().ok();
+            Some(ReferenceRecord {
+                shadows,
+                spp: f[2].parse().ok()?,
+                frame_ms: num(3)?,
+                rms_se: num(4)?,
+                mean_se: num(5)?,
+                max_se: num(6)?,
+                bucket_se: [num(7), num(8), num(9)],
+            })
+        })
+        .collect()
+}
+
+/// One reference's frames for [`write_reference_error`]: (shadows, films,
+/// backgrounds, variance of each pixel's mean, buckets), per frame.
+pub type ReferenceFrames<'a> = (bool, &'a [Film], &'a [Film], &'a [Vec<Vec3>], &'a [Vec<u8>]);
+
+/// `reference_error.csv`: every flake pixel of every reference frame with its
+/// bucket and its standard error per channel (after the exposure).
+pub fn write_reference_error<'a>(
+    path: &Path,
+    references: impl Iterator<Item = ReferenceFrames<'a>>,
+    first_frame: u32,
+    exposure: f32,
+) -> Result<()> {
+    let mut csv = String::from("shadows,frame,x,y,bucket,se_r,se_g,se_b\n");
+    for (shadows, films, backgrounds, variance, buckets) in references {
+        for (j, ((f, b), (v, bk))) in films
+            .iter()
+            .zip(backgrounds)
+            .zip(variance.iter().zip(buckets))
+            .enumerate()
+        {
+            let shot = crate::metrics::Shot {
+                pixels: &f.pixels,
+                background: &b.pixels,
+                width: f.width as usize,
+            };
+            for (i, var) in v.iter().enumerate() {
+                if !crate::metrics::is_flake_pixel(shot, i, exposure) {
+                    continue;
+                }
+                let w = f.width as usize;
+                let bucket = bk
+                    .get(i)
+                    .and_then(|&b| crate::metrics::BUCKETS.get(b as usize))
+                    .copied()
+                    .unwrap_or("-");
+                let se = var
+                    .to_array()
+                    .map(|c| g((c as f64).max(0.0).sqrt() * exposure as f64));
+                let _ = writeln!(
+                    csv,
+                    "{shadows},{},{},{},{bucket},{}",
+                    first_frame + j as u32,
+                    i % w,
+                    i / w,
+                    se.join(",")
+                );
+            }
+        }
+    }
+    write_atomically(path, csv.as_bytes())
+}
+
+/// A reference's bound: the smallest `rmse_flake` compared with it (and whose),
+/// `standard_error_fraction` of it, and whether the reference's RMS standard error
+/// is within it. `None` when no point was compared with it.
+pub fn reference_bound<'a>(
+    study: &StudyDesc,
+    results: &'a [PointResult],
+    r: &ReferenceRecord,
+) -> Option<(f64, &'a PointResult, f64, bool)> {
+    let shadows = r.shadows.to_string();
+    let smallest = results
+        .iter()
+        .filter(|p| shadows_of(p) == shadows && p.metrics.rmse_flake.is_finite())
+        .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake))?;
+    let bound = study.standard_error_fraction * smallest.metrics.rmse_flake;
+    Some((
+        smallest.metrics.rmse_flake,
+        smallest,
+        bound,
+        r.rms_se <= bound,
+    ))
+}
+
+/// One line per reference: its spp and time, its own error and its bound.
+pub fn reference_lines(
+    study: &StudyDesc,
+    results: &[PointResult],
+    refs: &[ReferenceRecord],
+) -> Vec<String> {
+    refs.iter()
+        .map(|r| {
+            let bound = match reference_bound(study, results, r) {
+                Some((e, p, b, holds)) => format!(
+                    "; bound {} x the smallest error compared ({e:.3e}, {}) = {b:.3e}: {}",
+                    study.standard_error_fraction,
+                    p.label,
+                    if holds { "holds" } else { "does not hold" }
+                ),
+                None => "; no point compared with it".to_string(),
+            };
+            format!(
+                "reference (shadows {}): {} spp, {} per frame; its standard error over flake pixels: RMS {:.3e} (mean {:.3e}, max {:.3e}){bound}",
+                r.shadows,
+                r.spp,
+                fmt_ms(r.frame_ms),
+                r.rms_se,
+                r.mean_se,
+                r.max_se
+            )
         })
         .collect()
 }
