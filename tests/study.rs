@@ -276,6 +276,14 @@ fn bad_study_files_exit_2_and_write_nothing() {
             "reference.spp",
         ),
         (
+            "[study]\nscene = \"scene.toml\"\n[reference]\nspp = \"lots\"\n",
+            "reference.spp",
+        ),
+        (
+            "[study]\nscene = \"scene.toml\"\n[reference]\nspp = 64\nmax_spp = 128\n",
+            "reference.max_spp",
+        ),
+        (
             "[study]\nscene = \"scene.toml\"\n[gamma]\nrange = [2, 1]\n",
             "gamma.range",
         ),
@@ -461,4 +469,185 @@ fn single_valued_axes_set_the_base_and_paths_follow_the_scene() {
     assert!(lod.contains("\"auto, lod_blend 0\""), "{lod}");
     assert!(lod.contains("\"auto, lod_blend 1\""), "{lod}");
     assert!(out.join("gamma.csv").is_file());
+}
+
+/// The columns of `points.csv` by name, and its rows split.
+fn read_points(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    (header, rows)
+}
+
+/// `references.csv` rows as name -> value maps.
+fn read_references(out: &Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    let csv = std::fs::read_to_string(out.join("references.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+/// `reference.spp = "auto"` from 4 spp doubles until the reference's RMS standard
+/// error over flake pixels is at most a quarter of the smallest error compared; the
+/// report and the summary say that the bound holds, with the numbers; the error per
+/// level bucket is in the CSV and a rerun keeps every point.
+#[test]
+fn the_reference_standard_error_is_below_its_bound() {
+    let dir = temp("auto");
+    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(
+        &path,
+        r#"
+[study]
+scene = "scene.toml"
+frames = "0..2"
+repeats = 1
+errors = ["rmse_flake", "rmse_flake_far"]
+[reference]
+spp = "auto"
+start_spp = 4
+standard_error_fraction = 0.25
+[sweep]
+method = ["isotropic", "improved"]
+geometry_spp = [1, 4]
+"#,
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let refs = read_references(&out);
+    assert_eq!(refs.len(), 1, "{refs:?}");
+    let spp: u32 = refs[0]["spp"].parse().unwrap();
+    let se: f64 = refs[0]["rms_se"].parse().unwrap();
+    let (header, rows) = read_points(&out);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let smallest = rows
+        .iter()
+        .map(|r| r[col("rmse_flake")].parse::<f64>().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    eprintln!("reference {spp} spp: RMS standard error {se:.4e}, smallest error {smallest:.4e}");
+    assert!(spp > 4 && spp.is_power_of_two(), "{refs:?}");
+    assert!(se > 0.0 && se <= 0.25 * smallest, "{se} against {smallest}");
+    // The summary and the report give the numbers and say the bound holds.
+    assert!(stderr.contains(&format!("{spp} spp")), "{stderr}");
+    assert!(stderr.contains(": holds"), "{stderr}");
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## The reference's own error"), "{report}");
+    assert!(report.contains("| yes |"), "{report}");
+    assert!(report.contains("## Errors per level bucket"), "{report}");
+    // Every flake pixel's standard error is written.
+    let per_pixel = std::fs::read_to_string(out.join("reference_error.csv")).unwrap();
+    assert!(per_pixel.lines().count() > 10, "{per_pixel}");
+    // The bucket errors: a number or `-` per bucket, the Pareto plot drawn for one.
+    for row in &rows {
+        for b in ["near", "mid", "far"] {
+            let v = &row[col(&format!("rmse_flake_{b}"))];
+            assert!(
+                v == "-" || v.parse::<f64>().is_ok_and(f64::is_finite),
+                "{b}: {v}"
+            );
+        }
+    }
+    assert!(rows.iter().any(|r| r[col("rmse_flake_far")] != "-"));
+    assert!(out.join("error_vs_time_far.png").is_file());
+    // A rerun starts from the spp reached and keeps every point.
+    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let again = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    let text = String::from_utf8_lossy(&again.stderr);
+    assert!(again.status.success(), "{text}");
+    assert!(text.contains("0 measured now, 4 kept"), "{text}");
+    assert_eq!(
+        csv,
+        std::fs::read_to_string(out.join("points.csv")).unwrap()
+    );
+    assert_eq!(read_references(&out)[0]["spp"], spp.to_string());
+}
+
+/// The reference draws its samples from its own stream: a geometry point at the
+/// reference's spp is not the reference (with shared streams its error would be 0),
+/// and differs from it by about what two independent estimates do.
+#[test]
+fn the_reference_samples_are_independent_of_the_geometry_points() {
+    let dir = temp("independent");
+    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(
+        &path,
+        "[study]\nscene = \"scene.toml\"\nrepeats = 1\n[reference]\nspp = 16\n[sweep]\nmethod = \"improved\"\ngeometry_spp = 16\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = study(&[path.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (header, rows) = read_points(&out);
+    let col = |n: &str| header.iter().position(|h| h == n).unwrap();
+    let geo = rows
+        .iter()
+        .find(|r| r[col("renderer")] == "geometry")
+        .unwrap();
+    let rmse: f64 = geo[col("rmse_flake")].parse().unwrap();
+    let se: f64 = read_references(&out)[0]["rms_se"].parse().unwrap();
+    eprintln!("geometry 16 spp against the 16-spp reference: {rmse:.4e}; reference SE {se:.4e}");
+    // Two independent estimates of standard error at most `se` each differ by at
+    // most about sqrt(2) se in RMS.
+    assert!(rmse > 0.2 * se && rmse < 2.0 * se, "{rmse} against {se}");
+}
+
+/// The standard error estimated from the sample variance against the spread of two
+/// references from independent streams (measured on this scene: the spread is 0.61
+/// of the estimate, which is an upper one because the sampler stratifies each
+/// pixel); stream 0 is the plain render's.
+#[test]
+fn the_standard_error_estimate_bounds_the_spread_of_independent_references() {
+    use snowfall::integrator::Integrator;
+    use snowfall::render::{render_frame, render_frame_stream};
+    let dir = temp("spread");
+    let mut desc = load(&dir, TINY_SCENE);
+    desc.render.renderer = config::Renderer::Geometry;
+    desc.render.spp = 64;
+    let scene = Scene::new(&desc).unwrap();
+    let frame = scene.prepare_frame(1);
+    let integrator = Integrator::for_scene(&desc);
+    let (a, var) = render_frame_stream(&scene, &frame, integrator, 1, true);
+    let (b, none) = render_frame_stream(&scene, &frame, integrator, 2, false);
+    let (plain, _) = render_frame_stream(&scene, &frame, integrator, 0, false);
+    assert!(none.is_none());
+    assert_eq!(
+        plain.pixels,
+        render_frame(&scene, &frame, integrator).pixels
+    );
+    assert_ne!(a.pixels, plain.pixels);
+    let var = var.unwrap();
+    let estimate: f64 = var.iter().map(|v| (v.x + v.y + v.z) as f64).sum();
+    let spread: f64 = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(p, q)| {
+            let d = *p - *q;
+            0.5 * (d * d).to_array().iter().map(|&c| c as f64).sum::<f64>()
+        })
+        .sum();
+    let ratio = (spread / estimate).sqrt();
+    eprintln!("spread of two independent references over the estimate: {ratio:.3}");
+    assert!(estimate > 0.0);
+    assert!((0.3..1.15).contains(&ratio), "{ratio}");
 }

@@ -1396,6 +1396,84 @@ mod tests {
         assert_eq!(image_names(&long)[0].len(), NAME_MAX);
     }
 
+    /// Two objects by hand: a near one (level 0 or 1 at 64^3) and a far one drawn
+    /// at a coarse level or widened, side by side; every pixel their triangles
+    /// cover is in their bucket, pixels beside them within their bound (one pixel
+    /// wider) too, and the sky far from both in none.
+    #[test]
+    fn pixels_take_the_bucket_of_the_flake_they_show() {
+        use crate::metrics::{bucket_of_level, NO_BUCKET};
+        let text = r#"
+[output]
+width = 64
+height = 32
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 10
+near = 0.01
+far = 100.0
+[render]
+renderer = "geometry"
+[snow]
+count = 0
+prototypes = 1
+mix = { plate = 1.0 }
+size_mm = [4.0, 4.0]
+[texture]
+resolution = 64
+[[object]]
+position = [-0.004, 0.0, 0.025]
+[[object]]
+position = [0.8, 0.0, 8.0]
+"#;
+        let desc = crate::config::parse(text, Path::new("t.toml")).unwrap();
+        let scene = Scene::new(&desc).unwrap();
+        let frame = scene.prepare_frame(0);
+        assert_eq!(frame.instances.len(), 2);
+        let buckets = pixel_buckets(&scene, &frame);
+        let expect: Vec<u8> = frame
+            .instances
+            .iter()
+            .map(|i| {
+                let g = scene.cache.frame(i.prototype);
+                let (l, k) = scene.pick_level(g.fine_voxel() * 1e-3, g.levels(), i.distance);
+                bucket_of_level(l, g.levels(), k > 1.0)
+            })
+            .collect();
+        assert_eq!(expect, [0, 2], "near plate near, far plate far");
+        let cam = &scene.camera;
+        let w = cam.width as usize;
+        let mut scratch = crate::integrator::Scratch::default();
+        let mut shown = [0usize; 2];
+        for (p, &b) in buckets.iter().enumerate() {
+            let ray = cam.ray((p % w) as f32 + 0.5, (p / w) as f32 + 0.5);
+            match crate::integrator::geometry::first_hit(
+                &scene,
+                &frame,
+                &ray,
+                &mut scratch.geometry,
+            ) {
+                Some(i) => {
+                    assert_eq!(b, expect[i as usize], "pixel {p}");
+                    shown[i as usize] += 1;
+                }
+                None => {
+                    let inside = frame.instances.iter().enumerate().find(|(_, inst)| {
+                        cam.window(&inst.bounds, 1).is_some_and(|(x0, y0, x1, y1)| {
+                            let (x, y) = ((p % w) as u32, (p / w) as u32);
+                            (x0..x1).contains(&x) && (y0..y1).contains(&y)
+                        })
+                    });
+                    assert_eq!(b, inside.map_or(NO_BUCKET, |(i, _)| expect[i]), "pixel {p}");
+                }
+            }
+        }
+        assert!(shown[0] > 20, "{shown:?}");
+        assert!(buckets.contains(&2), "the far plate's pixels");
+        assert!(buckets.contains(&NO_BUCKET), "the sky");
+    }
+
     #[test]
     fn medians() {
         assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
