@@ -172,7 +172,7 @@ impl TextureCache {
                     self.voxelization(p);
                 }
                 let start = Instant::now();
-                let tex = self.build(p, level);
+                let tex = self.build(p, level).into_storage(self.texture.storage);
                 let record = BuildRecord {
                     prototype: p,
                     method: self.method,

@@ -32,7 +32,7 @@ use std::time::{Duration, Instant};
 use rayon::prelude::*;
 
 use crate::cache::TextureCache;
-use crate::config::{self, CrystalKind, Method, SceneDesc, MAX_ORIENTATIONS};
+use crate::config::{self, CrystalKind, Method, SceneDesc, Storage, MAX_ORIENTATIONS};
 use crate::error::{Error, Result};
 use crate::flake::obj_write::{write_mtl, write_obj};
 use crate::flake::{Material, Polygon, Prototype};
@@ -75,6 +75,10 @@ pub struct TextureRow {
     pub memory_bytes: usize,
     /// Length of the encoded `.snowtex` file.
     pub disk_bytes: usize,
+    /// The same level in quantised storage (docs/method.md §17): bytes in memory.
+    pub quantized_bytes: usize,
+    /// Length of the quantised level's `.snowtex` file.
+    pub quantized_disk_bytes: usize,
     pub build_time: Duration,
     /// The name `--write` gives its file.
     pub file_name: String,
@@ -130,6 +134,11 @@ pub struct Report {
     pub written: Option<(PathBuf, usize)>,
     /// The basic type's direction sets (figure 19), one per orientation count used.
     pub direction_sets: Vec<DirectionRow>,
+    /// With `--orientations` and the improved method: per count `n`, the improved
+    /// textures capped at `n` entries per voxel (`reduction.max_entries = n`), bytes
+    /// in memory summed over prototypes and levels, float and quantised (table 2 at
+    /// equal `n`, against the basic type's section for `n`).
+    pub improved_capped: Vec<(u32, usize, usize)>,
     pub total: Duration,
 }
 
@@ -255,6 +264,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
     let mut voxelize_time = Duration::ZERO;
     let mut made_sets: Vec<(u32, std::sync::Arc<SphereDirs>, Duration)> = Vec::new();
     let mut textures_built = 0;
+    let mut improved_capped = Vec::new();
     for &method in &desc.texture.methods {
         let stage_counts = if method == Method::Basic {
             counts.clone()
@@ -265,6 +275,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
             let stage_start = Instant::now();
             let mut texture = desc.texture.clone();
             texture.method = method;
+            texture.storage = Storage::Float;
             if let Some(c) = count {
                 texture.orientations = vec![c];
             }
@@ -285,8 +296,13 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
                 .map(|&(p, level)| {
                     let t = cache.get(p, level);
                     let bytes = encode(&t);
+                    let q = (*t).clone().into_storage(Storage::Quantized);
+                    let q_bytes = encode(&q);
                     let file_name = texture_file(p, method, level, count);
-                    write(&file_name, &bytes)?;
+                    match desc.texture.storage {
+                        Storage::Float => write(&file_name, &bytes)?,
+                        Storage::Quantized => write(&file_name, &q_bytes)?,
+                    }
                     Ok(TextureRow {
                         prototype: p,
                         kind: protos[p as usize].kind,
@@ -302,6 +318,8 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
                         occupied: t.occupied_voxels(),
                         memory_bytes: t.bytes(),
                         disk_bytes: bytes.len(),
+                        quantized_bytes: q.bytes(),
+                        quantized_disk_bytes: q_bytes.len(),
                         build_time: times.get(&(p, level)).copied().unwrap_or_default(),
                         file_name,
                     })
@@ -321,6 +339,28 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
                 stage_start.elapsed().as_secs_f64()
             ));
             stages.insert((method, count), rows);
+        }
+        if method == Method::Improved {
+            for &c in options.orientations.iter().flatten() {
+                let mut texture = desc.texture.clone();
+                texture.method = method;
+                texture.storage = Storage::Float;
+                texture.reduction.max_entries = vec![c];
+                let cache = TextureCache::new(protos.clone(), &texture, &desc.shading);
+                cache.ensure(&keys);
+                let (float, quant) = keys
+                    .par_iter()
+                    .map(|&(p, level)| {
+                        let t = cache.get(p, level);
+                        (
+                            t.bytes(),
+                            (*t).clone().into_storage(Storage::Quantized).bytes(),
+                        )
+                    })
+                    .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+                improved_capped.push((c, float, quant));
+                textures_built += keys.len();
+            }
         }
     }
 
@@ -419,6 +459,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         voxelize_time,
         written,
         direction_sets,
+        improved_capped,
         total: start.elapsed(),
     })
 }
@@ -584,11 +625,22 @@ impl Report {
             (self.resolution >> last).max(1),
         );
         let header = [
-            "proto", "kind", "method", "level", "res", "orient", "occupied", "memory B", "disk B",
-            "disk", "build ms",
+            "proto",
+            "kind",
+            "method",
+            "level",
+            "res",
+            "orient",
+            "occupied",
+            "memory B",
+            "disk B",
+            "disk",
+            "build ms",
+            "quant B",
+            "quant disk B",
         ];
         let right = [
-            true, false, false, true, true, true, true, true, true, true, true,
+            true, false, false, true, true, true, true, true, true, true, true, true, true,
         ];
         for s in &self.sections {
             out.push('\n');
@@ -610,6 +662,8 @@ impl Report {
                         thousands(r.disk_bytes),
                         human(r.disk_bytes),
                         ms(r.build_time),
+                        thousands(r.quantized_bytes),
+                        thousands(r.quantized_disk_bytes),
                     ]
                 })
                 .collect();
@@ -747,6 +801,98 @@ impl Report {
         header.extend(columns.iter().map(|c| c.0.as_str()));
         let right: Vec<bool> = (0..header.len()).map(|i| i != 1).collect();
         out.push_str(&table(&header, &right, &rows));
+
+        // The same in memory, float and quantised, next to the polygon model.
+        let _ = writeln!(
+            out,
+            "\n== in memory per prototype, levels {}..{} summed: float and quantised (quant, docs/method.md §17); model: the polygon model ==",
+            self.levels.start, self.levels.end
+        );
+        let memory = |p: Option<u32>, m: Method, o: Option<u32>| -> (usize, usize) {
+            let section = self
+                .sections
+                .iter()
+                .find(|s| s.orientations == o || m != Method::Basic);
+            section.map_or((0, 0), |s| {
+                s.rows
+                    .iter()
+                    .filter(|r| r.method == m && p.is_none_or(|p| r.prototype == p))
+                    .fold((0, 0), |a, r| {
+                        (a.0 + r.memory_bytes, a.1 + r.quantized_bytes)
+                    })
+            })
+        };
+        let cells = |p: Option<u32>| -> Vec<String> {
+            columns
+                .iter()
+                .flat_map(|(_, m, o)| {
+                    let (f, q) = memory(p, *m, *o);
+                    [thousands(f), thousands(q)]
+                })
+                .collect()
+        };
+        let mut rows: Vec<Vec<String>> = self
+            .meshes
+            .iter()
+            .map(|mesh| {
+                let mut row = vec![
+                    mesh.prototype.to_string(),
+                    kind_name(mesh.kind).to_string(),
+                    thousands(mesh.memory_bytes),
+                ];
+                row.extend(cells(Some(mesh.prototype)));
+                row
+            })
+            .collect();
+        let mut all = vec![
+            "all".to_string(),
+            String::new(),
+            thousands(self.meshes.iter().map(|m| m.memory_bytes).sum()),
+        ];
+        all.extend(cells(None));
+        rows.push(all);
+        let names: Vec<String> = columns
+            .iter()
+            .flat_map(|c| [c.0.clone(), format!("{} quant", c.0)])
+            .collect();
+        let mut header = vec!["proto", "kind", "model B"];
+        header.extend(names.iter().map(String::as_str));
+        let right: Vec<bool> = (0..header.len()).map(|i| i != 1).collect();
+        out.push_str(&table(&header, &right, &rows));
+
+        if !self.improved_capped.is_empty() {
+            out.push_str("\n== table 2 at equal n: basic with n orientations (--orientations) against improved with at most n entries per voxel (reduction.max_entries = n); bytes in memory, all prototypes and levels ==\n");
+            let rows: Vec<Vec<String>> = self
+                .improved_capped
+                .iter()
+                .map(|&(n, f, q)| {
+                    let (bf, bq) = memory(None, Method::Basic, Some(n));
+                    let ratio = |a: usize, b: usize| format!("{:.2}", a as f64 / b.max(1) as f64);
+                    vec![
+                        n.to_string(),
+                        thousands(bf),
+                        thousands(f),
+                        ratio(bf, f),
+                        thousands(bq),
+                        thousands(q),
+                        ratio(bq, q),
+                    ]
+                })
+                .collect();
+            out.push_str(&table(
+                &[
+                    "n",
+                    "basic B",
+                    "improved B",
+                    "basic/improved",
+                    "basic quant B",
+                    "improved quant B",
+                    "basic/improved quant",
+                ],
+                &[true; 7],
+                &rows,
+            ));
+        }
         out
     }
 
@@ -829,6 +975,14 @@ mod tests {
         for row in rows.iter().filter(|r| r.level == 0) {
             assert!(row.disk_bytes < row.memory_bytes, "{row:?}");
         }
+        // The quantised form is smaller than the float one in memory, and on disk
+        // wherever more than a few voxels outweigh its fixed header.
+        for row in rows {
+            assert!(row.quantized_bytes < row.memory_bytes, "{row:?}");
+            if row.occupied >= 8 {
+                assert!(row.quantized_disk_bytes < row.disk_bytes, "{row:?}");
+            }
+        }
         let text = r.tables();
         assert!(text.contains("== polygon models =="), "{text}");
         assert!(r.summary().starts_with("inspected 30 textures"));
@@ -844,7 +998,13 @@ mod tests {
         };
         let r = inspect(&d, &options).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(r.sections.len(), 2);
-        assert_eq!(r.textures_built, 2 * 2 * (1 + 2 + 1));
+        // Isotropic and improved once, basic per count, and improved capped at each
+        // count for table 2 at equal n.
+        assert_eq!(r.textures_built, 2 * 2 * (1 + 2 + 1 + 2));
+        let n: Vec<u32> = r.improved_capped.iter().map(|c| c.0).collect();
+        assert_eq!(n, [4, 16]);
+        assert!(r.improved_capped.iter().all(|c| c.2 < c.1));
+        assert!(r.tables().contains("table 2 at equal n"));
         let basic = |s: &Section| -> Vec<usize> {
             s.rows
                 .iter()

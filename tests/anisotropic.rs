@@ -18,7 +18,8 @@ use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
 use snowfall::config::{
-    self, CrystalKind, Interpolation, Method, ReductionDesc, SceneDesc, ShadingDesc, TextureDesc,
+    self, CrystalKind, Interpolation, Method, ReductionDesc, SceneDesc, ShadingDesc, Storage,
+    TextureDesc,
 };
 use snowfall::film::Film;
 use snowfall::flake::{Materials, Mesh, Polygon, Prototype};
@@ -63,6 +64,7 @@ fn texture_desc(method: Method) -> TextureDesc {
         methods: vec![method],
         orientations: vec![24],
         interpolation: Interpolation::Normalised,
+        storage: Storage::Float,
         merge_angle_deg: 0.0,
         reduction: ReductionDesc {
             max_entries: vec![1 << 20],

@@ -251,6 +251,15 @@ pub enum Interpolation {
     Source,
 }
 
+/// How a texture stores its values (docs/method.md §17).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Storage {
+    /// 4-byte floats; the isotropic type on a dense grid.
+    Float,
+    /// Quantised codes behind the same lookups, only occupied bricks stored.
+    Quantized,
+}
+
 /// The improved type's data reduction (§6, equations (24) and (25)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReductionDesc {
@@ -279,6 +288,8 @@ pub struct TextureDesc {
     pub orientations: Vec<u32>,
     /// Basic type: how the density sphere is interpolated.
     pub interpolation: Interpolation,
+    /// How every level stores its values.
+    pub storage: Storage,
     /// Improved type: sub-polygon normals within this angle (degrees) share an entry.
     pub merge_angle_deg: f32,
     /// Improved type: the data reduction.

@@ -71,6 +71,10 @@ pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
     ("source", Interpolation::Source),
 ];
 
+/// How textures store their values by name (`texture.storage`).
+pub const STORAGES: &[(&str, Storage)] =
+    &[("float", Storage::Float), ("quantized", Storage::Quantized)];
+
 /// Most orientations the basic type accepts per level (direction sets cost `O(n^2)`
 /// to build: 0.3 s at 4096).
 pub const MAX_ORIENTATIONS: i64 = 8192;
@@ -425,6 +429,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
             Interpolation::Normalised,
             &Choice(INTERPOLATIONS),
         )?,
+        storage: s.get("storage", Storage::Float, &Choice(STORAGES))?,
         merge_angle_deg: s.get(
             "merge_angle_deg",
             0.25,

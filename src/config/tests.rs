@@ -235,6 +235,7 @@ fn full_file_sets_every_field() {
             methods: vec![Method::Isotropic],
             orientations: vec![24],
             interpolation: Interpolation::Normalised,
+            storage: Storage::Float,
             merge_angle_deg: 0.25,
             reduction: ReductionDesc {
                 max_entries: vec![32],

@@ -169,7 +169,7 @@ impl SphereDirs {
 
 /// The largest sum of the source's weights (21) over the points of `dirs` (at least
 /// 1): how far `"source"` interpolation can exceed a voxel's largest density.
-fn source_weight_bound(dirs: &SphereDirs) -> f32 {
+pub(super) fn source_weight_bound(dirs: &SphereDirs) -> f32 {
     let mut w = Vec::new();
     dirs.set
         .dirs()

@@ -47,12 +47,18 @@ use super::aniso::{Side, SideTable};
 use super::basic::{BasicLevel, ShadePoint, SphereDirs};
 use super::improved::{Entry, ImprovedLevel};
 use super::isotropic::IsoLevel;
+use super::quant::{
+    CompactIndex, Palette, Placement, QBasic, QImproved, QIso, QLevel, QStore, Scales,
+};
 use super::Texture;
 use crate::config::{Interpolation, ReductionDesc, MAX_ORIENTATIONS};
 use glam::Vec3;
 
-/// The first 8 bytes of every encoded texture.
+/// The first 8 bytes of every encoded float texture (version 1).
 pub const MAGIC: &[u8; 8] = b"SNOWTEX1";
+
+/// The first 8 bytes of every encoded quantised texture (version 2).
+pub const MAGIC_QUANTIZED: &[u8; 8] = b"SNOWTEX2";
 
 /// Largest finest resolution a file may declare (`texture.resolution`'s limit).
 pub const MAX_RESOLUTION: u32 = 512;
@@ -72,6 +78,7 @@ pub fn encode(t: &Texture) -> Vec<u8> {
         Texture::Isotropic(t) => encode_isotropic(&mut w, t),
         Texture::Basic(t) => encode_basic(&mut w, t),
         Texture::Improved(t) => encode_improved(&mut w, t),
+        Texture::Quantized(t) => encode_quantized(&mut w, t),
     }
     w.out
 }
@@ -80,9 +87,16 @@ pub fn encode(t: &Texture) -> Vec<u8> {
 pub fn decode(bytes: &[u8]) -> Result<Texture, String> {
     let mut r = Reader { bytes, pos: 0 };
     let magic = r.take(MAGIC.len(), "the magic")?;
-    if magic != MAGIC {
+    let quantized = magic == MAGIC_QUANTIZED;
+    if magic != MAGIC && !quantized {
+        if magic.starts_with(b"SNOWTEX") {
+            return Err(format!(
+                "a snowfall texture of version {:?}; this build reads versions 1 (float, \"SNOWTEX1\") and 2 (quantised, \"SNOWTEX2\")",
+                char::from(magic[7])
+            ));
+        }
         return Err(format!(
-            "not a snowfall texture: the file starts with {magic:02x?}, expected \"SNOWTEX1\""
+            "not a snowfall texture: the file starts with {magic:02x?}, expected \"SNOWTEX1\" or \"SNOWTEX2\""
         ));
     }
     let method = r.u8("the method")?;
@@ -95,14 +109,19 @@ pub fn decode(bytes: &[u8]) -> Result<Texture, String> {
     let halo = r.u32("the halo")?;
     let level = r.u32("the level")?;
     check_grid(n, halo, level)?;
-    let texture = match method {
-        ISOTROPIC => Texture::Isotropic(decode_isotropic(&mut r, n, halo, level, coloured)?),
-        BASIC => Texture::Basic(decode_basic(&mut r, n, halo, level, coloured)?),
-        IMPROVED => Texture::Improved(decode_improved(&mut r, n, halo, level, coloured)?),
-        m => {
-            return Err(format!(
-                "unknown method {m} at byte 8; allowed: 0 (isotropic), 1 (basic), 2 (improved)"
-            ))
+    let texture = if quantized {
+        let at = Placement { n, halo, level };
+        Texture::Quantized(decode_quantized(&mut r, method, at, coloured)?)
+    } else {
+        match method {
+            ISOTROPIC => Texture::Isotropic(decode_isotropic(&mut r, n, halo, level, coloured)?),
+            BASIC => Texture::Basic(decode_basic(&mut r, n, halo, level, coloured)?),
+            IMPROVED => Texture::Improved(decode_improved(&mut r, n, halo, level, coloured)?),
+            m => {
+                return Err(format!(
+                    "unknown method {m} at byte 8; allowed: 0 (isotropic), 1 (basic), 2 (improved)"
+                ))
+            }
         }
     };
     if r.pos != bytes.len() {
@@ -137,6 +156,10 @@ fn check_grid(n: u32, halo: u32, level: u32) -> Result<(), String> {
 
 fn header(w: &mut Writer, method: u8, coloured: bool, n: u32, halo: u32, level: u32) {
     w.out.extend_from_slice(MAGIC);
+    header_fields(w, method, coloured, n, halo, level);
+}
+
+fn header_fields(w: &mut Writer, method: u8, coloured: bool, n: u32, halo: u32, level: u32) {
     w.u8(method);
     w.u8(if coloured { COLOURED } else { 0 });
     w.u32(n);
@@ -500,6 +523,278 @@ fn decode_improved(
         sides,
         reduction,
     ))
+}
+
+fn write_reduction(w: &mut Writer, red: &ReductionDesc, sides: &SideTable) {
+    w.u32(red.max_entries_at(0));
+    for x in [red.kept_fraction, red.c1, red.c2, red.c3] {
+        w.f32(x);
+    }
+    w.u32(sides.sides.len() as u32);
+    for s in &sides.sides {
+        w.side(s);
+    }
+    w.u32(sides.of_material.len() as u32);
+    for &(f, b) in &sides.of_material {
+        w.u32(f);
+        w.u32(b);
+    }
+}
+
+fn read_reduction(r: &mut Reader, coloured: bool) -> Result<(ReductionDesc, SideTable), String> {
+    let max_entries = r.u32("the reduction")?;
+    let mut c = [0.0f32; 4];
+    for x in c.iter_mut() {
+        *x = r.f32("the reduction")?;
+    }
+    let reduction = ReductionDesc {
+        max_entries: vec![max_entries],
+        kept_fraction: c[0],
+        c1: c[1],
+        c2: c[2],
+        c3: c[3],
+    };
+    let side_count = r.count("the side count", SIDE_BYTES)?;
+    if !(1..=1 << 24).contains(&side_count) {
+        return Err(format!("{side_count} sides; allowed: 1 to 16777216"));
+    }
+    let mut sides = Vec::with_capacity(side_count);
+    for _ in 0..side_count {
+        sides.push(r.side()?);
+    }
+    let material_count = r.count("the material count", 8)?;
+    if material_count == 0 {
+        return Err("no material; allowed: at least 1".to_string());
+    }
+    let mut of_material = Vec::with_capacity(material_count);
+    for _ in 0..material_count {
+        let pair = (r.u32("a front side")?, r.u32("a back side")?);
+        if pair.0 as usize >= side_count || pair.1 as usize >= side_count {
+            return Err(format!(
+                "material sides {pair:?} of {side_count} (before byte {})",
+                r.pos
+            ));
+        }
+        of_material.push(pair);
+    }
+    let sides = SideTable {
+        sides,
+        of_material,
+        of_polygon: Vec::new(),
+        coloured,
+    };
+    Ok((reduction, sides))
+}
+
+/// A quantised level (version 2): the header's fields, the method's prelude (basic:
+/// `np` u32, interpolation u8, snow side; improved: the reduction and side table
+/// as version 1 writes them), the bricks (count u32, then per brick its position
+/// u32, strictly ascending, and its occupancy mask u64), the scales (`top` f32,
+/// `step` f32, one u8 per occupied voxel in brick order), the palette (count u32,
+/// per code its length varint and bytes) and per voxel its code id (u8 up to 256
+/// codes, u16 up to 65,536, else u32).
+fn encode_quantized(w: &mut Writer, t: &QLevel) {
+    let at = t.placement();
+    let (method, coloured) = match t {
+        QLevel::Isotropic(q) => (ISOTROPIC, q.coloured()),
+        QLevel::Basic(q) => (BASIC, q.coloured()),
+        QLevel::Improved(q) => (IMPROVED, q.coloured()),
+    };
+    w.out.extend_from_slice(MAGIC_QUANTIZED);
+    header_fields(w, method, coloured, at.n, at.halo, at.level);
+    match t {
+        QLevel::Isotropic(_) => {}
+        QLevel::Basic(q) => {
+            w.u32(q.dirs.len() as u32);
+            w.u8(match q.interpolation {
+                Interpolation::Normalised => 0,
+                Interpolation::Source => 1,
+            });
+            w.side(&q.snow());
+        }
+        QLevel::Improved(q) => write_reduction(w, &q.reduction, &q.sides),
+    }
+    let store = t.store();
+    let bricks = store.index.stored_bricks();
+    w.u32(bricks.len() as u32);
+    for (p, m) in &bricks {
+        w.u32(*p);
+        w.out.extend_from_slice(&m.to_le_bytes());
+    }
+    let (top, step, codes) = store.scales().parts();
+    w.f32(top);
+    w.f32(step);
+    w.out.extend_from_slice(codes);
+    let palette = store.palette();
+    w.u32(palette.len() as u32);
+    for c in 0..palette.len() {
+        let code = palette.distinct(c);
+        w.varint(code.len() as u32);
+        w.out.extend_from_slice(code);
+    }
+    let count = palette.len();
+    for id in palette.ids() {
+        if count <= 1 << 8 {
+            w.u8(id as u8);
+        } else if count <= 1 << 16 {
+            w.u16(id as u16);
+        } else {
+            w.u32(id);
+        }
+    }
+}
+
+fn decode_quantized(
+    r: &mut Reader,
+    method: u8,
+    at: Placement,
+    coloured: bool,
+) -> Result<QLevel, String> {
+    enum Prelude {
+        Iso,
+        Basic(Arc<SphereDirs>, Interpolation, Side),
+        Improved(ReductionDesc, SideTable),
+    }
+    let prelude = match method {
+        ISOTROPIC => Prelude::Iso,
+        BASIC => {
+            let np = r.u32("the orientation count")? as usize;
+            if !(1..=MAX_ORIENTATIONS as usize).contains(&np) {
+                return Err(format!(
+                    "{np} orientations; allowed: 1 to {MAX_ORIENTATIONS}"
+                ));
+            }
+            let interpolation = match r.u8("the interpolation")? {
+                0 => Interpolation::Normalised,
+                1 => Interpolation::Source,
+                i => {
+                    return Err(format!(
+                        "unknown interpolation {i}; allowed: 0 (normalised), 1 (source)"
+                    ))
+                }
+            };
+            let snow = r.side()?;
+            Prelude::Basic(Arc::new(SphereDirs::new(np)), interpolation, snow)
+        }
+        IMPROVED => {
+            let (reduction, sides) = read_reduction(r, coloured)?;
+            Prelude::Improved(reduction, sides)
+        }
+        m => {
+            return Err(format!(
+                "unknown method {m} at byte 8; allowed: 0 (isotropic), 1 (basic), 2 (improved)"
+            ))
+        }
+    };
+    let bpe = at.n.div_ceil(4);
+    let positions_total = u64::from(bpe).pow(3);
+    let brick_count = r.count("the brick count", 12)?;
+    if brick_count as u64 > positions_total {
+        return Err(format!(
+            "{brick_count} bricks in a grid of {positions_total}; allowed: at most {positions_total}"
+        ));
+    }
+    let mut positions = Vec::with_capacity(brick_count);
+    let mut masks = Vec::with_capacity(brick_count);
+    let mut slots = 0usize;
+    for _ in 0..brick_count {
+        let p = r.u32("a brick position")?;
+        if u64::from(p) >= positions_total || positions.last().is_some_and(|&l| p <= l) {
+            return Err(format!(
+                "brick position {p} out of range or order (before byte {}); allowed: ascending below {positions_total}",
+                r.pos
+            ));
+        }
+        let m = u64::from_le_bytes(r.array("a brick mask")?);
+        // Voxels of a brick outside the grid (when n is not a multiple of 4).
+        let (bx, by, bz) = (p % bpe, (p / bpe) % bpe, p / (bpe * bpe));
+        let inside = (0..64u32).all(|l| {
+            m & (1 << l) == 0 || {
+                let (i, j, k) = (bx * 4 + l % 4, by * 4 + (l / 4) % 4, bz * 4 + l / 16);
+                i < at.n && j < at.n && k < at.n
+            }
+        });
+        if m == 0 || !inside {
+            return Err(format!(
+                "brick mask {m:#018x} at position {p} is empty or reaches outside the grid of {}^3 (before byte {})",
+                at.n, r.pos
+            ));
+        }
+        slots += m.count_ones() as usize;
+        positions.push(p);
+        masks.push(m);
+    }
+    let top = r.f32("the scale ramp")?;
+    let step = r.f32("the scale ramp")?;
+    if !(top.abs() <= 128.0 && (0.0..=1.0).contains(&step)) {
+        return Err(format!(
+            "scale ramp top {top}, step {step}; allowed: a top within 128 octaves of 1 and a step from 0 to 1"
+        ));
+    }
+    let codes = r.take(slots, "the scales")?.to_vec();
+    let count = r.count("the palette size", 1)?;
+    let mut palette = Vec::with_capacity(count);
+    for _ in 0..count {
+        let len = r.varint("a code length")? as usize;
+        let code = r.take(len, "a code")?.to_vec();
+        let checked = match &prelude {
+            Prelude::Iso => {
+                let want = QIso::code_len(coloured);
+                if code.len() != want {
+                    Err(format!("a code of {} bytes; allowed: {want}", code.len()))
+                } else if coloured
+                    && (8..20).step_by(4).any(|i| {
+                        !f32::from_le_bytes([code[i], code[i + 1], code[i + 2], code[i + 3]])
+                            .is_finite()
+                    })
+                {
+                    Err("a colour that is not finite".to_string())
+                } else {
+                    Ok(())
+                }
+            }
+            Prelude::Basic(dirs, _, _) => QBasic::check_code(&code, dirs.len(), coloured),
+            Prelude::Improved(_, sides) => {
+                QImproved::check_code(&code, sides.sides.len(), coloured)
+            }
+        };
+        checked.map_err(|e| format!("{e} (before byte {})", r.pos))?;
+        palette.push(code);
+    }
+    let mut ids = Vec::with_capacity(slots);
+    for _ in 0..slots {
+        let id = if count <= 1 << 8 {
+            u32::from(r.u8("a code id")?)
+        } else if count <= 1 << 16 {
+            u32::from(r.u16("a code id")?)
+        } else {
+            r.u32("a code id")?
+        };
+        if id as usize >= count {
+            return Err(format!("code id {id} of {count} (before byte {})", r.pos));
+        }
+        ids.push(id);
+    }
+    let index = CompactIndex::from_bricks(at.n, &positions, &masks);
+    let store = QStore::from_parts(
+        index,
+        Scales::from_parts(top, step, codes),
+        Palette::from_parts(&palette, ids),
+    );
+    Ok(match prelude {
+        Prelude::Iso => QLevel::Isotropic(QIso::from_store(at, store, coloured)),
+        Prelude::Basic(dirs, interpolation, snow) => QLevel::Basic(QBasic::from_store(
+            at,
+            dirs,
+            interpolation,
+            store,
+            coloured,
+            snow,
+        )),
+        Prelude::Improved(reduction, sides) => {
+            QLevel::Improved(QImproved::from_store(at, store, sides, reduction, coloured))
+        }
+    })
 }
 
 #[derive(Default)]

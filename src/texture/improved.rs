@@ -439,7 +439,7 @@ impl ImprovedLevel {
 pub(crate) mod tests {
     use super::*;
     use crate::config::CrystalKind;
-    use crate::config::{Interpolation, Method};
+    use crate::config::{Interpolation, Method, Storage};
     use crate::flake::{Material, Materials, Mesh, Polygon};
 
     pub(crate) fn texture_desc() -> TextureDesc {
@@ -448,6 +448,7 @@ pub(crate) mod tests {
             methods: vec![Method::Improved],
             orientations: vec![24],
             interpolation: Interpolation::Normalised,
+            storage: Storage::Float,
             merge_angle_deg: 0.25,
             reduction: ReductionDesc {
                 max_entries: vec![64],

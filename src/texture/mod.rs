@@ -34,13 +34,14 @@ pub mod encode;
 pub mod improved;
 pub mod isotropic;
 pub mod profile;
+pub mod quant;
 pub mod sparse;
 
 use std::time::{Duration, Instant};
 
 use glam::Vec3;
 
-use crate::config::{Method, ShadingDesc};
+use crate::config::{Method, ShadingDesc, Storage};
 use crate::flake::{Materials, Mesh};
 
 /// Where a prototype's texture sits in flake space, and its finest resolution.
@@ -292,6 +293,8 @@ pub enum Texture {
     Isotropic(isotropic::IsoLevel),
     Basic(basic::BasicLevel),
     Improved(improved::ImprovedLevel),
+    /// Any method's level in quantised storage (`texture.storage = "quantized"`).
+    Quantized(quant::QLevel),
 }
 
 impl Texture {
@@ -300,6 +303,32 @@ impl Texture {
             Texture::Isotropic(_) => Method::Isotropic,
             Texture::Basic(_) => Method::Basic,
             Texture::Improved(_) => Method::Improved,
+            Texture::Quantized(t) => t.method(),
+        }
+    }
+
+    /// How this level stores its values.
+    pub fn storage(&self) -> Storage {
+        match self {
+            Texture::Quantized(_) => Storage::Quantized,
+            _ => Storage::Float,
+        }
+    }
+
+    /// This level in `storage`: the float level itself, or its quantised form
+    /// (docs/method.md §17). A quantised level stays quantised.
+    pub fn into_storage(self, storage: Storage) -> Texture {
+        match (storage, self) {
+            (Storage::Float, t) | (Storage::Quantized, t @ Texture::Quantized(_)) => t,
+            (Storage::Quantized, Texture::Isotropic(t)) => {
+                Texture::Quantized(quant::QLevel::Isotropic(quant::QIso::from_float(&t)))
+            }
+            (Storage::Quantized, Texture::Basic(t)) => {
+                Texture::Quantized(quant::QLevel::Basic(quant::QBasic::from_float(&t)))
+            }
+            (Storage::Quantized, Texture::Improved(t)) => {
+                Texture::Quantized(quant::QLevel::Improved(quant::QImproved::from_float(&t)))
+            }
         }
     }
 
@@ -309,6 +338,7 @@ impl Texture {
             Texture::Isotropic(t) => t.n,
             Texture::Basic(t) => t.n,
             Texture::Improved(t) => t.n,
+            Texture::Quantized(t) => t.placement().n,
         }
     }
 
@@ -318,6 +348,7 @@ impl Texture {
             Texture::Isotropic(t) => t.halo,
             Texture::Basic(t) => t.halo,
             Texture::Improved(t) => t.halo,
+            Texture::Quantized(t) => t.placement().halo,
         }
     }
 
@@ -327,6 +358,7 @@ impl Texture {
             Texture::Isotropic(t) => t.level,
             Texture::Basic(t) => t.level,
             Texture::Improved(t) => t.level,
+            Texture::Quantized(t) => t.placement().level,
         }
     }
 
@@ -337,6 +369,7 @@ impl Texture {
             Texture::Isotropic(t) => t.density.iter().filter(|&&d| d > 0.0).count(),
             Texture::Basic(t) => t.voxels(),
             Texture::Improved(t) => t.voxels(),
+            Texture::Quantized(t) => t.store().index.slots(),
         }
     }
 
@@ -346,6 +379,7 @@ impl Texture {
             Texture::Isotropic(t) => t.bytes(),
             Texture::Basic(t) => t.bytes(),
             Texture::Improved(t) => t.bytes(),
+            Texture::Quantized(t) => t.bytes(),
         }
     }
 
@@ -356,6 +390,9 @@ impl Texture {
             Texture::Isotropic(_) => 0,
             Texture::Basic(t) => t.dirs.len() as u32,
             Texture::Improved(t) => t.max_entries,
+            Texture::Quantized(quant::QLevel::Isotropic(_)) => 0,
+            Texture::Quantized(quant::QLevel::Basic(t)) => t.dirs.len() as u32,
+            Texture::Quantized(quant::QLevel::Improved(t)) => t.max_entries,
         }
     }
 
@@ -365,7 +402,10 @@ impl Texture {
     pub fn facing(&self, dir: Vec3, out: &mut Vec<(u32, f32)>) {
         match self {
             Texture::Basic(t) => t.dirs.weights(dir, t.interpolation, out),
-            Texture::Isotropic(_) | Texture::Improved(_) => out.clear(),
+            Texture::Quantized(quant::QLevel::Basic(t)) => {
+                t.dirs.weights(dir, t.interpolation, out)
+            }
+            _ => out.clear(),
         }
     }
 
@@ -377,6 +417,9 @@ impl Texture {
             Texture::Isotropic(t) => t.density(g),
             Texture::Basic(t) => t.density(g, weights),
             Texture::Improved(t) => t.density(g, dir),
+            Texture::Quantized(quant::QLevel::Isotropic(t)) => t.density(g),
+            Texture::Quantized(quant::QLevel::Basic(t)) => t.density(g, weights),
+            Texture::Quantized(quant::QLevel::Improved(t)) => t.density(g, dir),
         }
     }
 
@@ -398,6 +441,13 @@ impl Texture {
                 Lookup::Anisotropic(t.lookup(g, to_eye, eye_weights, to_light, shading))
             }
             Texture::Improved(t) => Lookup::Anisotropic(t.lookup(g, to_eye, to_light, shading)),
+            Texture::Quantized(quant::QLevel::Isotropic(t)) => Lookup::Isotropic(t.lookup(g)),
+            Texture::Quantized(quant::QLevel::Basic(t)) => {
+                Lookup::Anisotropic(t.lookup(g, to_eye, eye_weights, to_light, shading))
+            }
+            Texture::Quantized(quant::QLevel::Improved(t)) => {
+                Lookup::Anisotropic(t.lookup(g, to_eye, to_light, shading))
+            }
         }
     }
 
@@ -436,11 +486,7 @@ impl Texture {
     /// ones the eye sees face-on. The isotropic method stores `T`; the anisotropic ones
     /// form it from their entries (improved) or shading-sphere points (basic).
     pub fn normal(&self, g: Vec3, to_eye: Vec3) -> Option<Vec3> {
-        let t = match self {
-            Texture::Isotropic(t) => t.lookup(g).tensor,
-            Texture::Basic(t) => t.normal_tensor(g),
-            Texture::Improved(t) => t.normal_tensor(g),
-        };
+        let t = self.normal_tensor(g);
         let e = to_eye;
         let v = Vec3::new(
             t[0] * e.x + t[3] * e.y + t[4] * e.z,
@@ -451,12 +497,24 @@ impl Texture {
         (n != Vec3::ZERO).then_some(n)
     }
 
+    /// The area-weighted tensor `T = sum S n n^T` of the normals around grid point
+    /// `g` (trilinear), `[xx, yy, zz, xy, xz, yz]`: what [`Texture::normal`] reads.
+    pub fn normal_tensor(&self, g: Vec3) -> [f32; 6] {
+        match self {
+            Texture::Isotropic(t) => t.lookup(g).tensor,
+            Texture::Basic(t) => t.normal_tensor(g),
+            Texture::Improved(t) => t.normal_tensor(g),
+            Texture::Quantized(t) => t.normal_tensor(g),
+        }
+    }
+
     /// The largest voxel density of this level (along any direction).
     pub fn peak_density(&self) -> f32 {
         match self {
             Texture::Isotropic(t) => t.peak_density(),
             Texture::Basic(t) => t.peak_density(),
             Texture::Improved(t) => t.peak_density(),
+            Texture::Quantized(t) => t.peak_density(),
         }
     }
 
@@ -467,6 +525,7 @@ impl Texture {
             Texture::Isotropic(t) => t.maybe_occupied(g),
             Texture::Basic(t) => t.maybe_occupied(g),
             Texture::Improved(t) => t.maybe_occupied(g),
+            Texture::Quantized(t) => t.maybe_occupied(g),
         }
     }
 }

@@ -12,7 +12,7 @@ use glam::Vec3;
 /// Voxels per brick edge.
 const BRICK: u32 = 4;
 const BRICK_CELLS: usize = (BRICK * BRICK * BRICK) as usize;
-const EMPTY: u32 = u32::MAX;
+pub(super) const EMPTY: u32 = u32::MAX;
 
 /// Where each occupied voxel's data sits: slot `s` is the `s`-th occupied voxel in
 /// index order.
