@@ -8,7 +8,7 @@
 //! the float level's peak density (times the largest emission per unit density for
 //! the shading terms) and `A = 0.03`, `B = 0.01`. The per-voxel errors it comes from
 //! (a scale within 1.4 %, each 8-bit value within 1/510 of its voxel's scale, a
-//! normal within 0.012 rad) give at most about `A = 0.016` and `B = 0.006`; the
+//! normal within 0.0165 rad) give at most about `A = 0.016` and `B = 0.006`; the
 //! measured worst cases are printed with `--nocapture`.
 
 use std::path::Path;

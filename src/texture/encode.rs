@@ -5,7 +5,17 @@
 //! the level builders derive them, so a decoded level answers every lookup with the
 //! same bits as the level that was encoded.
 //!
-//! # Layout (little-endian throughout)
+//! # Versions
+//!
+//! Version 1 (magic `SNOWTEX1`) holds a float level, laid out below; version 2
+//! (`SNOWTEX2`) a quantised one (`texture.storage = "quantized"`, docs/method.md
+//! §17), laid out at `encode_quantized`: the same header, then the method's
+//! prelude, the stored bricks, the scales, the palette and the code ids. Float
+//! levels are still written as version 1, byte for byte as before, so files written
+//! before version 2 existed decode unchanged; a file of any other version is refused
+//! with a message naming the versions this build reads.
+//!
+//! # Layout of version 1 (little-endian throughout)
 //!
 //! ```text
 //! magic        8 bytes  b"SNOWTEX1"
@@ -726,9 +736,9 @@ fn decode_quantized(
     }
     let top = r.f32("the scale ramp")?;
     let step = r.f32("the scale ramp")?;
-    if !(top.abs() <= 128.0 && (0.0..=1.0).contains(&step)) {
+    if !(top.abs() <= 64.0 && (0.0..=1.0).contains(&step)) {
         return Err(format!(
-            "scale ramp top {top}, step {step}; allowed: a top within 128 octaves of 1 and a step from 0 to 1"
+            "scale ramp top {top}, step {step}; allowed: a top within 64 octaves of 1 and a step from 0 to 1"
         ));
     }
     let codes = r.take(slots, "the scales")?.to_vec();

@@ -194,7 +194,7 @@ fn u16_at(w: &[u8], i: usize) -> u16 {
 
 /// Unit vector `n` as two bytes: the octahedral map (the sphere folded onto the
 /// square `|x| + |y| <= 1`, the lower half unfolded into the corners), each
-/// coordinate to the nearest of 256 steps over `[-1, 1]`. A decoded normal is
+/// coordinate to the nearest of 255 values over `[-1, 1]`. A decoded normal is
 /// within [`OCT_ERROR`] rad of `n`.
 pub fn oct_encode(n: Vec3) -> [u8; 2] {
     let n = n / (n.x.abs() + n.y.abs() + n.z.abs()).max(f32::MIN_POSITIVE);
@@ -204,18 +204,23 @@ pub fn oct_encode(n: Vec3) -> [u8; 2] {
         let s = |v: f32| if v >= 0.0 { 1.0 } else { -1.0 };
         Vec2::new((1.0 - n.y.abs()) * s(n.x), (1.0 - n.x.abs()) * s(n.y))
     };
-    let q = |v: f32| ((v.clamp(-1.0, 1.0) * 0.5 + 0.5) * UNIT).round() as u8;
+    let q = |v: f32| ((v.clamp(-1.0, 1.0) * 0.5 + 0.5) * OCT_STEPS).round() as u8;
     [q(p.x), q(p.y)]
 }
 
-/// The largest angle (rad) between a unit vector and its [`oct_encode`] code decoded.
-pub const OCT_ERROR: f32 = 0.012;
+/// Steps of an octahedral coordinate over `[-1, 1]`: an even count, so that 0 (and
+/// so every axis) is exact.
+const OCT_STEPS: f32 = 254.0;
+
+/// The largest angle (rad) between a unit vector and its [`oct_encode`] code
+/// decoded (measured over 100,000 random directions: 0.0165).
+pub const OCT_ERROR: f32 = 0.02;
 
 /// The unit normal of an [`oct_encode`] code.
 #[inline]
 pub fn oct_decode(c: [u8; 2]) -> Vec3 {
-    let x = f32::from(c[0]) * (2.0 / UNIT) - 1.0;
-    let y = f32::from(c[1]) * (2.0 / UNIT) - 1.0;
+    let x = (f32::from(c[0]) * (2.0 / OCT_STEPS) - 1.0).min(1.0);
+    let y = (f32::from(c[1]) * (2.0 / OCT_STEPS) - 1.0).min(1.0);
     let z = 1.0 - x.abs() - y.abs();
     let t = (-z).max(0.0);
     let x = x + if x >= 0.0 { -t } else { t };
@@ -1397,6 +1402,7 @@ mod tests {
             worst = worst.max(n.cross(back).length());
             assert!(n.dot(back) > 0.0);
         }
+        eprintln!("octahedral: worst angle {worst} rad");
         assert!(worst < OCT_ERROR, "{worst}");
         for n in [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y, Vec3::Z, -Vec3::Z] {
             assert!((oct_decode(oct_encode(n)) - n).length() < 1e-6, "{n}");
