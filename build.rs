@@ -20,12 +20,19 @@ fn main() {
     let commit = git(&["rev-parse", "--short=12", "HEAD"]);
     // Build again when HEAD moves: the HEAD file, the branch it names and the packed
     // refs, those of them that exist (cargo reruns a script on every build while a
-    // path it watches is missing).
+    // path it watches is missing). In a linked worktree HEAD is in its own git dir
+    // and the branches and packed refs in the common one, so both are watched.
     if let Some(dir) = git(&["rev-parse", "--git-dir"]) {
         let dir = PathBuf::from(dir);
-        let mut watched = vec![dir.join("HEAD"), dir.join("packed-refs")];
+        let common = git(&["rev-parse", "--git-common-dir"]).map_or(dir.clone(), PathBuf::from);
+        let mut watched = vec![
+            dir.join("HEAD"),
+            dir.join("packed-refs"),
+            common.join("packed-refs"),
+        ];
         if let Some(head) = git(&["symbolic-ref", "-q", "HEAD"]) {
-            watched.push(dir.join(head));
+            watched.push(dir.join(&head));
+            watched.push(common.join(&head));
         }
         for path in watched.iter().filter(|p| p.is_file()) {
             println!("cargo:rerun-if-changed={}", path.display());
