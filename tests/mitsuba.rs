@@ -77,6 +77,12 @@ fn mitsuba_importable() -> bool {
 /// RMSE is at most `tolerance` of the mean flake radiance.
 fn check(name: &str, scene: &str, tolerance: f64) {
     if !mitsuba_importable() {
+        // CI installs them and sets SNOWFALL_REQUIRE_MITSUBA: there the peer check
+        // must run, not skip.
+        assert!(
+            std::env::var_os("SNOWFALL_REQUIRE_MITSUBA").is_none(),
+            "SNOWFALL_REQUIRE_MITSUBA is set but python3 cannot import mitsuba and numpy"
+        );
         eprintln!("skipped: the Python packages mitsuba and numpy are not installed (pip install mitsuba numpy)");
         return;
     }
