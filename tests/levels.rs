@@ -105,12 +105,12 @@ fn calibrated_levels_keep_the_light_and_the_transmittance_of_the_finest() {
     // most. Measured (largest departure over levels 0, 2, 4, 6: light / absorption):
     //                 gamma 0.3                      gamma 3
     //              none          shadow           none            shadow
-    //   isotropic  63.0 / 32.9   12.3 / 4.4       519.6 / 260.7   35.2 / 2.7
+    //   isotropic  63.0 / 32.9    5.4 / 4.4       519.6 / 260.7    4.5 / 2.7
     //   basic      36.8 / 24.2    1.5 / 3.7       384.0 / 204.6   21.6 / 3.3
     //   improved   14.4 / 10.2    4.0 / 1.7       173.8 / 115.3    4.4 / 2.3
     let levels = [0, 2, 4, 6];
     let rotation = ROTATIONS[2];
-    for (method, light_tolerance) in [("isotropic", 0.45), ("basic", 0.3), ("improved", 0.07)] {
+    for (method, light_tolerance) in [("isotropic", 0.07), ("basic", 0.3), ("improved", 0.07)] {
         for gamma in [0.3f32, 3.0] {
             let (none_light, none_absorbed) =
                 worst(&measure(method, gamma, rotation, "none", &levels));
@@ -147,8 +147,13 @@ fn level_consistency_table() {
     let levels: Vec<u32> = (0..7).collect();
     println!("| calibration | method | gamma | light | absorption |");
     println!("| --- | --- | --- | --- | --- |");
+    // ONLY=basic (or shadow, ...) keeps the rows whose method or calibration it names.
+    let only = std::env::var("ONLY").unwrap_or_default();
     for calibration in ["none", "coverage", "shadow"] {
         for method in ["isotropic", "basic", "improved"] {
+            if !only.is_empty() && !only.contains(calibration) && !only.contains(method) {
+                continue;
+            }
             for gamma in [0.02f32, 0.3, 3.0, 10.0] {
                 let (mut light, mut absorbed) = (0.0f64, 0.0f64);
                 for rotation in ROTATIONS {

@@ -83,6 +83,11 @@ pub fn axis_values(_study: &StudyDesc, point: &Point, desc: &SceneDesc) -> Vec<S
                 "lod_bias" => t.lod_bias.to_string(),
                 "level" => t.level.map_or("auto".into(), |l| l.to_string()),
                 "lod_blend" => t.lod_blend.to_string(),
+                "calibration" => crate::config::CALIBRATIONS
+                    .iter()
+                    .find(|c| c.1 == t.calibration)
+                    .map_or("-", |c| c.0)
+                    .to_string(),
                 "orientations" => join(&t.orientations),
                 "interpolation" => format!("{:?}", t.interpolation).to_lowercase(),
                 "merge_angle_deg" => t.merge_angle_deg.to_string(),
@@ -2159,6 +2164,37 @@ mod tests {
         let c = [(1.0, 1.0), (100.0, 0.01)];
         assert!((interpolate(&c, 10.0).unwrap() - 0.1).abs() < 1e-12);
         assert!(interpolate(&c, 1000.0).is_none());
+    }
+
+    #[test]
+    fn every_axis_has_a_value_for_a_point_it_applies_to() {
+        let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/study.toml");
+        let study = crate::config::study::load_study(&file).unwrap();
+        for method in [Method::Basic, Method::Improved] {
+            let mut desc = crate::config::parse("", std::path::Path::new("s.toml")).unwrap();
+            desc.texture.method = method;
+            let point = Point {
+                settings: Vec::new(),
+                geometry_spp: None,
+            };
+            let values = axis_values(&study, &point, &desc);
+            let named: Vec<&str> = AXES
+                .iter()
+                .filter(|a| a.name != "method")
+                .map(|a| a.name)
+                .collect();
+            for (name, v) in named.iter().zip(&values) {
+                let applies = AXES.iter().find(|a| a.name == *name).unwrap().applies;
+                let here = match applies {
+                    Applies::Basic => method == Method::Basic,
+                    Applies::Improved => method == Method::Improved,
+                    _ => true,
+                };
+                if here {
+                    assert_ne!(v, "-", "{name} has no value for {method:?}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -38,7 +38,7 @@ use glam::{Vec2, Vec3};
 
 use rayon::prelude::*;
 
-use super::Texture;
+use super::{isotropic, Texture};
 use crate::config::ShadingDesc;
 
 /// Nodes per side of the direction table: `SIDE^2` directions on a hemisphere.
@@ -177,8 +177,9 @@ impl Calibration {
 }
 
 /// Points spread through the occupied cells of `texture` (jittered, the same count
-/// in every cell, about [`POINTS`] in all unless a cell would hold over 512).
-fn cell_points(texture: &Texture) -> Vec<Vec3> {
+/// in every cell, about [`POINTS`] in all unless a cell would hold over 512), and
+/// the number of occupied cells they stand for.
+fn cell_points(texture: &Texture) -> (Vec<Vec3>, usize) {
     let n = texture.resolution();
     let mut cells = Vec::new();
     for k in 0..n {
@@ -192,8 +193,9 @@ fn cell_points(texture: &Texture) -> Vec<Vec3> {
         }
     }
     if cells.is_empty() {
-        return Vec::new();
+        return (Vec::new(), 0);
     }
+    let occupied = cells.len();
     // More cells than points: every k-th cell (the cells are in grid order, so the
     // kept ones still spread through the whole flake).
     if cells.len() > POINTS {
@@ -208,7 +210,7 @@ fn cell_points(texture: &Texture) -> Vec<Vec3> {
             out.push(*c + Vec3::new(hash01(id, 11), hash01(id, 12), hash01(id, 13)));
         }
     }
-    out
+    (out, occupied)
 }
 
 /// `R(e, l)` of the module's notes for every pair of full-sphere nodes, at the
@@ -216,6 +218,10 @@ fn cell_points(texture: &Texture) -> Vec<Vec3> {
 /// A point's emission toward `e` lit from `l` is taken as `rho_e (c_iso + c_diffuse
 /// max(0, n . l))`, `n` the mean normal seen from `e` ([`Texture::normal`]): the
 /// shading's dependence on which side is lit, without its colours and highlights.
+/// The isotropic type's is its own bracket of (17) from the point's normal tensor,
+/// and its table holds the total direct light `sum_p rho shade T_e T_l` (times the
+/// volume a point stands for) rather than the mean: the ratio then also corrects
+/// the brighter shading of its averaged tensors, which no transmittance carries.
 fn self_shadow_means(
     texture: &Texture,
     fine_per_voxel: f32,
@@ -224,7 +230,9 @@ fn self_shadow_means(
     scale: impl Fn(Vec3) -> f32 + Sync,
 ) -> Vec<f64> {
     let dirs = full_directions();
-    let points = cell_points(texture);
+    let (points, occupied) = cell_points(texture);
+    // Finest-voxel volume each point stands for (the isotropic totals below).
+    let volume = occupied as f64 * (fine_per_voxel as f64).powi(3) / points.len().max(1) as f64;
     let Some((lo, hi)) = occupied_box(texture) else {
         return vec![1.0; FULL.pow(4)];
     };
@@ -270,6 +278,10 @@ fn self_shadow_means(
         .collect();
     let m = dirs.len();
     let (c_iso, c_d) = (shading.c_iso as f64, shading.c_diffuse as f64);
+    let isotropic = texture.method() == crate::config::Method::Isotropic;
+    // The anisotropic types' shading is only approximated here, and their totals
+    // measured worse than their means (basic: 24-40 % against 3-34 % over levels).
+    let totals = isotropic;
     let rows: Vec<Vec<f64>> = (0..m)
         .into_par_iter()
         .map(|e| {
@@ -285,12 +297,28 @@ fn self_shadow_means(
                     let dl = &per_dir[l].1;
                     let (mut num, mut den) = (0.0f64, 0.0f64);
                     for i in 0..np {
-                        let lit = c_iso + c_d * ne[i].dot(dirs[l]).max(0.0) as f64;
+                        let lit = if isotropic {
+                            // The isotropic type's own bracket of (17), cheap to
+                            // evaluate: it also carries the coarse tensors' shading.
+                            isotropic::shade_tensor(
+                                &tensors[i],
+                                dirs[l],
+                                dirs[e],
+                                1.0,
+                                0.0,
+                                shading,
+                            ) as f64
+                        } else {
+                            c_iso + c_d * ne[i].dot(dirs[l]).max(0.0) as f64
+                        };
                         let w = seen[i] * lit;
                         den += w;
                         num += w * (-g * dl[i] as f64).exp();
                     }
-                    if den > 0.0 {
+                    if totals {
+                        // The total direct light, emission scaled with the density.
+                        num * volume * scale(dirs[e]) as f64
+                    } else if den > 0.0 {
                         num / den
                     } else {
                         1.0
