@@ -18,6 +18,7 @@ use crate::flake::Prototype;
 use crate::texture::basic::{BasicLevel, SphereDirs};
 use crate::texture::calibrate::{self, Calibration};
 use crate::texture::improved::ImprovedLevel;
+use crate::texture::sky::SkyTable;
 use crate::texture::{voxelize_with, GridFrame, Texture, Voxelization};
 
 /// One texture the cache built.
@@ -54,6 +55,13 @@ pub struct TextureCache {
     calibrations: Mutex<HashMap<(u32, u32), Arc<Calibration>>>,
     /// Time spent calibrating: the finest levels' targets and every coarse level.
     calibration_time: Mutex<Duration>,
+    /// Whether every built level gets its sky visibility table (`[light]
+    /// ambient_occlusion` with the volume renderer).
+    sky: bool,
+    /// The sky visibility table of each built level (with `sky`).
+    skies: Mutex<HashMap<(u32, u32), Arc<SkyTable>>>,
+    /// Time spent building the sky visibility tables.
+    sky_time: Mutex<Duration>,
 }
 
 impl TextureCache {
@@ -83,7 +91,17 @@ impl TextureCache {
             targets,
             calibrations: Mutex::new(HashMap::new()),
             calibration_time: Mutex::new(Duration::ZERO),
+            sky: false,
+            skies: Mutex::new(HashMap::new()),
+            sky_time: Mutex::new(Duration::ZERO),
         }
+    }
+
+    /// This cache, building a sky visibility table ([`SkyTable`]) for every level
+    /// it builds when `on`.
+    pub fn with_sky(mut self, on: bool) -> Self {
+        self.sky = on;
+        self
     }
 
     /// The direction set of `n` orientations, made on first use.
@@ -226,6 +244,23 @@ impl TextureCache {
         } else {
             Vec::new()
         };
+        if self.sky {
+            let start = Instant::now();
+            let skies: Vec<((u32, u32), Arc<SkyTable>)> = built
+                .par_iter()
+                .map(|(key, tex, _)| {
+                    let c = calibrated.iter().find(|c| c.0 == *key).map(|c| &*c.1);
+                    let fine_per_voxel = (1u64 << key.1) as f32;
+                    let table = SkyTable::build(tex, fine_per_voxel, self.shading.gamma, c);
+                    (*key, Arc::new(table))
+                })
+                .collect();
+            *self.sky_time.lock().unwrap_or_else(|e| e.into_inner()) += start.elapsed();
+            self.skies
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .extend(skies);
+        }
         self.calibrations
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -272,6 +307,24 @@ impl TextureCache {
             .unwrap_or_else(|e| e.into_inner())
             .get(&(p, level))
             .cloned()
+    }
+
+    /// The sky visibility table of level `level` of prototype `p` (`None` without
+    /// [`TextureCache::with_sky`] or before the level is built).
+    pub fn sky(&self, p: u32, level: u32) -> Option<Arc<SkyTable>> {
+        self.skies
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&(p, level))
+            .cloned()
+    }
+
+    /// The sky visibility tables built so far: (count, bytes, time).
+    pub fn sky_record(&self) -> (usize, usize, Duration) {
+        let skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
+        let bytes = skies.values().map(|t| t.bytes()).sum();
+        let time = *self.sky_time.lock().unwrap_or_else(|e| e.into_inner());
+        (skies.len(), bytes, time)
     }
 
     /// Time spent calibrating coarse levels so far.

@@ -34,6 +34,9 @@ pub struct RunSummary {
     pub voxelizations: Vec<(u32, usize, usize, Duration)>,
     /// Time spent calibrating coarse levels (`texture.calibration`), 0 when off.
     pub calibration: Duration,
+    /// Sky visibility tables (`[light] ambient_occlusion`, volume renderer): count,
+    /// bytes, build time; zeros when off.
+    pub sky: (usize, usize, Duration),
     pub out_dir: PathBuf,
     /// Camera rays traced (pixels times samples per pixel, over all frames; shadow
     /// rays not counted).
@@ -227,6 +230,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     summary.textures = scene.cache.records();
     summary.voxelizations = scene.cache.voxelization_records();
     summary.calibration = scene.cache.calibration_time();
+    summary.sky = scene.cache.sky_record();
     summary.total = start.elapsed();
     Ok(summary)
 }
@@ -322,6 +326,14 @@ impl RunSummary {
             s += &format!(
                 "\n  calibrated against the finest levels in {}",
                 secs(self.calibration)
+            );
+        }
+        if self.sky.0 > 0 {
+            s += &format!(
+                "\n  sky visibility of {} level(s): {:.1} KiB, built in {}",
+                self.sky.0,
+                self.sky.1 as f64 / 1024.0,
+                secs(self.sky.2)
             );
         }
         s += "\n";

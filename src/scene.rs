@@ -173,6 +173,9 @@ pub struct Instance {
     /// What a density lookup toward the light needs ([`Texture::facing`]), made by
     /// the first lookup that needs it.
     pub light_weights: std::sync::OnceLock<Vec<(u32, f32)>>,
+    /// `[light] ambient_occlusion` with the volume renderer: the level's sky
+    /// visibility table ([`crate::texture::sky`]); `None` otherwise.
+    pub sky: Option<Arc<crate::texture::sky::SkyTable>>,
     /// Distance from the camera to the flake centre, metres.
     pub distance: f32,
     /// Camera-relative world bounds.
@@ -287,7 +290,11 @@ impl Scene {
         if volume {
             check_sparse_memory(&desc.texture, &prototypes)?;
         }
-        let cache = TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading);
+        // Sky visibility tables only where they are read: the volume renderer with
+        // the ambient term occluded.
+        let sky = volume && desc.light.ambient_occlusion && desc.light.ambient > 0.0;
+        let cache =
+            TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading).with_sky(sky);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
         let flakes = (0..count)
             .map(|id| {
@@ -633,6 +640,7 @@ impl Scene {
             }
             _ => 1.0,
         };
+        let sky = texture.as_ref().and_then(|_| self.cache.sky(p, level));
         Instance {
             flake,
             prototype: p,
@@ -655,6 +663,7 @@ impl Scene {
             to_light,
             light_calibration,
             light_weights: std::sync::OnceLock::new(),
+            sky,
             distance: rel.length(),
             bounds: Bounds::new(rel - ext, rel + ext),
             twin: None,

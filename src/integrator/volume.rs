@@ -366,14 +366,13 @@ fn march(
                         (-gamma * depth_to_light).exp()
                     };
                     let lit = light.intensity * a.shadow * self_light * inst.light_calibration;
-                    texture.shade(
-                        &sample,
-                        inst.to_light,
-                        a.to_eye,
-                        lit,
-                        light.ambient,
-                        shading,
-                    ) * shading.albedo
+                    // The sky seen from the side facing the eye (docs/method.md §12).
+                    let ambient = match &inst.sky {
+                        Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, a.to_eye)),
+                        None => light.ambient,
+                    };
+                    texture.shade(&sample, inst.to_light, a.to_eye, lit, ambient, shading)
+                        * shading.albedo
                         * inst.density_scale
                 }
                 Emit::Level => level_colour(inst.level) * rho,

@@ -36,6 +36,7 @@ pub mod improved;
 pub mod isotropic;
 pub mod profile;
 pub mod quant;
+pub mod sky;
 pub mod sparse;
 
 use std::time::{Duration, Instant};
