@@ -83,7 +83,7 @@ pub const KEYS: &[KeyText] = &[
     key("light.intensity", "", "`I_0` of (17): light intensity"),
     key("light.ambient", "", "`I_a` of (17): ambient intensity"),
     key("light.shadows", "", "Whether flakes shadow one another (self-shadowing inside a flake is always on)"),
-    key("light.ambient_occlusion", "", "Whether the ambient term `I_a C_d Kd` is multiplied by the sky's visibility from the shaded side (a sky is hidden by the flake itself, and with `shadows` by the others); the geometry renderer casts `occlusion_rays` cosine-distributed rays per hit. The volume renderer does not model it yet: its ambient stays unoccluded"),
+    key("light.ambient_occlusion", "", "Whether the ambient term `I_a C_d Kd` is multiplied by the sky's visibility from the shaded side (a sky is hidden by the flake itself, and with `shadows` by the others); the geometry renderer casts `occlusion_rays` cosine-distributed rays per hit; the volume renderer reads a table of the flake's own transmittance toward 24 directions, built with each level (other flakes do not occlude there)"),
     key("light.occlusion_rays", "", "Cosine-distributed sky-visibility rays per hit of the geometry renderer, with `ambient_occlusion`"),
     key("shading.c_iso", "", "`C_i`: isotropic scattering coefficient of snow"),
     key("shading.c_diffuse", "", "`C_d`: diffuse coefficient"),

@@ -23,6 +23,10 @@
 //! the light from a sample of either crosses both twins' densities (the point taken
 //! into each one's grid), and the shadow ray to the other flakes skips both.
 //!
+//! With `[light] ambient_occlusion` the ambient term of every sample is multiplied by
+//! the flake's own sky visibility, read from its level's table
+//! ([`crate::texture::sky`]) about the mean normal facing the eye.
+//!
 //! TOML read (via `config`): `[shading]`, `[light]`, `[sky]`, `[texture] step`.
 
 use glam::Vec3;
