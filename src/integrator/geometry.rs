@@ -36,7 +36,7 @@
 //! With `[light] ambient_occlusion = true` the ambient term is multiplied by the share
 //! of `[light] occlusion_rays` cosine-distributed rays about `N_s` that leave the hit
 //! free (the flake's own triangles always, the others' with `shadows`; see
-//! [`sky_visibility`]), which is what a constant sky of radiance `I_a` gives a
+//! `sky_visibility`), which is what a constant sky of radiance `I_a` gives a
 //! diffuse surface of reflectance `C_d Kd`. Off (the default), the ambient is never
 //! occluded, as in (17).
 //!
