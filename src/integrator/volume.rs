@@ -23,6 +23,10 @@
 //! the light from a sample of either crosses both twins' densities (the point taken
 //! into each one's grid), and the shadow ray to the other flakes skips both.
 //!
+//! With `[light] ambient_occlusion` the ambient term of every sample is multiplied by
+//! the flake's own sky visibility, read from its level's table
+//! ([`crate::texture::sky`]) about the mean normal facing the eye.
+//!
 //! TOML read (via `config`): `[shading]`, `[light]`, `[sky]`, `[texture] step`.
 
 use glam::Vec3;
@@ -366,14 +370,13 @@ fn march(
                         (-gamma * depth_to_light).exp()
                     };
                     let lit = light.intensity * a.shadow * self_light * inst.light_calibration;
-                    texture.shade(
-                        &sample,
-                        inst.to_light,
-                        a.to_eye,
-                        lit,
-                        light.ambient,
-                        shading,
-                    ) * shading.albedo
+                    // The sky seen from the side facing the eye (docs/method.md §12).
+                    let ambient = match &inst.sky {
+                        Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, a.to_eye)),
+                        None => light.ambient,
+                    };
+                    texture.shade(&sample, inst.to_light, a.to_eye, lit, ambient, shading)
+                        * shading.albedo
                         * inst.density_scale
                 }
                 Emit::Level => level_colour(inst.level) * rho,
