@@ -38,6 +38,7 @@ use glam::{Vec2, Vec3};
 
 use rayon::prelude::*;
 
+use super::profile::{cell_corner, depth_toward, hash01, occupied_cells};
 use super::{isotropic, Texture};
 use crate::config::ShadingDesc;
 
@@ -181,17 +182,8 @@ impl Calibration {
 /// the number of occupied cells they stand for.
 fn cell_points(texture: &Texture) -> (Vec<Vec3>, usize) {
     let n = texture.resolution();
-    let mut cells = Vec::new();
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let c = Vec3::new(i as f32, j as f32, k as f32);
-                if texture.maybe_occupied(c + Vec3::splat(0.5)) {
-                    cells.push(c);
-                }
-            }
-        }
-    }
+    let (cells, _) = occupied_cells(texture);
+    let mut cells: Vec<Vec3> = cells.into_iter().map(|c| cell_corner(c, n)).collect();
     if cells.is_empty() {
         return (Vec::new(), 0);
     }
@@ -233,7 +225,7 @@ fn self_shadow_means(
     let (points, occupied) = cell_points(texture);
     // Finest-voxel volume each point stands for (the isotropic totals below).
     let volume = occupied as f64 * (fine_per_voxel as f64).powi(3) / points.len().max(1) as f64;
-    let Some((lo, hi)) = occupied_box(texture) else {
+    let Some(bounds) = occupied_cells(texture).1 else {
         return vec![1.0; FULL.pow(4)];
     };
     let np = points.len();
@@ -245,26 +237,13 @@ fn self_shadow_means(
         .map(|dir| {
             let mut weights = Vec::new();
             texture.facing(*dir, &mut weights);
-            let inv = dir.recip();
             let mut rho = Vec::with_capacity(np);
             let mut depth = Vec::with_capacity(np);
             let mut normal = Vec::with_capacity(np);
             for (p, t) in points.iter().zip(&tensors) {
                 rho.push(texture.density(*p, *dir, &weights));
-                // Density lies only inside the occupied box: march to where it ends.
-                let t1 = (lo - *p) * inv;
-                let t2 = (hi - *p) * inv;
-                let len = t1.max(t2).min_element().max(0.0);
-                let steps = (len.ceil() as u32).clamp(1, 4096);
-                let dt = len / steps as f32;
-                let mut sum = 0.0;
-                for s in 0..steps {
-                    let q = *p + *dir * ((s as f32 + 0.5) * dt);
-                    if texture.maybe_occupied(q) {
-                        sum += texture.density(q, *dir, &weights);
-                    }
-                }
-                depth.push(sum * dt * fine_per_voxel);
+                let d = depth_toward(texture, *p, *dir, &weights, bounds, 1.0, 0.0);
+                depth.push(d * fine_per_voxel);
                 let e = *dir;
                 let v = Vec3::new(
                     t[0] * e.x + t[3] * e.y + t[4] * e.z,
@@ -335,35 +314,6 @@ fn self_shadow_means(
         }
     }
     out
-}
-
-/// The cells of `texture` that may hold density, as a box in grid coordinates, or
-/// `None` for an empty level.
-fn occupied_box(texture: &Texture) -> Option<(Vec3, Vec3)> {
-    let n = texture.resolution();
-    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for k in 0..n {
-        for j in 0..n {
-            for i in 0..n {
-                let c = Vec3::new(i as f32, j as f32, k as f32);
-                if texture.maybe_occupied(c + Vec3::splat(0.5)) {
-                    lo = lo.min(c);
-                    hi = hi.max(c + Vec3::ONE);
-                }
-            }
-        }
-    }
-    (lo.x <= hi.x).then_some((lo, hi))
-}
-
-/// A deterministic number in `[0, 1)` from two integers (a ray's or point's jitter).
-fn hash01(a: u32, b: u32) -> f32 {
-    let mut h = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (b as u64).wrapping_add(0x632B_E59B_D9B4_E019);
-    h ^= h >> 31;
-    h = h.wrapping_mul(0xD6E8_FEB8_6659_FD93);
-    h ^= h >> 32;
-    (h >> 40) as f32 / (1u64 << 24) as f32
 }
 
 /// The optical depths (gamma 1, finest-voxel edges) of a jittered grid of parallel
@@ -490,7 +440,7 @@ pub struct Targets {
 /// What the finest level absorbs along every direction of the table, and its mean
 /// self-transmittances, at `gamma`.
 pub fn targets(fine: &Texture, gamma: f32, shading: &ShadingDesc, shadow: bool) -> Targets {
-    let bounds = occupied_box(fine);
+    let bounds = occupied_cells(fine).1;
     let absorbed = directions()
         .into_par_iter()
         .map(|d| {
@@ -517,7 +467,7 @@ pub fn calibrate(
     targets: &Targets,
 ) -> Calibration {
     let gamma = shading.gamma;
-    let bounds = occupied_box(level);
+    let bounds = occupied_cells(level).1;
     let factors: Vec<f32> = directions()
         .into_par_iter()
         .zip(targets.absorbed.par_iter())

@@ -132,6 +132,80 @@ pub fn widening_scale(depths: &[f32], gamma: f32, k: f32) -> f32 {
     s as f32
 }
 
+/// The cells of a level that may hold density (by [`Texture::maybe_occupied`] at
+/// their centres), as linear indices `i + n (j + n k)` in increasing order, and their
+/// bounding box in grid coordinates (`None` for an empty level): the one scan the
+/// per-level tables (calibration, sky visibility) start from.
+pub fn occupied_cells(texture: &Texture) -> (Vec<u32>, Option<(Vec3, Vec3)>) {
+    let n = texture.resolution();
+    let mut cells = Vec::new();
+    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let c = Vec3::new(i as f32, j as f32, k as f32);
+                if texture.maybe_occupied(c + Vec3::splat(0.5)) {
+                    cells.push(i + n * (j + n * k));
+                    lo = lo.min(c);
+                    hi = hi.max(c + Vec3::ONE);
+                }
+            }
+        }
+    }
+    let bounds = (!cells.is_empty()).then_some((lo, hi));
+    (cells, bounds)
+}
+
+/// The corner of cell `index` (linear, as [`occupied_cells`] gives it) of a level of
+/// `n` voxels per edge.
+pub fn cell_corner(index: u32, n: u32) -> Vec3 {
+    Vec3::new(
+        (index % n) as f32,
+        (index / n % n) as f32,
+        (index / (n * n)) as f32,
+    )
+}
+
+/// A deterministic number in `[0, 1)` from two integers (a ray's or a point's jitter).
+pub fn hash01(a: u32, b: u32) -> f32 {
+    let mut h = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (b as u64).wrapping_add(0x632B_E59B_D9B4_E019);
+    h ^= h >> 31;
+    h = h.wrapping_mul(0xD6E8_FEB8_6659_FD93);
+    h ^= h >> 32;
+    (h >> 40) as f32 / (1u64 << 24) as f32
+}
+
+/// The line integral of `texture`'s density along the unit `dir` (`weights` from
+/// [`Texture::facing`]) from grid point `p` to where the ray leaves `bounds` (the
+/// occupied box, outside which there is no density), in the level's voxel edges:
+/// midpoint steps of at most `step` voxels, those closer than `skip` to `p` left out.
+pub fn depth_toward(
+    texture: &Texture,
+    p: Vec3,
+    dir: Vec3,
+    weights: &[(u32, f32)],
+    (lo, hi): (Vec3, Vec3),
+    step: f32,
+    skip: f32,
+) -> f32 {
+    let inv = dir.recip();
+    let t1 = (lo - p) * inv;
+    let t2 = (hi - p) * inv;
+    let len = t1.max(t2).min_element().max(0.0);
+    let steps = ((len / step).ceil() as u32).clamp(1, 8192);
+    let dt = len / steps as f32;
+    let mut sum = 0.0f32;
+    for s in 0..steps {
+        let x = (s as f32 + 0.5) * dt;
+        let q = p + dir * x;
+        if x >= skip && texture.maybe_occupied(q) {
+            sum += texture.density(q, dir, weights);
+        }
+    }
+    sum * dt
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -23,6 +23,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::profile::{cell_corner, depth_toward, hash01, occupied_cells};
 use super::Texture;
 use crate::texture::calibrate::Calibration;
 
@@ -60,16 +61,6 @@ pub struct SkyTable {
     values: Vec<u8>,
 }
 
-/// A deterministic number in `[0, 1)` from two integers.
-fn hash01(a: u32, b: u32) -> f32 {
-    let mut h = (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (b as u64).wrapping_add(0x632B_E59B_D9B4_E019);
-    h ^= h >> 31;
-    h = h.wrapping_mul(0xD6E8_FEB8_6659_FD93);
-    h ^= h >> 32;
-    (h >> 40) as f32 / (1u64 << 24) as f32
-}
-
 impl SkyTable {
     /// The table of `texture` (a level of `fine_per_voxel` finest edges per voxel) at
     /// `gamma`, its density scaled along each direction by `calibration`'s factor.
@@ -81,20 +72,14 @@ impl SkyTable {
         calibration: Option<&Calibration>,
     ) -> SkyTable {
         let n = texture.resolution();
-        let mut cells = Vec::new();
-        let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    let c = Vec3::new(i as f32, j as f32, k as f32);
-                    if texture.maybe_occupied(c + Vec3::splat(0.5)) {
-                        cells.push(i + n * (j + n * k));
-                        lo = lo.min(c);
-                        hi = hi.max(c + Vec3::ONE);
-                    }
-                }
-            }
-        }
+        let (cells, bounds) = occupied_cells(texture);
+        let Some(bounds) = bounds else {
+            return SkyTable {
+                n,
+                cells,
+                values: Vec::new(),
+            };
+        };
         let dirs = directions();
         let per_dir: Vec<Along> = dirs
             .iter()
@@ -110,35 +95,17 @@ impl SkyTable {
             .flat_map_iter(|chunk| {
                 let mut out = Vec::with_capacity(chunk.len() * DIRECTIONS);
                 for &cell in chunk {
-                    let c = Vec3::new(
-                        (cell % n) as f32,
-                        (cell / n % n) as f32,
-                        (cell / (n * n)) as f32,
-                    );
+                    let c = cell_corner(cell, n);
                     let points: [Vec3; POINTS] = std::array::from_fn(|p| {
                         let id = cell.wrapping_mul(POINTS as u32).wrapping_add(p as u32);
                         c + Vec3::new(hash01(id, 21), hash01(id, 22), hash01(id, 23))
                     });
                     for (d, weights, g) in &per_dir {
-                        let inv = d.recip();
                         let (mut num, mut den) = (0.0f32, 0.0f32);
                         for p in &points {
                             let rho = texture.density(*p, *d, weights);
-                            // Density lies only inside the occupied box.
-                            let t1 = (lo - *p) * inv;
-                            let t2 = (hi - *p) * inv;
-                            let len = t1.max(t2).min_element().max(0.0);
-                            let steps = ((len / STEP).ceil() as u32).clamp(1, 8192);
-                            let dt = len / steps as f32;
-                            let mut sum = 0.0f32;
-                            for s in 0..steps {
-                                let x = (s as f32 + 0.5) * dt;
-                                let q = *p + *d * x;
-                                if x >= SKIP && texture.maybe_occupied(q) {
-                                    sum += texture.density(q, *d, weights);
-                                }
-                            }
-                            let t = (-g * sum * dt).exp();
+                            let depth = depth_toward(texture, *p, *d, weights, bounds, STEP, SKIP);
+                            let t = (-g * depth).exp();
                             num += rho * t;
                             den += rho;
                         }

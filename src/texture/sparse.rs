@@ -155,25 +155,36 @@ impl SparseIndex {
     /// The trilinear corners of grid point `g`, clamped to the edge voxels.
     #[inline]
     pub fn corners(&self, g: Vec3) -> Corners {
-        let p = g - Vec3::splat(0.5);
-        let f = p.floor();
-        let t = p - f;
-        let (i0, j0, k0) = (f.x as i64, f.y as i64, f.z as i64);
-        let n = self.n as i64;
-        let mut slot = [EMPTY; 8];
-        let mut weight = [0.0f32; 8];
-        for c in 0..8 {
-            let (di, dj, dk) = ((c & 1) as i64, ((c >> 1) & 1) as i64, ((c >> 2) & 1) as i64);
-            let i = (i0 + di).clamp(0, n - 1) as u32;
-            let j = (j0 + dj).clamp(0, n - 1) as u32;
-            let k = (k0 + dk).clamp(0, n - 1) as u32;
-            let wx = if di == 1 { t.x } else { 1.0 - t.x };
-            let wy = if dj == 1 { t.y } else { 1.0 - t.y };
-            let wz = if dk == 1 { t.z } else { 1.0 - t.z };
-            slot[c] = self.slot(i, j, k);
-            weight[c] = wx * wy * wz;
-        }
-        Corners { slot, weight }
+        corners_in(g, self.n, |i, j, k| self.slot(i, j, k))
+    }
+}
+
+/// The trilinear corners of grid point `g` in a grid of `n` voxels per edge, clamped
+/// to the edge voxels, each corner's slot given by `slot(i, j, k)`: the one
+/// reconstruction every sparse store (float or quantised) shares.
+#[inline]
+pub fn corners_in(g: Vec3, n: u32, slot: impl Fn(u32, u32, u32) -> u32) -> Corners {
+    let p = g - Vec3::splat(0.5);
+    let f = p.floor();
+    let t = p - f;
+    let (i0, j0, k0) = (f.x as i64, f.y as i64, f.z as i64);
+    let n = n as i64;
+    let mut slots = [EMPTY; 8];
+    let mut weight = [0.0f32; 8];
+    for c in 0..8 {
+        let (di, dj, dk) = ((c & 1) as i64, ((c >> 1) & 1) as i64, ((c >> 2) & 1) as i64);
+        let i = (i0 + di).clamp(0, n - 1) as u32;
+        let j = (j0 + dj).clamp(0, n - 1) as u32;
+        let k = (k0 + dk).clamp(0, n - 1) as u32;
+        let wx = if di == 1 { t.x } else { 1.0 - t.x };
+        let wy = if dj == 1 { t.y } else { 1.0 - t.y };
+        let wz = if dk == 1 { t.z } else { 1.0 - t.z };
+        slots[c] = slot(i, j, k);
+        weight[c] = wx * wy * wz;
+    }
+    Corners {
+        slot: slots,
+        weight,
     }
 }
 
