@@ -302,6 +302,10 @@ impl TextureCache {
     /// The calibration of coarse level `level` of prototype `p` (`None` for the
     /// finest level, with calibration off, or before the level is built).
     pub fn calibration(&self, p: u32, level: u32) -> Option<Arc<Calibration>> {
+        // Asked once per instance and frame: no lock when there is nothing to find.
+        if self.texture.calibration == CalibrationMode::None {
+            return None;
+        }
         self.calibrations
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -312,6 +316,9 @@ impl TextureCache {
     /// The sky visibility table of level `level` of prototype `p` (`None` without
     /// [`TextureCache::with_sky`] or before the level is built).
     pub fn sky(&self, p: u32, level: u32) -> Option<Arc<SkyTable>> {
+        if !self.sky {
+            return None;
+        }
         self.skies
             .lock()
             .unwrap_or_else(|e| e.into_inner())

@@ -442,41 +442,8 @@ fn decode_improved(
     coloured: bool,
 ) -> Result<ImprovedLevel, String> {
     let cells = cells_in(r, n)?;
-    let max_entries = r.u32("the reduction")?;
-    let mut c = [0.0f32; 4];
-    for x in c.iter_mut() {
-        *x = r.f32("the reduction")?;
-    }
-    let reduction = ReductionDesc {
-        max_entries: vec![max_entries],
-        kept_fraction: c[0],
-        c1: c[1],
-        c2: c[2],
-        c3: c[3],
-    };
-    let side_count = r.count("the side count", SIDE_BYTES)?;
-    if !(1..=1 << 24).contains(&side_count) {
-        return Err(format!("{side_count} sides; allowed: 1 to 16777216"));
-    }
-    let mut sides = Vec::with_capacity(side_count);
-    for _ in 0..side_count {
-        sides.push(r.side()?);
-    }
-    let material_count = r.count("the material count", 8)?;
-    if material_count == 0 {
-        return Err("no material; allowed: at least 1".to_string());
-    }
-    let side_id = |r: &mut Reader, what: &str| -> Result<u32, String> {
-        let id = r.u32(what)?;
-        if id as usize >= side_count {
-            return Err(format!("side {id} of {side_count} (before byte {})", r.pos));
-        }
-        Ok(id)
-    };
-    let mut of_material = Vec::with_capacity(material_count);
-    for _ in 0..material_count {
-        of_material.push((side_id(r, "a front side")?, side_id(r, "a back side")?));
-    }
+    let (reduction, sides) = read_reduction(r, coloured)?;
+    let side_count = sides.sides.len();
     // Every voxel holds at least an entry count and `S_a`.
     r.need(cells.len() * 5, "the voxels")?;
     let entry_bytes = 16 + if coloured { 4 } else { 0 };
@@ -514,12 +481,6 @@ fn decode_improved(
             ]);
         }
     }
-    let sides = SideTable {
-        sides,
-        of_material,
-        of_polygon: Vec::new(),
-        coloured,
-    };
     Ok(ImprovedLevel::from_parts(
         n,
         halo,
@@ -551,6 +512,8 @@ fn write_reduction(w: &mut Writer, red: &ReductionDesc, sides: &SideTable) {
     }
 }
 
+/// The improved type's prelude, in both file versions: its reduction (`max_entries`,
+/// `kept_fraction`, `c1`, `c2`, `c3`), its sides and each material's front and back side.
 fn read_reduction(r: &mut Reader, coloured: bool) -> Result<(ReductionDesc, SideTable), String> {
     let max_entries = r.u32("the reduction")?;
     let mut c = [0.0f32; 4];
@@ -577,15 +540,15 @@ fn read_reduction(r: &mut Reader, coloured: bool) -> Result<(ReductionDesc, Side
         return Err("no material; allowed: at least 1".to_string());
     }
     let mut of_material = Vec::with_capacity(material_count);
-    for _ in 0..material_count {
-        let pair = (r.u32("a front side")?, r.u32("a back side")?);
-        if pair.0 as usize >= side_count || pair.1 as usize >= side_count {
-            return Err(format!(
-                "material sides {pair:?} of {side_count} (before byte {})",
-                r.pos
-            ));
+    let side_id = |r: &mut Reader, what: &str| -> Result<u32, String> {
+        let id = r.u32(what)?;
+        if id as usize >= side_count {
+            return Err(format!("side {id} of {side_count} (before byte {})", r.pos));
         }
-        of_material.push(pair);
+        Ok(id)
+    };
+    for _ in 0..material_count {
+        of_material.push((side_id(r, "a front side")?, side_id(r, "a back side")?));
     }
     let sides = SideTable {
         sides,
