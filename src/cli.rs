@@ -1,4 +1,4 @@
-//! The command line: `snowfall render | inspect | export | study`, each flag checked
+//! The command line: `snowfall render | inspect | export | study | select`, each flag checked
 //! and turned into a call of the library (`docs/guide.md` describes every flag).
 //!
 //! Everything a user passes is checked before anything is written: a bad config or
@@ -57,17 +57,37 @@ pub enum Command {
     /// Sweep settings against a geometry reference: CSV, plots, report.md.
     #[command(after_help = AFTER_HELP)]
     Study(StudyArgs),
+    /// Run one sweep as a study on several scenes and frame ranges, choose settings on
+    /// some (train) and score them on the others (test): selection.csv, report.md.
+    #[command(after_help = AFTER_HELP)]
+    Select(SelectArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SelectArgs {
+    /// The selection file (TOML; see docs/studies.md).
+    pub config: PathBuf,
+    #[command(flatten)]
+    pub run: SweepFlags,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct StudyArgs {
     /// The study file (TOML; see docs/studies.md).
     pub config: PathBuf,
-    /// The folder that receives the results. Default: out/STUDY, the study's name.
+    #[command(flatten)]
+    pub run: SweepFlags,
+}
+
+/// The flags `study` and `select` share.
+#[derive(Debug, clap::Args)]
+pub struct SweepFlags {
+    /// The folder that receives the results (a selection: each study in a folder of
+    /// its own). Default: out/NAME, the study's or selection's name.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Worker threads, 1 to 256. Default: one per core. Times depend on it; images
-    /// and errors do not.
+    /// Worker threads, 1 to 256. Default: one per core. Times depend on it; images,
+    /// errors and a selection's choice do not.
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
     /// Measure every point again instead of keeping the ones a previous run of the
@@ -214,6 +234,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
         Command::Study(args) => study(args),
+        Command::Select(args) => select(args),
         Command::Export(args) => crate::export::export(args),
     }
 }
@@ -237,29 +258,50 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 fn study(args: StudyArgs) -> Result<()> {
     // Step 1: the study file, its scene and every point's scene, checked.
     let study = config::study::load_study(&args.config)?;
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| crate::study::default_out(&study));
+    // Step 2: run.
+    sweep(
+        &args.run,
+        crate::study::default_out(&study),
+        |o| crate::study::run(&study, o),
+        |o| o.summary(),
+    )
+}
+
+fn select(args: SelectArgs) -> Result<()> {
+    // Step 1: the selection file, every study it makes and every point, checked.
+    let desc = config::select::load_select(&args.config)?;
+    // Step 2: run every study, then choose.
+    sweep(
+        &args.run,
+        crate::study::select::default_out(&desc),
+        |o| crate::study::select::run(&desc, o),
+        |o| o.summary(),
+    )
+}
+
+/// Runs a study or a selection with the shared flags, into `--out` or `default_out`,
+/// and prints its summary.
+fn sweep<T: Send>(
+    flags: &SweepFlags,
+    default_out: PathBuf,
+    run: impl FnOnce(&crate::study::StudyOptions) -> Result<T> + Send,
+    summary: impl Fn(&T) -> String,
+) -> Result<()> {
+    let out_dir = flags.out.clone().unwrap_or(default_out);
     if out_dir.exists() && !out_dir.is_dir() {
         return Err(Error::input("exists and is not a folder")
             .at("--out")
             .in_file(&out_dir));
     }
-    let pool = thread_pool(args.threads)?;
-    // Step 2: run.
-    let outcome = pool.install(|| {
-        crate::study::run(
-            &study,
-            &crate::study::StudyOptions {
-                out_dir: out_dir.clone(),
-                progress: !args.quiet,
-                fresh: args.fresh,
-            },
-        )
-    })?;
-    if !args.quiet {
-        eprintln!("{}", outcome.summary());
+    let pool = thread_pool(flags.threads)?;
+    let options = crate::study::StudyOptions {
+        out_dir,
+        progress: !flags.quiet,
+        fresh: flags.fresh,
+    };
+    let outcome = pool.install(|| run(&options))?;
+    if !flags.quiet {
+        eprintln!("{}", summary(&outcome));
     }
     Ok(())
 }

@@ -26,27 +26,7 @@ fn study(args: &[&std::ffi::OsStr]) -> std::process::Output {
         .unwrap()
 }
 
-const TINY_SCENE: &str = r#"
-[output]
-width = 40
-height = 24
-frames = 4
-[camera]
-position = [0.0, 0.0, 0.0]
-target = [0.0, 0.0, 1.0]
-fov_deg = 12
-near = 0.05
-far = 1.5
-[snow]
-count = 40
-prototypes = 2
-[texture]
-resolution = 16
-[[object]]
-position = [0.0, 0.0, 0.12]
-velocity = [0.0, 0.0, 1.5]
-rotation_deg = [80, 0, 0]
-"#;
+use common::TINY_STUDY_SCENE as TINY_SCENE;
 
 const TINY_STUDY: &str = r#"
 [study]

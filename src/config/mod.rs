@@ -44,6 +44,7 @@
 mod desc;
 mod raw;
 pub mod reference;
+pub mod select;
 pub mod study;
 #[cfg(test)]
 mod tests;

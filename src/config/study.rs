@@ -250,7 +250,7 @@ pub fn load_study(path: &Path) -> Result<StudyDesc> {
     build_study(&table, path).map_err(|e| e.in_file(path))
 }
 
-fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
+pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     let mut root = Section::root(table);
     let mut s = root.section("study")?;
     let name = s.get("name", super::default_name(path), &Name)?;
@@ -274,21 +274,7 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     }
     let frames_text = s.get("frames", "0".to_string(), &super::raw::Text)?;
     let repeats = s.get("repeats", 3, &Int::range(1, 100))? as u32;
-    let errors = s.list(
-        "errors",
-        vec![ErrorMeasure::RmseFlake, ErrorMeasure::RmseFlake4],
-        ERROR_MEASURES.len(),
-        &Choice(ERROR_MEASURES),
-    )?;
-    if let Some(i) = (1..errors.len()).find(|&i| errors[..i].contains(&errors[i])) {
-        return Err(s.error(
-            "errors",
-            format!(
-                "lists \"{}\" twice; allowed: each error at most once",
-                errors[i].name()
-            ),
-        ));
-    }
+    let errors = error_list(&mut s)?;
     s.finish()?;
 
     let mut r = root.section("reference")?;
@@ -479,8 +465,29 @@ fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     Ok(study)
 }
 
+/// `errors` of a `[study]` or `[select]` table: each measure at most once; default
+/// `rmse_flake` and `rmse_flake_4x4`.
+pub(crate) fn error_list(s: &mut Section) -> Result<Vec<ErrorMeasure>> {
+    let errors = s.list(
+        "errors",
+        vec![ErrorMeasure::RmseFlake, ErrorMeasure::RmseFlake4],
+        ERROR_MEASURES.len(),
+        &Choice(ERROR_MEASURES),
+    )?;
+    if let Some(i) = (1..errors.len()).find(|&i| errors[..i].contains(&errors[i])) {
+        return Err(s.error(
+            "errors",
+            format!(
+                "lists \"{}\" twice; allowed: each error at most once",
+                errors[i].name()
+            ),
+        ));
+    }
+    Ok(errors)
+}
+
 /// `error` with `what: ` before its location.
-fn prefix(mut e: Error, what: &str) -> Error {
+pub(crate) fn prefix(mut e: Error, what: &str) -> Error {
     e.location = Some(match e.location.take() {
         Some(l) => format!("{what}: {l}"),
         None => what.to_string(),

@@ -18,6 +18,7 @@ mod place;
 pub mod plot;
 mod raster;
 mod report;
+pub mod select;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

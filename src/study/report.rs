@@ -516,7 +516,7 @@ fn spans_decades(values: impl Iterator<Item = f64>) -> bool {
 /// order, the Pareto front dashed); the front's and the geometry points' settings
 /// written beside them.
 /// A point's value of the error `e` (NaN where it has none: flicker of one frame).
-fn error_of(e: ErrorMeasure, r: &PointResult) -> f64 {
+pub(super) fn error_of(e: ErrorMeasure, r: &PointResult) -> f64 {
     let m = &r.metrics;
     match e {
         ErrorMeasure::RmseFlake => m.rmse_flake,
@@ -642,7 +642,7 @@ fn short_label(label: &str) -> String {
 }
 
 /// A markdown table's header row and its separator.
-fn table_head<S: AsRef<str>>(md: &mut String, columns: &[S]) {
+pub(super) fn table_head<S: AsRef<str>>(md: &mut String, columns: &[S]) {
     let names: Vec<&str> = columns.iter().map(|c| c.as_ref()).collect();
     let _ = writeln!(md, "| {} |", names.join(" | "));
     let _ = writeln!(md, "|{}", " --- |".repeat(names.len()));

@@ -29,6 +29,30 @@ size_mm = [3.0, 6.0]
 resolution = 32
 "#;
 
+/// A tiny scene for sweeps: 40 x 24 pixels, 4 frames, 40 flakes and one flake in
+/// front of the camera (`snowfall study` and `snowfall select` tests).
+pub const TINY_STUDY_SCENE: &str = r#"
+[output]
+width = 40
+height = 24
+frames = 4
+[camera]
+position = [0.0, 0.0, 0.0]
+target = [0.0, 0.0, 1.0]
+fov_deg = 12
+near = 0.05
+far = 1.5
+[snow]
+count = 40
+prototypes = 2
+[texture]
+resolution = 16
+[[object]]
+position = [0.0, 0.0, 0.12]
+velocity = [0.0, 0.0, 1.5]
+rotation_deg = [80, 0, 0]
+"#;
+
 /// Parses `text` as a config, panicking with the error (tests only).
 pub fn scene(text: &str) -> SceneDesc {
     config::parse(text, Path::new("test.toml")).unwrap_or_else(|e| panic!("{e}"))
