@@ -385,19 +385,12 @@ impl CompactIndex {
     #[inline]
     pub fn slot(&self, i: u32, j: u32, k: u32) -> u32 {
         let bpe = self.bricks_per_edge;
-        let b = (i / BRICK) + bpe * ((j / BRICK) + bpe * (k / BRICK));
-        let word = self.top[b as usize / 64];
-        let bit = b % 64;
-        if word & (1 << bit) == 0 {
-            return EMPTY;
-        }
-        let id = (self.rank[b as usize / 64] + (word & ((1u64 << bit) - 1)).count_ones()) as usize;
+        let (m, base) = self.brick((i / BRICK) + bpe * ((j / BRICK) + bpe * (k / BRICK)));
         let local = (i % BRICK) + BRICK * ((j % BRICK) + BRICK * (k % BRICK));
-        let m = self.mask[id];
         if m & (1 << local) == 0 {
             return EMPTY;
         }
-        self.base.get(id) as u32 + (m & ((1u64 << local) - 1)).count_ones()
+        base + (m & ((1u64 << local) - 1)).count_ones()
     }
 
     /// Whether a trilinear lookup at grid point `g` can see an occupied voxel (by
@@ -413,11 +406,104 @@ impl CompactIndex {
         self.near[b as usize / 64] & (1 << (b % 64)) != 0
     }
 
+    /// The stored brick at brick position `b`: `(occupancy mask, slots before it)`,
+    /// or an empty mask.
+    #[inline]
+    fn brick(&self, b: u32) -> (u64, u32) {
+        let word = self.top[b as usize / 64];
+        let bit = b % 64;
+        if word & (1 << bit) == 0 {
+            return (0, 0);
+        }
+        let id = (self.rank[b as usize / 64] + (word & ((1u64 << bit) - 1)).count_ones()) as usize;
+        (self.mask[id], self.base.get(id) as u32)
+    }
+
     /// The trilinear corners of grid point `g`, clamped to the edge voxels (as
-    /// [`super::sparse::SparseIndex::corners`]).
+    /// [`super::sparse::SparseIndex::corners`], and the same slots as
+    /// [`CompactIndex::slot`] of each corner). The eight corners span one brick per
+    /// axis three times in four, so each brick they touch is looked up once (about
+    /// two lookups per call instead of eight).
     #[inline]
     pub fn corners(&self, g: Vec3) -> Corners {
-        super::sparse::corners_in(g, self.n, |i, j, k| self.slot(i, j, k))
+        let p = g - Vec3::splat(0.5);
+        let f = p.floor();
+        let t = p - f;
+        let n = self.n as i64;
+        let bpe = self.bricks_per_edge;
+        let weights = |weight: &mut [f32; 8]| {
+            for (c, w) in weight.iter_mut().enumerate() {
+                let wx = if c & 1 == 1 { t.x } else { 1.0 - t.x };
+                let wy = if (c >> 1) & 1 == 1 { t.y } else { 1.0 - t.y };
+                let wz = if (c >> 2) & 1 == 1 { t.z } else { 1.0 - t.z };
+                *w = wx * wy * wz;
+            }
+        };
+        let mut slots = [EMPTY; 8];
+        let mut weight = [0.0f32; 8];
+        // Fast path: all eight corners inside the grid and inside one brick (three
+        // times in four per axis): one brick lookup, and one mask test for the
+        // common case of no occupied corner.
+        let (i0, j0, k0) = (f.x as i64, f.y as i64, f.z as i64);
+        let inner = |a: i64| a >= 0 && a + 1 < n && a % BRICK as i64 != BRICK as i64 - 1;
+        if inner(i0) && inner(j0) && inner(k0) {
+            let (i, j, k) = (i0 as u32, j0 as u32, k0 as u32);
+            let (mask, base) = self.brick((i / BRICK) + bpe * ((j / BRICK) + bpe * (k / BRICK)));
+            let l = (i % BRICK) + BRICK * ((j % BRICK) + BRICK * (k % BRICK));
+            // The 2 x 2 x 2 block of bits at local voxel l (x fastest, 4 x 4 x 4).
+            if mask & (0x0033_0033u64 << l) == 0 {
+                return Corners {
+                    slot: slots,
+                    weight,
+                };
+            }
+            for (c, slot) in slots.iter_mut().enumerate() {
+                let local = l
+                    + (c as u32 & 1)
+                    + BRICK * ((c as u32 >> 1) & 1)
+                    + BRICK * BRICK * ((c as u32 >> 2) & 1);
+                if mask & (1 << local) != 0 {
+                    *slot = base + (mask & ((1u64 << local) - 1)).count_ones();
+                }
+            }
+            weights(&mut weight);
+            return Corners {
+                slot: slots,
+                weight,
+            };
+        }
+        let pair = |x: f32| {
+            let i0 = x as i64;
+            [i0.clamp(0, n - 1) as u32, (i0 + 1).clamp(0, n - 1) as u32]
+        };
+        let (is, js, ks) = (pair(f.x), pair(f.y), pair(f.z));
+        // Per axis: whether the second index lies in the next brick.
+        let second = |v: [u32; 2]| (v[1] / BRICK != v[0] / BRICK) as usize;
+        let (sx, sy, sz) = (second(is), second(js), second(ks));
+        let mut cache: [Option<(u64, u32)>; 8] = [None; 8];
+        let mut any = false;
+        for (c, slot) in slots.iter_mut().enumerate() {
+            let (di, dj, dk) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+            let (i, j, k) = (is[di], js[dj], ks[dk]);
+            let key = (di & sx) | ((dj & sy) << 1) | ((dk & sz) << 2);
+            let (mask, base) = *cache[key].get_or_insert_with(|| {
+                self.brick((i / BRICK) + bpe * ((j / BRICK) + bpe * (k / BRICK)))
+            });
+            let local = (i % BRICK) + BRICK * ((j % BRICK) + BRICK * (k % BRICK));
+            if mask & (1 << local) != 0 {
+                *slot = base + (mask & ((1u64 << local) - 1)).count_ones();
+                any = true;
+            }
+        }
+        // Most lookups near a flake's surface meet no occupied corner: no weights
+        // for them (an empty corner's weight is never read).
+        if any {
+            weights(&mut weight);
+        }
+        Corners {
+            slot: slots,
+            weight,
+        }
     }
 }
 
@@ -1415,6 +1501,34 @@ mod tests {
                 }
             }
             assert!(seen.iter().all(|&b| b));
+        }
+    }
+
+    #[test]
+    fn the_compact_corners_are_the_slots_of_each_corner() {
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        for n in [1u32, 5, 17, 34] {
+            let total = n * n * n;
+            let mut cells: Vec<u32> = (0..total / 3 + 1)
+                .map(|_| r.random_range(0..total))
+                .collect();
+            cells.sort_unstable();
+            cells.dedup();
+            let (idx, _) = CompactIndex::new(n, &cells);
+            for _ in 0..4000 {
+                // Inside, on brick edges and beyond the grid (clamped).
+                let g = Vec3::new(
+                    r.random_range(-1.0..n as f32 + 1.0),
+                    r.random_range(-1.0..n as f32 + 1.0),
+                    r.random_range(-1.0..n as f32 + 1.0),
+                );
+                let fast = idx.corners(g);
+                let each = super::super::sparse::corners_in(g, n, |i, j, k| idx.slot(i, j, k));
+                assert_eq!(fast.slot, each.slot, "{g}");
+                let a: Vec<_> = fast.occupied().collect();
+                let b: Vec<_> = each.occupied().collect();
+                assert_eq!(a, b, "{g}");
+            }
         }
     }
 }
