@@ -21,6 +21,16 @@ use crate::texture::improved::ImprovedLevel;
 use crate::texture::sky::SkyTable;
 use crate::texture::{voxelize_with, GridFrame, Texture, Voxelization};
 
+/// One built level of a prototype: its texture and the tables made with it.
+#[derive(Debug, Clone)]
+pub struct Level {
+    pub texture: Arc<Texture>,
+    /// Its calibration (coarse levels with `texture.calibration` on).
+    pub calibration: Option<Arc<Calibration>>,
+    /// Its sky visibility table ([`TextureCache::with_sky`]).
+    pub sky: Option<Arc<SkyTable>>,
+}
+
 /// One texture the cache built.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BuildRecord {
@@ -43,7 +53,8 @@ pub struct TextureCache {
     prototypes: Arc<Vec<Prototype>>,
     frames: Vec<GridFrame>,
     voxelizations: Vec<OnceLock<Arc<Voxelization>>>,
-    levels: Mutex<HashMap<(u32, u32), Arc<Texture>>>,
+    /// Every built level, with its tables.
+    levels: Mutex<HashMap<(u32, u32), Level>>,
     /// The basic type's direction sets by orientation count, with their build time.
     directions: Mutex<HashMap<u32, (Arc<SphereDirs>, Duration)>>,
     records: Mutex<Vec<BuildRecord>>,
@@ -51,15 +62,11 @@ pub struct TextureCache {
     /// along the calibration's directions, and its mean self-transmittances (the level built for it if no frame uses
     /// it, and dropped after).
     targets: Vec<OnceLock<Arc<calibrate::Targets>>>,
-    /// The calibration of each built coarse level.
-    calibrations: Mutex<HashMap<(u32, u32), Arc<Calibration>>>,
     /// Time spent calibrating: the finest levels' targets and every coarse level.
     calibration_time: Mutex<Duration>,
     /// Whether every built level gets its sky visibility table (`[light]
     /// ambient_occlusion` with the volume renderer).
     sky: bool,
-    /// The sky visibility table of each built level (with `sky`).
-    skies: Mutex<HashMap<(u32, u32), Arc<SkyTable>>>,
     /// Time spent building the sky visibility tables.
     sky_time: Mutex<Duration>,
 }
@@ -89,10 +96,8 @@ impl TextureCache {
             directions: Mutex::new(HashMap::new()),
             records: Mutex::new(Vec::new()),
             targets,
-            calibrations: Mutex::new(HashMap::new()),
             calibration_time: Mutex::new(Duration::ZERO),
             sky: false,
-            skies: Mutex::new(HashMap::new()),
             sky_time: Mutex::new(Duration::ZERO),
         }
     }
@@ -244,31 +249,37 @@ impl TextureCache {
         } else {
             Vec::new()
         };
-        if self.sky {
+        let calibration_of =
+            |key: (u32, u32)| calibrated.iter().find(|c| c.0 == key).map(|c| c.1.clone());
+        let skies: Vec<Option<Arc<SkyTable>>> = if self.sky {
             let start = Instant::now();
-            let skies: Vec<((u32, u32), Arc<SkyTable>)> = built
+            let skies = built
                 .par_iter()
                 .map(|(key, tex, _)| {
-                    let c = calibrated.iter().find(|c| c.0 == *key).map(|c| &*c.1);
+                    let c = calibration_of(*key);
                     let fine_per_voxel = (1u64 << key.1) as f32;
-                    let table = SkyTable::build(tex, fine_per_voxel, self.shading.gamma, c);
-                    (*key, Arc::new(table))
+                    let table =
+                        SkyTable::build(tex, fine_per_voxel, self.shading.gamma, c.as_deref());
+                    Some(Arc::new(table))
                 })
                 .collect();
             *self.sky_time.lock().unwrap_or_else(|e| e.into_inner()) += start.elapsed();
-            self.skies
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .extend(skies);
-        }
-        self.calibrations
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .extend(calibrated);
+            skies
+        } else {
+            vec![None; built.len()]
+        };
         let mut levels = self.levels.lock().unwrap_or_else(|e| e.into_inner());
         let mut records = self.records.lock().unwrap_or_else(|e| e.into_inner());
-        for (key, tex, record) in built {
-            levels.insert(key, tex);
+        for ((key, texture, record), sky) in built.into_iter().zip(skies) {
+            let calibration = calibration_of(key);
+            levels.insert(
+                key,
+                Level {
+                    texture,
+                    calibration,
+                    sky,
+                },
+            );
             records.push(record);
         }
     }
@@ -284,7 +295,7 @@ impl TextureCache {
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())
                         .get(&(p, 0))
-                        .cloned()
+                        .map(|l| l.texture.clone())
                 };
                 let fine = fine
                     .or_else(cached)
@@ -299,37 +310,11 @@ impl TextureCache {
             .clone()
     }
 
-    /// The calibration of coarse level `level` of prototype `p` (`None` for the
-    /// finest level, with calibration off, or before the level is built).
-    pub fn calibration(&self, p: u32, level: u32) -> Option<Arc<Calibration>> {
-        // Asked once per instance and frame: no lock when there is nothing to find.
-        if self.texture.calibration == CalibrationMode::None {
-            return None;
-        }
-        self.calibrations
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&(p, level))
-            .cloned()
-    }
-
-    /// The sky visibility table of level `level` of prototype `p` (`None` without
-    /// [`TextureCache::with_sky`] or before the level is built).
-    pub fn sky(&self, p: u32, level: u32) -> Option<Arc<SkyTable>> {
-        if !self.sky {
-            return None;
-        }
-        self.skies
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(&(p, level))
-            .cloned()
-    }
-
     /// The sky visibility tables built so far: (count, bytes, time).
     pub fn sky_record(&self) -> (usize, usize, Duration) {
-        let skies = self.skies.lock().unwrap_or_else(|e| e.into_inner());
-        let bytes = skies.values().map(|t| t.bytes()).sum();
+        let levels = self.levels.lock().unwrap_or_else(|e| e.into_inner());
+        let skies: Vec<&SkyTable> = levels.values().filter_map(|l| l.sky.as_deref()).collect();
+        let bytes = skies.iter().map(|t| t.bytes()).sum();
         let time = *self.sky_time.lock().unwrap_or_else(|e| e.into_inner());
         (skies.len(), bytes, time)
     }
@@ -344,14 +329,20 @@ impl TextureCache {
 
     /// The texture of (prototype, level), building it if needed.
     pub fn get(&self, p: u32, level: u32) -> Arc<Texture> {
+        self.level(p, level).texture
+    }
+
+    /// Level `level` of prototype `p` with its tables, building it if needed: one
+    /// lookup per instance and frame.
+    pub fn level(&self, p: u32, level: u32) -> Level {
         loop {
-            if let Some(t) = self
+            if let Some(l) = self
                 .levels
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
                 .get(&(p, level))
             {
-                return t.clone();
+                return l.clone();
             }
             self.ensure(&[(p, level)]);
         }
@@ -394,7 +385,7 @@ impl TextureCache {
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .values()
-            .map(|t| t.bytes())
+            .map(|l| l.texture.bytes())
             .sum()
     }
 }

@@ -603,8 +603,9 @@ impl Scene {
         k: f32,
     ) -> Instance {
         let frame = self.cache.frame(p);
-        let texture =
-            (self.desc.render.renderer == Renderer::Volume).then(|| self.cache.get(p, level));
+        let built =
+            (self.desc.render.renderer == Renderer::Volume).then(|| self.cache.level(p, level));
+        let texture = built.as_ref().map(|l| l.texture.clone());
         let core = frame.level_resolution(level);
         let n = core + 2 * frame.halo(level);
         // Voxel edge in metres; the grid [0, n]^3 is centred on the flake.
@@ -626,12 +627,12 @@ impl Scene {
         // calibrated level does.
         let view = (rotation.inverse() * rel).normalize_or_zero();
         let to_light = rotation.inverse() * self.to_light;
-        let (calibration, light_calibration) = match &texture {
-            Some(_) => self.cache.calibration(p, level).map_or((1.0, 1.0), |c| {
+        let (calibration, light_calibration) = built
+            .as_ref()
+            .and_then(|l| l.calibration.as_ref())
+            .map_or((1.0, 1.0), |c| {
                 (c.factor(view), c.light_factor(-view, to_light))
-            }),
-            None => (1.0, 1.0),
-        };
+            });
         let widening = match &texture {
             Some(t) if k > 1.0 => {
                 let mut depths = depths_along(t, (1u64 << level) as f32, view, &mut Vec::new());
@@ -640,7 +641,7 @@ impl Scene {
             }
             _ => 1.0,
         };
-        let sky = texture.as_ref().and_then(|_| self.cache.sky(p, level));
+        let sky = built.and_then(|l| l.sky);
         Instance {
             flake,
             prototype: p,
