@@ -403,6 +403,7 @@ mod tests {
         let protos = Arc::new(generate_prototypes(&desc.snow, desc.seed));
         let mut texture = desc.texture.clone();
         texture.resolution = 32;
+        texture.method = Method::Isotropic;
         let cache = TextureCache::new(protos, &texture, &desc.shading);
         assert!(cache.records().is_empty() && cache.voxelization_records().is_empty());
         cache.ensure(&[(1, 2), (1, 2), (2, 5)]);

@@ -332,7 +332,7 @@ fn too_many_flakes_is_refused_before_anything_is_written() {
 #[test]
 fn textures_too_large_for_memory_are_refused_before_anything_is_written() {
     assert_rejected(
-        Some("[texture]\nresolution = 512\n[snow]\nprototypes = 8"),
+        Some("[texture]\nmethod = \"isotropic\"\nresolution = 512\n[snow]\nprototypes = 8"),
         &[],
         &["scene.toml", "texture.resolution", "GiB"],
     );

@@ -38,6 +38,16 @@ const GOLDEN: &[Golden] = &[
         &[("render", "renderer = \"geometry\"\nspp = 4")],
         0xa03359c15203faed,
     ),
+    // The program's defaults, which `common::SMALL` pins to the earlier ones
+    // (isotropic, lod_bias 0, gamma 2): improved, lod_bias -1, gamma 0.3.
+    (
+        "defaults",
+        &[
+            ("texture", "method = \"improved\"\nlod_bias = -1"),
+            ("shading", "gamma = 0.3"),
+        ],
+        0x07fe7d3362a77f5b,
+    ),
     (
         "blend",
         &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],

@@ -33,6 +33,11 @@ prototypes = 1
 size_mm = [5.0, 5.0]
 [texture]
 resolution = 32
+# The defaults these tests were written against (before the defaults study).
+method = "isotropic"
+lod_bias = 0
+[shading]
+gamma = 2.0
 "#;
 
 /// An object on the view axis at `z` m at time 0, tilted, moving away at `speed` m/s,

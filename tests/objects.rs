@@ -28,6 +28,11 @@ prototypes = 2
 size_mm = [5.0, 5.0]
 [texture]
 resolution = 32
+# The defaults these tests were written against (before the defaults study).
+method = "isotropic"
+lod_bias = 0
+[shading]
+gamma = 2.0
 "#;
 
 fn temp(name: &str) -> PathBuf {

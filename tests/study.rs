@@ -361,6 +361,7 @@ mix = { dendrite = 1.0 }
 [texture]
 method = "improved"
 resolution = 64
+lod_bias = 0
 [[object]]
 position = [0.0, 0.0, 0.2]
 rotation_deg = [-60, 20, 0]

@@ -66,6 +66,13 @@ pub const METHODS: &[(&str, Method)] = &[
     ("improved", Method::Improved),
 ];
 
+/// The defaults that `configs/defaults-study.toml` and
+/// `configs/defaults-gamma-study.toml` chose out of sample (docs/studies.md, "The
+/// defaults, chosen out of sample"): the texture method, the level bias and gamma.
+pub const DEFAULT_METHOD: Method = Method::Improved;
+pub const DEFAULT_LOD_BIAS: f32 = -1.0;
+pub const DEFAULT_GAMMA: f32 = 0.3;
+
 /// The basic type's density interpolations by name.
 pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
     ("normalised", Interpolation::Normalised),
@@ -297,7 +304,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         c_diffuse: s.get("c_diffuse", 0.6, &coefficient)?,
         c_specular: s.get("c_specular", 0.3, &coefficient)?,
         phong_exponent: s.get("phong_exponent", 20.0, &Float::closed(0.0, 1e4))?,
-        gamma: s.get("gamma", 2.0, &Float::closed(0.0, 1e9))?,
+        gamma: s.get("gamma", DEFAULT_GAMMA, &Float::closed(0.0, 1e9))?,
         albedo: s.rgb("albedo", [1.0, 1.0, 1.0], &radiance)?,
     };
     s.finish()?;
@@ -405,7 +412,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
     let mut s = root.section("texture")?;
     let methods = s.list(
         "method",
-        vec![Method::Isotropic],
+        vec![DEFAULT_METHOD],
         METHODS.len(),
         &Choice(METHODS),
     )?;
@@ -453,7 +460,11 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
             c3: 0.5,
         },
         resolution,
-        lod_bias: s.get("lod_bias", 0.0, &Float::closed(-16.0, 16.0).unit("levels"))?,
+        lod_bias: s.get(
+            "lod_bias",
+            DEFAULT_LOD_BIAS,
+            &Float::closed(-16.0, 16.0).unit("levels"),
+        )?,
         step: s.get("step", 0.5, &Float::closed(0.05, 4.0).unit("voxel edges"))?,
         level: if s.has("level") {
             let coarsest = resolution.trailing_zeros() as i64;

@@ -575,7 +575,7 @@ impl StudyDesc {
                 match t {
                     Some(Value::Array(a)) => a.first()?.clone(),
                     Some(v) => v.clone(),
-                    None => Value::String("isotropic".into()),
+                    None => Value::String(super::method_name(super::DEFAULT_METHOD).into()),
                 }
             }
         };

@@ -59,11 +59,13 @@ fn empty_file_gives_the_defaults() {
     assert_eq!(s.snow.dendrite.branches, (3, 6));
     assert_eq!(s.snow.aggregate.crystals, (2, 4));
     assert_eq!(s.fall.wind, Vec3::new(0.3, 0.0, 0.1));
-    assert_eq!(s.texture.method, Method::Isotropic);
+    // Chosen out of sample (configs/defaults-study.toml, docs/studies.md).
+    assert_eq!(s.texture.method, Method::Improved);
     assert_eq!(
         (s.texture.resolution, s.texture.lod_bias, s.texture.step),
-        (64, 0.0, 0.5)
+        (64, -1.0, 0.5)
     );
+    assert_eq!(s.shading.gamma, super::DEFAULT_GAMMA);
 }
 
 #[test]
@@ -436,10 +438,13 @@ fn every_shipped_config_loads() {
     for entry in entries.flatten() {
         let path = entry.path();
         if path.extension().is_some_and(|e| e == "toml") {
-            // Study files (`[study]`) load as studies, with every point's scene.
+            // Study files (`[study]`) load as studies, with every point's scene, and
+            // selection files (`[select]`) as selections.
             let text = std::fs::read_to_string(&path).unwrap();
             let result = if text.lines().any(|l| l.trim() == "[study]") {
                 super::study::load_study(&path).map(|_| ())
+            } else if text.lines().any(|l| l.trim() == "[select]") {
+                super::select::load_select(&path).map(|_| ())
             } else {
                 load(&path).map(|_| ())
             };

@@ -547,10 +547,16 @@ pub fn report(desc: &SelectDesc, studies: &[StudyResults], chosen: &[Chosen]) ->
                     .find(|r| r.renderer == Renderer::Geometry && r.spp == spp);
                 row.push(b.map_or("-".into(), |r| format!("{:.4}", error_of(e, r))));
             }
+            // The scene's own method, or the one method swept.
             let own = s
                 .shipped
                 .iter()
                 .find(|x| Some(x.0) == s.scene_method)
+                .or(if s.shipped.len() == 1 {
+                    s.shipped.first()
+                } else {
+                    None
+                })
                 .and_then(|x| x.1.clone());
             row.push(err_of(own.as_deref()));
             for c in &picks {

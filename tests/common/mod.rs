@@ -27,6 +27,12 @@ prototypes = 3
 size_mm = [3.0, 6.0]
 [texture]
 resolution = 32
+# The defaults these tests were written against (before the defaults study chose
+# improved, lod_bias -1, gamma 0.3): kept, so that each test measures what it did.
+method = "isotropic"
+lod_bias = 0
+[shading]
+gamma = 2.0
 "#;
 
 /// A tiny scene for sweeps: 40 x 24 pixels, 4 frames, 40 flakes and one flake in
@@ -47,6 +53,10 @@ count = 40
 prototypes = 2
 [texture]
 resolution = 16
+method = "isotropic"
+lod_bias = 0
+[shading]
+gamma = 2.0
 [[object]]
 position = [0.0, 0.0, 0.12]
 velocity = [0.0, 0.0, 1.5]
