@@ -146,6 +146,10 @@ mod tests {
                 fps: 24.0,
                 exposure: 1.0,
                 view: crate::config::ViewMode::Shaded,
+                format: crate::config::FrameFormat::Png,
+                exr_precision: crate::config::ExrPrecision::Half,
+                background: crate::config::Background::Sky,
+                channels: Vec::new(),
             },
         );
         for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
@@ -179,6 +183,10 @@ mod tests {
                 fps: 24.0,
                 exposure: 1.0,
                 view: ViewMode::Shaded,
+                format: crate::config::FrameFormat::Png,
+                exr_precision: crate::config::ExrPrecision::Half,
+                background: crate::config::Background::Sky,
+                channels: Vec::new(),
             },
         )
     }

@@ -148,6 +148,10 @@ pub struct RenderArgs {
     /// Samples per pixel of the geometry renderer, 1 to 4096. Overrides `[render] spp`.
     #[arg(long, value_name = "N")]
     pub spp: Option<String>,
+    /// The frame files' format: `png` (8-bit sRGB), `png16` (16-bit sRGB) or `exr`
+    /// (linear, RGBA, with `output.channels`). Overrides `[output] format`.
+    #[arg(long, value_name = "NAME")]
+    pub format: Option<String>,
     /// Skip frames already in the folder that are complete: each is decoded as a PNG
     /// of the scene's size, and the folder's .snowfall-scene marker must be this
     /// scene's. A truncated or corrupt frame is rendered again.
@@ -182,6 +186,33 @@ pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> R
             .at("--memory-budget")
         })?;
     desc.texture.memory_budget = (n as u64) << 20;
+    Ok(())
+}
+
+/// Applies `--format` to `desc`: a name that is not a format, or a format that cannot
+/// hold the file's `output.channels`, is an input error naming the flag.
+pub fn apply_format(desc: &mut config::SceneDesc, format: Option<&str>) -> Result<()> {
+    let Some(name) = format else {
+        return Ok(());
+    };
+    let names: Vec<String> = config::FORMATS
+        .iter()
+        .map(|(n, _)| format!("{n:?}"))
+        .collect();
+    let Some(&(_, f)) = config::FORMATS.iter().find(|(n, _)| *n == name.trim()) else {
+        return Err(Error::input(format!(
+            "{name:?} is not a frame format; allowed: one of {}",
+            names.join(", ")
+        ))
+        .at("--format"));
+    };
+    if f != config::FrameFormat::Exr && !desc.output.channels.is_empty() {
+        return Err(Error::input(format!(
+            "{name:?} cannot hold the extra channels output.channels names; allowed: \"exr\", or a config without output.channels"
+        ))
+        .at("--format"));
+    }
+    desc.output.format = f;
     Ok(())
 }
 
@@ -340,6 +371,7 @@ fn render(args: RenderArgs) -> Result<()> {
     // Step 1: check everything the user gave before anything is written.
     let mut desc = config::load(&args.config)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
+    apply_format(&mut desc, args.format.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let frames = match &args.frames {
         Some(f) => parse_frames(f, desc.output.frames)?,

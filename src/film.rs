@@ -1,6 +1,13 @@
-//! The film: linear f32 radiance per pixel, exposure, sRGB 8-bit encoding, and PNG
-//! frames written atomically (a temporary file in the same folder, then a rename, so a
-//! reader never sees a half-written frame).
+//! The film: linear f32 radiance per pixel (and, when asked for, the flakes' coverage,
+//! depth and level per pixel), exposure, sRGB 8- and 16-bit encoding, and frames
+//! written atomically (a temporary file in the same folder, then a rename, so a
+//! reader never sees a half-written frame): PNG (8- or 16-bit sRGB, with straight
+//! alpha over a transparent background) and OpenEXR (linear radiance after the
+//! exposure, premultiplied RGBA, half or float, ZIP compression, with the extra
+//! channels `Z`, `snowfall.level` and `snowfall.coverage`).
+//!
+//! EXR goes through the `exr` crate itself rather than `image`'s `exr` feature:
+//! `image` writes only 32-bit RGB(A), not half floats nor extra channels.
 
 use std::path::Path;
 
@@ -12,8 +19,57 @@ use crate::error::{Error, Result};
 pub struct Film {
     pub width: u32,
     pub height: u32,
-    /// Row-major, top row first.
+    /// Row-major, top row first. Over the sky: the radiance seen. Transparent
+    /// ([`Film::transparent`]): the flakes' own light, premultiplied by their coverage.
     pub pixels: Vec<Vec3>,
+    /// Whether `pixels` leave the background out (`output.background = "transparent"`).
+    pub transparent: bool,
+    /// Per pixel, the flakes' coverage: 1 minus the transmittance through every flake
+    /// along the ray (the volume march), or its average over the pixel's samples (the
+    /// geometry renderer). Empty unless the render was asked for it.
+    pub coverage: Vec<f32>,
+    /// Per pixel, the camera distance (metres) where the accumulated opacity first
+    /// reaches 0.5, +inf where it never does (the geometry renderer: where half the
+    /// pixel's samples have hit a triangle). Empty unless asked for.
+    pub depth: Vec<f32>,
+    /// Per pixel, the level of detail of the flake that covers most of the pixel, -1
+    /// where none does. Empty unless asked for.
+    pub level: Vec<i32>,
+}
+
+/// Which per-pixel values beyond the colour a render keeps (see [`Film`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Extras {
+    /// Leave the background out of the colour.
+    pub transparent: bool,
+    pub coverage: bool,
+    pub depth: bool,
+    pub level: bool,
+}
+
+/// The kind of file a frame is written as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    /// 8-bit sRGB PNG (RGBA when transparent).
+    Png8,
+    /// 16-bit sRGB PNG (RGBA when transparent).
+    Png16,
+    /// OpenEXR with half-float colour and alpha.
+    ExrHalf,
+    /// OpenEXR with 32-bit float colour and alpha.
+    ExrFloat,
+}
+
+/// How a frame is written: the file kind, the exposure, and which extra EXR
+/// channels go in (`Z`, `snowfall.level`, `snowfall.coverage`). The film module knows
+/// no config; `crate::output::encoding` fills this from `[output]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Encoding {
+    pub kind: FileKind,
+    pub exposure: f32,
+    pub depth: bool,
+    pub level: bool,
+    pub coverage: bool,
 }
 
 /// The sRGB transfer function on a linear value in `[0, 1]`.
@@ -31,7 +87,139 @@ impl Film {
             width,
             height,
             pixels: vec![Vec3::ZERO; width as usize * height as usize],
+            transparent: false,
+            coverage: Vec::new(),
+            depth: Vec::new(),
+            level: Vec::new(),
         }
+    }
+
+    /// The alpha of pixel `i`: its coverage over a transparent background, 1 over the sky.
+    pub fn alpha(&self, i: usize) -> f32 {
+        if self.transparent {
+            self.coverage.get(i).copied().unwrap_or(0.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// sRGB samples scaled to `max` (255 or 65535) after `exposure`, RGB or, over a
+    /// transparent background, RGBA with straight (unpremultiplied) colour and linear
+    /// alpha.
+    fn to_srgb(&self, exposure: f32, max: f32) -> Vec<u16> {
+        let channels = if self.transparent { 4 } else { 3 };
+        let mut out = Vec::with_capacity(self.pixels.len() * channels);
+        for (i, p) in self.pixels.iter().enumerate() {
+            let alpha = self.alpha(i).clamp(0.0, 1.0);
+            let straight = if !self.transparent {
+                *p
+            } else if alpha > 0.0 {
+                *p / alpha
+            } else {
+                Vec3::ZERO
+            };
+            for c in straight.to_array() {
+                let v = srgb_encode((c * exposure).clamp(0.0, 1.0));
+                out.push((v * max + 0.5) as u16);
+            }
+            if self.transparent {
+                out.push((alpha * max + 0.5) as u16);
+            }
+        }
+        out
+    }
+
+    /// Writes the frame at `path` as `encoding` says (atomically, like
+    /// [`Film::write_png`]): 8-bit PNG (exactly `write_png`'s bytes over the sky),
+    /// 16-bit PNG, or EXR.
+    pub fn write_frame(&self, path: &Path, encoding: &Encoding) -> Result<()> {
+        let bytes = match encoding.kind {
+            FileKind::Png8 if !self.transparent => {
+                return self.write_png(path, encoding.exposure);
+            }
+            FileKind::Png8 => {
+                let rgba: Vec<u8> = self
+                    .to_srgb(encoding.exposure, 255.0)
+                    .into_iter()
+                    .map(|v| v as u8)
+                    .collect();
+                encode_image(
+                    &rgba,
+                    self.width,
+                    self.height,
+                    image::ExtendedColorType::Rgba8,
+                )
+            }
+            FileKind::Png16 => {
+                let samples = self.to_srgb(encoding.exposure, 65535.0);
+                let bytes: Vec<u8> = samples.iter().flat_map(|v| v.to_ne_bytes()).collect();
+                let colour = if self.transparent {
+                    image::ExtendedColorType::Rgba16
+                } else {
+                    image::ExtendedColorType::Rgb16
+                };
+                encode_image(&bytes, self.width, self.height, colour)
+            }
+            FileKind::ExrHalf | FileKind::ExrFloat => self.encode_exr(encoding),
+        };
+        let bytes = bytes.map_err(|e| Error::io(path, &std::io::Error::other(e)))?;
+        write_atomically(path, &bytes)
+    }
+
+    /// The frame as EXR bytes: linear RGB after the exposure, premultiplied by A (the
+    /// coverage over a transparent background, 1 over the sky), in half or float as
+    /// `encoding.kind` says, then the extra channels it asks for (always 32-bit float:
+    /// a level or a distance in metres must not round), ZIP compression.
+    pub fn encode_exr(&self, encoding: &Encoding) -> std::result::Result<Vec<u8>, String> {
+        use exr::prelude::*;
+        let exposure = encoding.exposure;
+        let n = self.pixels.len();
+        let half = encoding.kind == FileKind::ExrHalf;
+        let samples = |values: Vec<f32>| {
+            if half {
+                FlatSamples::F16(values.into_iter().map(f16::from_f32).collect())
+            } else {
+                FlatSamples::F32(values)
+            }
+        };
+        let colour = |c: usize| self.pixels.iter().map(|p| p[c] * exposure).collect();
+        let mut list: Vec<AnyChannel<FlatSamples>> = vec![
+            AnyChannel::new("R", samples(colour(0))),
+            AnyChannel::new("G", samples(colour(1))),
+            AnyChannel::new("B", samples(colour(2))),
+            AnyChannel::new("A", samples((0..n).map(|i| self.alpha(i)).collect())),
+        ];
+        let level: Vec<f32> = if encoding.level {
+            self.level.iter().map(|&l| l as f32).collect()
+        } else {
+            Vec::new()
+        };
+        let extras = [
+            (encoding.depth, "Z", &self.depth),
+            (encoding.level, "snowfall.level", &level),
+            (encoding.coverage, "snowfall.coverage", &self.coverage),
+        ];
+        for (wanted, name, values) in extras {
+            if !wanted {
+                continue;
+            }
+            if values.len() != n {
+                return Err(format!("the film holds no {name} channel"));
+            }
+            list.push(AnyChannel::new(name, FlatSamples::F32(values.clone())));
+        }
+        let layer = Layer::new(
+            (self.width as usize, self.height as usize),
+            LayerAttributes::default(),
+            Encoding::SMALL_LOSSLESS,
+            AnyChannels::sort(list.into()),
+        );
+        let mut buf = std::io::Cursor::new(Vec::new());
+        Image::from_layer(layer)
+            .write()
+            .to_buffered(&mut buf)
+            .map_err(|e| e.to_string())?;
+        Ok(buf.into_inner())
     }
 
     /// 8-bit sRGB bytes after `exposure` (values above 1 clip).
@@ -67,11 +255,49 @@ impl Film {
 
 /// PNG bytes of an 8-bit RGB image.
 pub fn encode_png(rgb: &[u8], width: u32, height: u32) -> std::result::Result<Vec<u8>, String> {
+    encode_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+}
+
+/// PNG bytes of an image of `colour` samples (16-bit ones in native byte order).
+fn encode_image(
+    samples: &[u8],
+    width: u32,
+    height: u32,
+    colour: image::ExtendedColorType,
+) -> std::result::Result<Vec<u8>, String> {
     let mut buf = Vec::new();
     let enc = image::codecs::png::PngEncoder::new(&mut buf);
-    image::ImageEncoder::write_image(enc, rgb, width, height, image::ExtendedColorType::Rgb8)
+    image::ImageEncoder::write_image(enc, samples, width, height, colour)
         .map_err(|e| e.to_string())?;
     Ok(buf)
+}
+
+/// An EXR file's size and its channels, each by name with its samples as f32
+/// (row-major, top row first).
+pub type ExrChannels = (u32, u32, Vec<(String, Vec<f32>)>);
+
+/// The channels of the EXR `bytes`, or `None` if they are not a complete
+/// single-part flat EXR.
+pub fn read_exr(bytes: &[u8]) -> Option<ExrChannels> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .pedantic()
+        .from_buffered(std::io::Cursor::new(bytes))
+        .ok()?;
+    let layer = image.layer_data;
+    let size = layer.size;
+    let channels = layer
+        .channel_data
+        .list
+        .into_iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect();
+    Some((size.0 as u32, size.1 as u32, channels))
 }
 
 /// Writes `bytes` to a temporary file beside `path`, syncs it, and renames it into place.

@@ -27,7 +27,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use crate::config::{ObjectShape, SceneDesc};
+use crate::config::{Background, FrameFormat, ObjectShape, OutputDesc, SceneDesc};
 use crate::error::{Error, Result};
 use crate::film::write_atomically;
 
@@ -70,10 +70,11 @@ pub fn name_pattern(desc: &SceneDesc) -> String {
     let sample = frame_file_name(0, desc.output.frames);
     let digits = sample.trim_start_matches("frame_").trim_end_matches(".png");
     let n = "N".repeat(digits.len());
+    let ext = desc.output.format.extension();
     if desc.texture.methods.len() > 1 {
-        format!("frame_{n}_<method>.png")
+        format!("frame_{n}_<method>.{ext}")
     } else {
-        format!("frame_{n}.png")
+        format!("frame_{n}.{ext}")
     }
 }
 
@@ -167,7 +168,7 @@ pub fn read_folder(dir: &Path) -> Result<FolderState> {
     for entry in entries {
         let entry = entry.map_err(|e| Error::io(dir, &e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with("frame_") && name.ends_with(".png") {
+        if name.starts_with("frame_") && (name.ends_with(".png") || name.ends_with(".exr")) {
             state.frames.insert(name);
         }
     }
@@ -250,7 +251,8 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
 /// Whether `name` is one of this program's temporary files: `.frame_*.png.partial`
 /// or the marker's `..snowfall-scene.partial` (see [`write_atomically`]).
 pub fn is_own_temp(name: &str) -> bool {
-    (name.starts_with(".frame_") && name.ends_with(".png.partial"))
+    (name.starts_with(".frame_")
+        && (name.ends_with(".png.partial") || name.ends_with(".exr.partial")))
         || name == format!(".{MARKER}.partial")
 }
 
@@ -276,12 +278,46 @@ pub fn remove_stale_temps(dir: &Path) -> Result<usize> {
 /// The last 12 bytes of every complete PNG: the empty IEND chunk and its CRC.
 const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82];
 
-/// Whether `path` is a complete frame: it ends with IEND and decodes fully (chunk
-/// CRCs checked) as an 8-bit RGB PNG of `width` x `height`.
-pub fn frame_is_complete(path: &Path, width: u32, height: u32) -> bool {
+/// How the frames of `output` are written.
+pub fn encoding(output: &OutputDesc) -> crate::film::Encoding {
+    use crate::config::{Channel, ExrPrecision};
+    use crate::film::FileKind;
+    crate::film::Encoding {
+        kind: match (output.format, output.exr_precision) {
+            (FrameFormat::Png, _) => FileKind::Png8,
+            (FrameFormat::Png16, _) => FileKind::Png16,
+            (FrameFormat::Exr, ExrPrecision::Half) => FileKind::ExrHalf,
+            (FrameFormat::Exr, ExrPrecision::Float) => FileKind::ExrFloat,
+        },
+        exposure: output.exposure,
+        depth: output.channels.contains(&Channel::Depth),
+        level: output.channels.contains(&Channel::Level),
+        coverage: output.channels.contains(&Channel::Coverage),
+    }
+}
+
+/// Whether `path` is a complete frame of `output`: a PNG that ends with IEND and
+/// decodes fully (chunk CRCs checked) as `output`'s PNG type (8- or 16-bit, RGB or,
+/// over a transparent background, RGBA) of its size, or an EXR that decodes fully
+/// with `output`'s size and channels.
+pub fn frame_is_complete(path: &Path, output: &OutputDesc) -> bool {
     use image::ImageDecoder;
+    let (width, height) = (output.width, output.height);
     let Ok(bytes) = std::fs::read(path) else {
         return false;
+    };
+    let transparent = output.background == Background::Transparent;
+    let colour = match (output.format, transparent) {
+        (FrameFormat::Exr, _) => {
+            let Some((w, h, channels)) = crate::film::read_exr(&bytes) else {
+                return false;
+            };
+            return (w, h) == (width, height) && channels.len() == 4 + output.channels.len();
+        }
+        (FrameFormat::Png, false) => image::ColorType::Rgb8,
+        (FrameFormat::Png, true) => image::ColorType::Rgba8,
+        (FrameFormat::Png16, false) => image::ColorType::Rgb16,
+        (FrameFormat::Png16, true) => image::ColorType::Rgba16,
     };
     if !bytes.ends_with(&IEND) {
         return false;
@@ -289,7 +325,7 @@ pub fn frame_is_complete(path: &Path, width: u32, height: u32) -> bool {
     let Ok(decoder) = image::codecs::png::PngDecoder::new(std::io::Cursor::new(&bytes)) else {
         return false;
     };
-    if decoder.dimensions() != (width, height) || decoder.color_type() != image::ColorType::Rgb8 {
+    if decoder.dimensions() != (width, height) || decoder.color_type() != colour {
         return false;
     }
     let mut buf = vec![0u8; decoder.total_bytes() as usize];
@@ -303,15 +339,20 @@ pub fn frame_file_name(k: u32, frames: u32) -> String {
 }
 
 /// The file name of frame `k` of the scene `desc`: [`frame_file_name`], with the method's name
-/// added (`frame_0000_basic.png`) when the config asks for several methods.
+/// added (`frame_0000_basic.png`) when the config asks for several methods, and
+/// `.exr` in place of `.png` for EXR frames.
 pub fn scene_frame_file_name(desc: &SceneDesc, k: u32) -> String {
     let name = frame_file_name(k, desc.output.frames);
+    let stem = name.trim_end_matches(".png");
+    let ext = desc.output.format.extension();
     let texture = &desc.texture;
     if texture.methods.len() > 1 {
-        let stem = name.trim_end_matches(".png");
-        format!("{stem}_{}.png", crate::config::method_name(texture.method))
+        format!(
+            "{stem}_{}.{ext}",
+            crate::config::method_name(texture.method)
+        )
     } else {
-        name
+        format!("{stem}.{ext}")
     }
 }
 

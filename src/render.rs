@@ -14,9 +14,10 @@ use rayon::prelude::*;
 
 use crate::accel::FlakeBvh;
 use crate::cache::BuildRecord;
+use crate::config::{Background, Channel, OutputDesc};
 use crate::error::{Error, Result};
-use crate::film::Film;
-use crate::integrator::{Integrator, Scratch};
+use crate::film::{Extras, Film};
+use crate::integrator::{Integrator, RaySample, Scratch};
 use crate::scene::{Frame, PrepareTimes, Scene};
 
 /// What a run did and how long each phase took.
@@ -56,9 +57,32 @@ pub struct RunSummary {
     pub written: Vec<String>,
 }
 
-/// Renders one prepared frame into a film.
+/// What the frames of `output` need beyond the colour.
+pub fn extras_of(output: &OutputDesc) -> Extras {
+    let transparent = output.background == Background::Transparent;
+    Extras {
+        transparent,
+        coverage: transparent || output.channels.contains(&Channel::Coverage),
+        depth: output.channels.contains(&Channel::Depth),
+        level: output.channels.contains(&Channel::Level),
+    }
+}
+
+/// Renders one prepared frame into a film, with the background and the extra
+/// per-pixel values the scene's `[output]` asks for ([`extras_of`]).
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
-    render_pixels(scene, frame, integrator, 0, false).0
+    let extras = extras_of(&scene.desc.output);
+    render_pixels(scene, frame, integrator, 0, false, extras).0
+}
+
+/// [`render_frame`] keeping `extras` whatever the scene's `[output]` says.
+pub fn render_frame_with(
+    scene: &Scene,
+    frame: &Frame,
+    integrator: Integrator,
+    extras: Extras,
+) -> Film {
+    render_pixels(scene, frame, integrator, 0, false, extras).0
 }
 
 /// [`render_frame`] with the geometry renderer's sample positions drawn from another
@@ -82,11 +106,26 @@ pub fn render_frame_stream(
     stream: u64,
     variance: bool,
 ) -> (Film, Option<Vec<glam::Vec3>>) {
-    render_pixels(scene, frame, integrator, stream, variance)
+    render_pixels(
+        scene,
+        frame,
+        integrator,
+        stream,
+        variance,
+        Extras::default(),
+    )
 }
 
 /// Mixed into the seed of a sample stream other than 0 ([`render_frame_stream`]).
 pub const SAMPLE_STREAM_SALT: u64 = 0x5EED_5A3F_11E5_0001;
+
+/// One pixel's values beyond its colour (see [`Film`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct PixelExtras {
+    coverage: f32,
+    depth: f32,
+    level: i32,
+}
 
 fn render_pixels(
     scene: &Scene,
@@ -94,9 +133,11 @@ fn render_pixels(
     integrator: Integrator,
     stream: u64,
     variance: bool,
+    extras: Extras,
 ) -> (Film, Option<Vec<glam::Vec3>>) {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let mut film = Film::new(w, h);
+    film.transparent = extras.transparent;
     if let Integrator::Geometry { .. } = integrator {
         // The triangle BVHs of the prototypes in view, built (on first use) before
         // the pixels run: obvhs builds in parallel, and a pixel task stolen by a
@@ -114,23 +155,47 @@ fn render_pixels(
     } else {
         crate::math::mix_seed(&[scene.desc.seed, SAMPLE_STREAM_SALT, stream])
     };
-    let mut var = vec![glam::Vec3::ZERO; if variance { film.pixels.len() } else { 0 }];
+    let n = film.pixels.len();
+    let mut var = vec![glam::Vec3::ZERO; if variance { n } else { 0 }];
     let mut var_rows: Vec<&mut [glam::Vec3]> = if variance {
         var.chunks_mut(w as usize).collect()
     } else {
         (0..h).map(|_| &mut [][..]).collect()
     };
+    let any_extra = extras.coverage || extras.depth || extras.level;
+    let mut more = vec![PixelExtras::default(); if any_extra { n } else { 0 }];
+    let mut more_rows: Vec<&mut [PixelExtras]> = if any_extra {
+        more.chunks_mut(w as usize).collect()
+    } else {
+        (0..h).map(|_| &mut [][..]).collect()
+    };
+    // The colour a sample adds: over the sky, or the flakes' light alone.
+    let colour = |s: &RaySample| {
+        if extras.transparent {
+            s.light
+        } else {
+            s.composite()
+        }
+    };
     film.pixels
         .par_chunks_mut(w as usize)
-        .zip(var_rows.par_iter_mut())
+        .zip(var_rows.par_iter_mut().zip(more_rows.par_iter_mut()))
         .enumerate()
         .for_each_init(
-            || (Scratch::default(), Vec::new()),
-            |(scratch, offsets), (y, (row, var_row))| {
+            || (Scratch::default(), Vec::new(), Vec::new()),
+            |(scratch, offsets, samples), (y, (row, (var_row, more_row)))| {
                 for (x, px) in row.iter_mut().enumerate() {
                     if spp == 1 {
                         let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
-                        *px = integrator.radiance(scene, frame, &ray, scratch);
+                        let s = integrator.sample(scene, frame, &ray, extras.level, scratch);
+                        *px = colour(&s);
+                        if any_extra {
+                            more_row[x] = PixelExtras {
+                                coverage: 1.0 - s.transmittance,
+                                depth: s.depth,
+                                level: s.level,
+                            };
+                        }
                         continue;
                     }
                     crate::integrator::geometry::sample_offsets(
@@ -142,22 +207,78 @@ fn render_pixels(
                     );
                     let mut sum = glam::Vec3::ZERO;
                     let mut moments = crate::metrics::Moments::default();
+                    samples.clear();
                     for &(u, v) in offsets.iter() {
                         let ray = scene.camera.ray(x as f32 + u, y as f32 + v);
-                        let l = integrator.radiance(scene, frame, &ray, scratch);
+                        let s = integrator.sample(scene, frame, &ray, extras.level, scratch);
+                        let l = colour(&s);
                         sum += l;
                         if variance {
                             moments.push(l);
+                        }
+                        if any_extra {
+                            samples.push(s);
                         }
                     }
                     *px = sum / spp as f32;
                     if variance {
                         var_row[x] = moments.variance_of_mean();
                     }
+                    if any_extra {
+                        more_row[x] = pixel_extras(samples);
+                    }
                 }
             },
         );
+    if extras.coverage {
+        film.coverage = more.iter().map(|m| m.coverage).collect();
+    }
+    if extras.depth {
+        film.depth = more.iter().map(|m| m.depth).collect();
+    }
+    if extras.level {
+        film.level = more.iter().map(|m| m.level).collect();
+    }
     (film, variance.then_some(var))
+}
+
+/// A pixel's extras from its samples: the mean coverage; the distance where the
+/// coverage, as the samples' opacities are added nearest first, reaches half the
+/// pixel (+inf if it never does); the level whose samples cover the most (ties: the
+/// finer level; -1 if no sample meets a flake).
+fn pixel_extras(samples: &mut [RaySample]) -> PixelExtras {
+    let n = samples.len().max(1) as f32;
+    let coverage = samples.iter().map(|s| 1.0 - s.transmittance).sum::<f32>() / n;
+    samples.sort_by(|a, b| a.depth.total_cmp(&b.depth));
+    let mut covered = 0.0;
+    let mut depth = f32::INFINITY;
+    for s in samples.iter() {
+        covered += (1.0 - s.transmittance) / n;
+        if covered >= 0.5 && s.depth.is_finite() {
+            depth = s.depth;
+            break;
+        }
+    }
+    let mut by_level: Vec<(i32, f32)> = Vec::new();
+    for s in samples.iter().filter(|s| s.level >= 0) {
+        match by_level.iter_mut().find(|(l, _)| *l == s.level) {
+            Some(e) => e.1 += 1.0 - s.transmittance,
+            None => by_level.push((s.level, 1.0 - s.transmittance)),
+        }
+    }
+    by_level.sort_by_key(|e| e.0);
+    let level = by_level
+        .iter()
+        .fold(
+            (-1, 0.0f32),
+            |best, &(l, c)| if c > best.1 { (l, c) } else { best },
+        )
+        .0;
+    PixelExtras {
+        coverage,
+        depth,
+        level,
+    }
 }
 
 /// Renders frame `index` from scratch (prepare and render), e.g. for tests.
@@ -183,6 +304,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     let start = Instant::now();
     std::fs::create_dir_all(opts.out_dir).map_err(|e| Error::io(opts.out_dir, &e))?;
     let integrator = Integrator::for_scene(&scene.desc);
+    let encoding = crate::output::encoding(&scene.desc.output);
     let mut summary = RunSummary {
         flakes_total: scene.flakes.len(),
         out_dir: opts.out_dir.to_path_buf(),
@@ -198,9 +320,9 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             // Step: a verified frame is kept; one that fails the check is redone.
             let t = Instant::now();
             let exists = path.exists();
-            let (w, h) = (scene.camera.width, scene.camera.height);
-            let complete =
-                exists && plan.trusts(&file) && crate::output::frame_is_complete(&path, w, h);
+            let complete = exists
+                && plan.trusts(&file)
+                && crate::output::frame_is_complete(&path, &scene.desc.output);
             summary.verifying += t.elapsed();
             if complete {
                 summary.skipped.push(k);
@@ -216,7 +338,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         let film = render_frame(scene, &frame, integrator);
         summary.rendering += t.elapsed();
         let t = Instant::now();
-        film.write_png(&path, scene.desc.output.exposure)?;
+        film.write_frame(&path, &encoding)?;
         summary.writing += t.elapsed();
         summary.frames.push(k);
         summary.written.push(file);

@@ -72,6 +72,64 @@ pub struct OutputDesc {
     pub exposure: f32,
     /// What each pixel shows.
     pub view: ViewMode,
+    /// The frame files' format (`output.format`).
+    pub format: FrameFormat,
+    /// The EXR samples' type (`output.exr_precision`).
+    pub exr_precision: ExrPrecision,
+    /// What lies behind the flakes (`output.background`).
+    pub background: Background,
+    /// The extra EXR channels, in the order given (`output.channels`).
+    pub channels: Vec<Channel>,
+}
+
+/// The frame files' format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// 8-bit sRGB PNG.
+    Png,
+    /// 16-bit sRGB PNG.
+    Png16,
+    /// OpenEXR: linear radiance after the exposure, RGBA.
+    Exr,
+}
+
+impl FrameFormat {
+    /// The file extension, without its dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            FrameFormat::Png | FrameFormat::Png16 => "png",
+            FrameFormat::Exr => "exr",
+        }
+    }
+}
+
+/// The sample type of an EXR frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExrPrecision {
+    /// 16-bit half float.
+    Half,
+    /// 32-bit float.
+    Float,
+}
+
+/// What a frame shows behind the flakes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Background {
+    /// The sky gradient (`[sky]`), opaque.
+    Sky,
+    /// Nothing: the colour is the flakes' own light and alpha their coverage.
+    Transparent,
+}
+
+/// An extra channel of an EXR frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// `Z`: the camera distance where the ray's opacity first reaches 0.5 (+inf if never).
+    Depth,
+    /// `snowfall.level`: the level of the flake that covers most of the pixel (-1: none).
+    Level,
+    /// `snowfall.coverage`: the flakes' coverage of the pixel, before the exposure.
+    Coverage,
 }
 
 /// Which renderer draws the frames, and how (`[render]`).

@@ -90,6 +90,53 @@ pub const MAX_ORIENTATIONS: i64 = 8192;
 /// Every view mode by its name in the file.
 pub const VIEWS: &[(&str, ViewMode)] = &[("shaded", ViewMode::Shaded), ("level", ViewMode::Level)];
 
+/// The frame formats by name (`output.format`, `--format`).
+pub const FORMATS: &[(&str, FrameFormat)] = &[
+    ("png", FrameFormat::Png),
+    ("png16", FrameFormat::Png16),
+    ("exr", FrameFormat::Exr),
+];
+
+/// The EXR sample types by name (`output.exr_precision`).
+pub const EXR_PRECISIONS: &[(&str, ExrPrecision)] =
+    &[("half", ExrPrecision::Half), ("float", ExrPrecision::Float)];
+
+/// The backgrounds by name (`output.background`).
+pub const BACKGROUNDS: &[(&str, Background)] = &[
+    ("sky", Background::Sky),
+    ("transparent", Background::Transparent),
+];
+
+/// The extra EXR channels by name (`output.channels`).
+pub const CHANNELS: &[(&str, Channel)] = &[
+    ("depth", Channel::Depth),
+    ("level", Channel::Level),
+    ("coverage", Channel::Coverage),
+];
+
+/// `output.channels` against the format: only EXR frames hold extra channels, each
+/// at most once.
+fn check_output(s: &Section, output: &OutputDesc) -> Result<()> {
+    let channels = &output.channels;
+    if let Some(i) = (1..channels.len()).find(|&i| channels[..i].contains(&channels[i])) {
+        let name = CHANNELS
+            .iter()
+            .find(|(_, c)| *c == channels[i])
+            .map_or("", |c| c.0);
+        return Err(s.error(
+            "channels",
+            format!("lists \"{name}\" twice; allowed: each channel at most once"),
+        ));
+    }
+    if !channels.is_empty() && output.format != FrameFormat::Exr {
+        return Err(s.error(
+            "channels",
+            "extra channels need EXR frames; allowed: an empty list, or output.format = \"exr\"",
+        ));
+    }
+    Ok(())
+}
+
 /// Every renderer by its name in the file (`render.renderer`, `--renderer`).
 pub const RENDERERS: &[(&str, Renderer)] = &[
     ("volume", Renderer::Volume),
@@ -241,7 +288,12 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         )?,
         exposure: s.get("exposure", 1.0, &Float::open_closed(0.0, 1e6))?,
         view: s.get("view", ViewMode::Shaded, &Choice(VIEWS))?,
+        format: s.get("format", FrameFormat::Png, &Choice(FORMATS))?,
+        exr_precision: s.get("exr_precision", ExrPrecision::Half, &Choice(EXR_PRECISIONS))?,
+        background: s.get("background", Background::Sky, &Choice(BACKGROUNDS))?,
+        channels: s.list("channels", Vec::new(), CHANNELS.len(), &Choice(CHANNELS))?,
     };
+    check_output(&s, &output)?;
     s.finish()?;
 
     // [render]

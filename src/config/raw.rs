@@ -524,7 +524,12 @@ impl<'a> Section<'a> {
         max: usize,
         spec: &S,
     ) -> Result<Vec<S::Out>> {
-        let desc = format!("{0}, or an array of 1 to {max} of them", spec.describe());
+        // A list whose default is empty may be written empty.
+        let min = usize::from(!default.is_empty());
+        let desc = format!(
+            "{0}, or an array of {min} to {max} of them",
+            spec.describe()
+        );
         let shown: Vec<String> = default.iter().map(|v| spec.show(v)).collect();
         let shown = match shown.as_slice() {
             [one] => one.clone(),
@@ -535,9 +540,7 @@ impl<'a> Section<'a> {
             return Ok(default);
         };
         let items: Vec<&Value> = match value {
-            Value::Array(items) if !items.is_empty() && items.len() <= max => {
-                items.iter().collect()
-            }
+            Value::Array(items) if (min..=max).contains(&items.len()) => items.iter().collect(),
             Value::Array(items) => {
                 return Err(self.error(
                     key,

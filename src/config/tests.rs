@@ -172,6 +172,10 @@ fn full_file_sets_every_field() {
             fps: 30.0,
             exposure: 2.5,
             view: ViewMode::Level,
+            format: FrameFormat::Png,
+            exr_precision: ExrPrecision::Half,
+            background: Background::Sky,
+            channels: Vec::new(),
         },
         camera: CameraDesc {
             position: Vec3::new(1.0, 2.0, 3.0),

@@ -49,7 +49,7 @@
 use glam::Vec3;
 use rand::Rng;
 
-use super::level_colour;
+use super::{level_colour, RaySample};
 use crate::math::{rng, Ray, Stream};
 use crate::scene::{Frame, Scene};
 use crate::texture::aniso::{add_side, AnisoSample};
@@ -70,27 +70,46 @@ struct SurfaceHit {
     t: f32,
 }
 
-/// Linear radiance along a camera ray (unit direction, camera-relative). `level_view`
-/// colours a hit by its flake's level of detail over black.
-pub fn radiance(
+/// What a camera ray (unit direction, camera-relative) brings back: the nearest
+/// triangle's shaded light (opaque: transmittance 0, depth its distance, level its
+/// flake's), or nothing before the sky. `level_view` colours a hit by its flake's
+/// level of detail over black.
+pub fn sample(
     scene: &Scene,
     frame: &Frame,
     ray: &Ray,
     level_view: bool,
     scratch: &mut Scratch,
-) -> Vec3 {
-    let Some(hit) = nearest_hit(scene, frame, ray, &mut scratch.candidates) else {
-        if level_view {
-            return Vec3::ZERO;
-        }
+) -> RaySample {
+    let background = if level_view {
+        Vec3::ZERO
+    } else {
         let sky = &scene.desc.sky;
-        return sky.top.lerp(sky.bottom, scene.camera.screen_v(ray.dir));
+        sky.top.lerp(sky.bottom, scene.camera.screen_v(ray.dir))
+    };
+    let Some(hit) = nearest_hit(scene, frame, ray, &mut scratch.candidates) else {
+        return RaySample {
+            light: Vec3::ZERO,
+            transmittance: 1.0,
+            background,
+            depth: f32::INFINITY,
+            level: -1,
+        };
     };
     let inst = &frame.instances[hit.instance as usize];
-    if level_view {
-        return level_colour(inst.level);
+    let light = if level_view {
+        level_colour(inst.level)
+    } else {
+        shade(scene, frame, ray, hit, &mut scratch.shadow)
+    };
+    // An opaque surface: nothing behind it is seen.
+    RaySample {
+        light,
+        transmittance: 0.0,
+        background,
+        depth: hit.t,
+        level: inst.level as i32,
     }
-    shade(scene, frame, ray, hit, &mut scratch.shadow)
 }
 
 /// The index in `frame.instances` of the flake whose triangles `ray` meets first, if

@@ -50,19 +50,61 @@ impl Integrator {
         }
     }
 
-    /// Linear radiance along `ray` (camera-relative, unit direction).
+    /// Linear radiance along `ray` (camera-relative, unit direction): its
+    /// [`RaySample`] composited over the sky.
     pub fn radiance(&self, scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Vec3 {
+        self.sample(scene, frame, ray, false, scratch).composite()
+    }
+
+    /// What `ray` brings back, the flakes apart from the sky behind them; `track`
+    /// finds [`RaySample::level`] (else -1 for the volume march, which must then keep
+    /// no per-flake opacity).
+    pub fn sample(
+        &self,
+        scene: &Scene,
+        frame: &Frame,
+        ray: &Ray,
+        track: bool,
+        scratch: &mut Scratch,
+    ) -> RaySample {
         match self {
-            Integrator::Volume => {
-                volume::radiance(scene, frame, ray, volume::Emit::Shaded, &mut scratch.volume)
-            }
-            Integrator::Level => {
-                volume::radiance(scene, frame, ray, volume::Emit::Level, &mut scratch.volume)
+            Integrator::Volume | Integrator::Level => {
+                let emit = if *self == Integrator::Level {
+                    volume::Emit::Level
+                } else {
+                    volume::Emit::Shaded
+                };
+                volume::sample(scene, frame, ray, emit, track, &mut scratch.volume)
             }
             Integrator::Geometry { level, .. } => {
-                geometry::radiance(scene, frame, ray, *level, &mut scratch.geometry)
+                geometry::sample(scene, frame, ray, *level, &mut scratch.geometry)
             }
         }
+    }
+}
+
+/// What a camera ray brings back, the flakes kept apart from what lies behind them
+/// so a frame can be composited over its sky or left transparent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RaySample {
+    /// The light the flakes send toward the eye (already weighted by their coverage:
+    /// premultiplied).
+    pub light: Vec3,
+    /// The transmittance through every flake along the ray: 1 minus their coverage.
+    pub transmittance: f32,
+    /// What lies behind the flakes: the sky (black in the level view).
+    pub background: Vec3,
+    /// Camera distance (metres along the unit ray) where the accumulated opacity
+    /// first reaches 0.5; +inf if it never does.
+    pub depth: f32,
+    /// The level of detail of the flake that adds the most opacity, -1 if none.
+    pub level: i32,
+}
+
+impl RaySample {
+    /// The radiance seen: the flakes' light over the background.
+    pub fn composite(&self) -> Vec3 {
+        self.light + self.background * self.transmittance
     }
 }
 

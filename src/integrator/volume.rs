@@ -31,7 +31,7 @@
 
 use glam::Vec3;
 
-use super::level_colour;
+use super::{level_colour, RaySample};
 use crate::math::Ray;
 use crate::scene::{Frame, Instance, Scene};
 use crate::texture::profile::BlobRays;
@@ -81,6 +81,10 @@ struct Active {
     shadow: f32,
     /// The ray in the twin's grid space (origin, direction), for a blended flake.
     twin: Option<(Vec3, Vec3)>,
+    /// This flake's optical depth at the current sample (with `RayContext::track`).
+    sample_depth: f32,
+    /// The opacity this flake added to the ray so far (with `RayContext::track`).
+    cover: f32,
 }
 
 /// `(1 - exp(-x)) / x`, stable at 0.
@@ -116,11 +120,26 @@ fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: &[u32], out: &mut
 }
 
 /// What the march carries along a ray: the light gathered so far and the
-/// transmittance from the eye.
+/// transmittance from the eye, where the opacity first reached 0.5, and the flake
+/// that covers most of the ray so far.
 #[derive(Debug, Clone, Copy)]
 struct Gathered {
     radiance: Vec3,
     transmittance: f32,
+    /// Ray parameter where the transmittance first fell to 0.5 (+inf: not yet).
+    depth: f32,
+    /// (opacity, level) of the flake that added the most opacity (with `track`).
+    best: (f32, i32),
+}
+
+impl Gathered {
+    /// Counts flake `a`'s opacity for the level channel; called once per flake when
+    /// it leaves the ray.
+    fn settle(&mut self, frame: &Frame, a: &Active) {
+        if a.cover > self.best.0 {
+            self.best = (a.cover, frame.instances[a.instance as usize].level as i32);
+        }
+    }
 }
 
 /// The sky behind the flakes (black in the level view).
@@ -166,23 +185,29 @@ fn activate(
         weights: (first, weights.len() as u32),
         shadow: -1.0,
         twin,
+        sample_depth: 0.0,
+        cover: 0.0,
     }
 }
 
-/// Linear radiance along a camera ray.
+/// What a camera ray brings back: the flakes' light, the transmittance through
+/// them and the sky behind ([`RaySample::composite`] is the pixel's radiance), the
+/// ray parameter where the opacity first reaches 0.5, and, with `track`, the level
+/// of the flake that adds the most opacity (-1 otherwise, or if none).
 ///
 /// Flakes drawn at their pixel-sized blow-up (`Instance::blow_up > 1`, far away and
 /// optically thin by construction) are composited one by one at their entry point;
 /// all others present on a piece of the ray are marched together. Marching the
 /// blown-up ones together too would cost the product of their counts on rays that
 /// cross thousands of them (small images, deep views).
-pub fn radiance(
+pub fn sample(
     scene: &Scene,
     frame: &Frame,
     ray: &Ray,
     emit: Emit,
+    track: bool,
     scratch: &mut Scratch,
-) -> Vec3 {
+) -> RaySample {
     let Scratch {
         hits,
         active,
@@ -197,10 +222,13 @@ pub fn radiance(
         frame,
         ray,
         emit,
+        track,
     };
     let mut acc = Gathered {
         radiance: Vec3::ZERO,
         transmittance: 1.0,
+        depth: f32::INFINITY,
+        best: (0.0, -1),
     };
     let mut next_hit = 0;
     active.clear();
@@ -221,6 +249,7 @@ pub fn radiance(
                     weights,
                     shadow_hits,
                 );
+                acc.settle(frame, &alone[0]);
                 // Composited: its view weights are not needed again on this ray.
                 weights.truncate(a.weights.0 as usize);
                 if acc.transmittance < 1e-4 {
@@ -253,9 +282,21 @@ pub fn radiance(
         }
         // Step 3: drop the flakes that end here.
         t = piece_end;
+        for a in active.iter().filter(|a| a.t_out <= t) {
+            acc.settle(frame, a);
+        }
         active.retain(|a| a.t_out > t);
     }
-    acc.radiance + background(scene, ray, emit) * acc.transmittance
+    for a in active.iter() {
+        acc.settle(frame, a);
+    }
+    RaySample {
+        light: acc.radiance,
+        transmittance: acc.transmittance,
+        background: background(scene, ray, emit),
+        depth: acc.depth,
+        level: acc.best.1,
+    }
 }
 
 /// One camera ray and what it is marched through.
@@ -265,6 +306,8 @@ struct RayContext<'a> {
     frame: &'a Frame,
     ray: &'a Ray,
     emit: Emit,
+    /// Whether each flake's opacity is kept for the level channel.
+    track: bool,
 }
 
 /// Marches `[t0, t1]` of the ray through the flakes in `active` together, with the
@@ -282,6 +325,7 @@ fn march(
         frame,
         ray,
         emit,
+        track,
     } = cx;
     let shading = &scene.desc.shading;
     let light = &scene.desc.light;
@@ -306,6 +350,7 @@ fn march(
         let mut pairs = [(u32::MAX, 0.0f32); 4];
         let mut n_pairs = 0;
         for a in active.iter_mut() {
+            a.sample_depth = 0.0;
             let inst = &frame.instances[a.instance as usize];
             // Every instance of a volume frame has its texture (see Instance::texture).
             let Some(texture) = &inst.texture else {
@@ -381,12 +426,26 @@ fn march(
                 }
                 Emit::Level => level_colour(inst.level) * rho,
             };
+            a.sample_depth = gamma * rho * fine;
             depth += gamma * rho * fine;
             emission += emitted * fine;
         }
         if depth > 0.0 || emission != Vec3::ZERO {
+            let before = acc.transmittance;
             acc.radiance += emission * (acc.transmittance * one_minus_exp_over(depth));
             acc.transmittance *= (-depth).exp();
+            if track && depth > 0.0 {
+                // Each flake's share of the opacity this step added.
+                let per_depth = before * one_minus_exp_over(depth);
+                for a in active.iter_mut() {
+                    a.cover += a.sample_depth * per_depth;
+                }
+            }
+            if before > 0.5 && acc.transmittance <= 0.5 {
+                // Within the step, T = before * exp(-depth * f) reaches 0.5 at f.
+                let f = ((2.0 * before).ln() / depth).clamp(0.0, 1.0);
+                acc.depth = t0 + (s as f32 + f) * dt;
+            }
         }
     }
 }
