@@ -150,6 +150,8 @@ mod tests {
                 exr_precision: crate::config::ExrPrecision::Half,
                 background: crate::config::Background::Sky,
                 channels: Vec::new(),
+                pattern: None,
+                first_frame: 0,
             },
         );
         for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
@@ -187,6 +189,8 @@ mod tests {
                 exr_precision: crate::config::ExrPrecision::Half,
                 background: crate::config::Background::Sky,
                 channels: Vec::new(),
+                pattern: None,
+                first_frame: 0,
             },
         )
     }

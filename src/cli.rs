@@ -127,9 +127,10 @@ pub struct InspectArgs {
 pub struct RenderArgs {
     /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
-    /// Frames to render, as a Rust range: `A..B` renders A up to but not including B;
-    /// `A..` runs to the end of the shot, `..B` starts at 0, `K` renders frame K alone.
-    /// Default: the whole shot.
+    /// Frames to render by number (from `output.first_frame`, default 0), as a Rust
+    /// range: `A..B` renders A up to but not including B; `A..` runs to the end of
+    /// the shot, `..B` starts at its first frame, `K` renders frame K alone. Default:
+    /// the whole shot.
     #[arg(long, value_name = "A..B")]
     pub frames: Option<String>,
     /// The folder that receives the frames. Default: out/NAME, the scene's name.
@@ -213,6 +214,9 @@ pub fn apply_format(desc: &mut config::SceneDesc, format: Option<&str>) -> Resul
         .at("--format"));
     }
     desc.output.format = f;
+    if let Some(why) = config::pattern_mismatch(&desc.output) {
+        return Err(Error::input(why).at("--format"));
+    }
     Ok(())
 }
 
@@ -374,7 +378,7 @@ fn render(args: RenderArgs) -> Result<()> {
     apply_format(&mut desc, args.format.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let frames = match &args.frames {
-        Some(f) => parse_frames(f, desc.output.frames)?,
+        Some(f) => parse_frames(f, desc.output.first_frame, desc.output.frames)?,
         None => 0..desc.output.frames,
     };
     let out_dir = args
@@ -402,7 +406,7 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         // Step 3: claim the folder and clear what a killed run left, then render.
         std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, &e))?;
-        let stale = crate::output::remove_stale_temps(&out_dir)?;
+        let stale = crate::output::remove_stale_temps(&out_dir, &desc.output)?;
         plan.marker.write(&out_dir)?;
         let resume = args.resume.then_some(&plan);
         let mut written = Vec::new();

@@ -51,7 +51,7 @@ use crate::error::{Error, Result};
 use crate::film::{self, srgb_encode};
 use crate::flake::obj_write::{self, share_vertices, SharedVertices};
 use crate::flake::{Material, Prototype};
-use crate::frames::{parse_range, RangeWords};
+use crate::frames::{parse_range_within, RangeWords};
 use crate::inspect::thousands;
 use crate::scene::{Instance, PrepareTimes, Scene};
 
@@ -59,7 +59,8 @@ use crate::scene::{Instance, PrepareTimes, Scene};
 pub struct ExportArgs {
     /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
-    /// The frame to export, 0 to the shot's frames - 1 (its time is K / fps).
+    /// The frame to export by number, `output.first_frame` (default 0) to the shot's
+    /// last (frame index k = K - first_frame is at time k / fps).
     #[arg(long, value_name = "K")]
     pub frame: String,
     /// The folder that receives the mesh file and scene.json (created if missing).
@@ -99,12 +100,16 @@ pub fn parse_format(text: &str) -> Result<Format> {
         })
 }
 
-/// Parses `--frame K` against a shot of `total` frames.
-pub fn parse_frame(text: &str, total: u32) -> Result<u32> {
-    let allowed = format!("one frame K with 0 <= K < {total} (the shot has {total} frames)");
-    let range = parse_range(
+/// Parses `--frame K` against a shot of `total` frames numbered from `first`
+/// (`output.first_frame`); returns the frame's index (0 = the shot's first).
+pub fn parse_frame(text: &str, first: u32, total: u32) -> Result<u32> {
+    let end = first.saturating_add(total);
+    let allowed = format!(
+        "one frame K with {first} <= K < {end} (the shot has {total} frames, numbered from {first})"
+    );
+    let range = parse_range_within(
         text,
-        total,
+        first..end,
         RangeWords {
             flag: "--frame",
             noun: "frame",
@@ -118,7 +123,7 @@ pub fn parse_frame(text: &str, total: u32) -> Result<u32> {
         ))
         .at("--frame"));
     }
-    Ok(range.start)
+    Ok(range.start - first)
 }
 
 /// Refuses an `--out` that is, or lies inside, something other than a folder.
@@ -217,7 +222,7 @@ pub fn export(args: ExportArgs) -> Result<()> {
         .format
         .as_deref()
         .map_or(Ok(Format::Obj), parse_format)?;
-    let frame = parse_frame(&args.frame, desc.output.frames)?;
+    let frame = parse_frame(&args.frame, desc.output.first_frame, desc.output.frames)?;
     check_out_dir(&args.out)?;
     // The geometry renderer's scene builds no texture; its instances are the same.
     desc.render.renderer = Renderer::Geometry;
@@ -805,11 +810,11 @@ mod tests {
 
     #[test]
     fn one_frame_and_a_known_format_are_accepted() {
-        assert_eq!(parse_frame("0", 4).unwrap(), 0);
-        assert_eq!(parse_frame(" 3 ", 4).unwrap(), 3);
-        assert_eq!(parse_frame("2..3", 4).unwrap(), 2);
+        assert_eq!(parse_frame("0", 0, 4).unwrap(), 0);
+        assert_eq!(parse_frame(" 3 ", 0, 4).unwrap(), 3);
+        assert_eq!(parse_frame("2..3", 0, 4).unwrap(), 2);
         for bad in ["4", "1..3", "..", "-1", "x", ""] {
-            let e = parse_frame(bad, 4).unwrap_err();
+            let e = parse_frame(bad, 0, 4).unwrap_err();
             assert_eq!(e.exit_code(), 2);
             let m = e.to_string();
             assert!(m.starts_with("--frame: ") && m.contains("allowed"), "{m}");

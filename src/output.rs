@@ -13,15 +13,19 @@
 //! ```
 //!
 //! `hash` is FNV-1a of the validated scene description with the fields that do not
-//! change the images left out (the scene's name; a mesh file's path is replaced by a
-//! hash of its bytes), so it changes whenever the frames would. `--frames`,
-//! `--threads` and `--quiet` are not part of the description; `output.frames` is, since
-//! the file names depend on it. `untrusted` lists the frame files that were in the
+//! change the images left out (the scene's name, the memory budget, and the shot's
+//! length `output.frames`: every frame is a pure function of the scene and its
+//! index; a mesh file's path is replaced by a hash of its bytes), and of the
+//! file-name pattern, so it changes whenever the frames or their names would.
+//! Extending a shot therefore keeps the folder, and `--resume` renders only the new
+//! frames (unless the default names take a fifth digit past frame 9999). `--frames`,
+//! `--threads` and `--quiet` are not part of the description. `untrusted` lists the frame files that were in the
 //! folder when `--force` took it over from another scene and that no run of this
 //! scene has rewritten since: `--resume` never skips them.
 //!
 //! A folder is refused (input error naming `--out`) when it holds another scene's
-//! frames: a marker with another hash, or `frame_*.png` files and no marker. `--force`
+//! frames: a marker with another hash, or frame files (`frame_*.png`, `frame_*.exr`,
+//! or names of `output.pattern`) and no marker. `--force`
 //! renders anyway; it deletes nothing.
 
 use std::collections::BTreeSet;
@@ -55,27 +59,79 @@ pub fn scene_hash(desc: &SceneDesc) -> u64 {
     let mut d = desc.clone();
     d.name.clear();
     d.texture.memory_budget = 0;
+    // No pixel depends on the shot's length (each frame is a pure function of the
+    // scene and its index), so extending a shot keeps the folder; only the names
+    // might, and the pattern below stands for them.
+    d.output.frames = 0;
     for o in &mut d.objects {
         if let ObjectShape::Obj { path, .. } = &mut o.shape {
             let bytes = std::fs::read(&*path).unwrap_or_default();
             *path = PathBuf::from(format!("{:016x}", fnv1a(&bytes)));
         }
     }
-    fnv1a(format!("{d:?}").as_bytes())
+    fnv1a(format!("{d:?} {}", name_pattern(desc)).as_bytes())
 }
 
-/// The file-name pattern of `desc`'s frames, for the marker (`frame_NNNN.png`,
-/// `frame_NNNN_<method>.png` for several methods).
+/// The file-name pattern of `desc`'s frames, for the marker: `output.pattern` as
+/// written, or `frame_NNNN.png` (as many `N` as the shot's numbers take, at least 4);
+/// `_<method>` before the extension when several methods are rendered.
 pub fn name_pattern(desc: &SceneDesc) -> String {
-    let sample = frame_file_name(0, desc.output.frames);
-    let digits = sample.trim_start_matches("frame_").trim_end_matches(".png");
-    let n = "N".repeat(digits.len());
-    let ext = desc.output.format.extension();
+    let text = match &desc.output.pattern {
+        Some(p) => p.text.clone(),
+        None => {
+            let (prefix, width, suffix) = naming(&desc.output);
+            format!("{prefix}{}{suffix}", "N".repeat(width))
+        }
+    };
     if desc.texture.methods.len() > 1 {
-        format!("frame_{n}_<method>.{ext}")
+        with_method(&text, "<method>")
     } else {
-        format!("frame_{n}.{ext}")
+        text
     }
+}
+
+/// The text before a frame's number, the number's width and the text after it.
+fn naming(output: &OutputDesc) -> (String, usize, String) {
+    match &output.pattern {
+        Some(p) => (p.prefix.clone(), p.width, p.suffix.clone()),
+        None => {
+            let last = output.first_frame as u64 + output.frames.saturating_sub(1) as u64;
+            let width = last.max(1).to_string().len().max(4);
+            (
+                "frame_".into(),
+                width,
+                format!(".{}", output.format.extension()),
+            )
+        }
+    }
+}
+
+/// `name` with `_<method>` before its extension.
+fn with_method(name: &str, method: &str) -> String {
+    match name.rsplit_once('.') {
+        Some((stem, ext)) => format!("{stem}_{method}.{ext}"),
+        None => format!("{name}_{method}"),
+    }
+}
+
+/// The folder (relative to the output folder, `""` for itself) and the file-name
+/// start and extension shared by every frame file of `desc`.
+fn frame_files(output: &OutputDesc) -> (String, String, String) {
+    let (prefix, _, suffix) = naming(output);
+    let (folder, start) = match prefix.rsplit_once('/') {
+        Some((folder, start)) => (folder.to_string(), start.to_string()),
+        None => (String::new(), prefix),
+    };
+    let ext = suffix.rsplit('.').next().unwrap_or("").to_string();
+    (folder, start, format!(".{ext}"))
+}
+
+/// Whether the file name `name` (no folder) looks like one of `output`'s frames:
+/// the pattern's start, a digit, and its extension.
+fn looks_like_frame(output: &OutputDesc, name: &str) -> bool {
+    let (_, start, ext) = frame_files(output);
+    name.strip_prefix(start.as_str())
+        .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_digit()) && rest.ends_with(&ext))
 }
 
 /// A marker as read from a folder.
@@ -157,19 +213,42 @@ pub struct FolderState {
     pub frames: BTreeSet<String>,
 }
 
-/// Reads what `dir` holds (nothing if it does not exist).
-pub fn read_folder(dir: &Path) -> Result<FolderState> {
-    let mut state = FolderState::default();
+/// The file names in `dir` (none if it does not exist).
+fn names_in(dir: &Path) -> Result<Vec<String>> {
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(state),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
         Err(e) => return Err(Error::io(dir, &e)),
     };
+    let mut names = Vec::new();
     for entry in entries {
         let entry = entry.map_err(|e| Error::io(dir, &e))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.file_type().is_ok_and(|t| t.is_file()) {
+            names.push(entry.file_name().to_string_lossy().into_owned());
+        }
+    }
+    Ok(names)
+}
+
+/// Reads what `dir` holds for a run of `output` (nothing if it does not exist): the
+/// marker, and the frame files (`frame_*.png` or `frame_*.exr`, and those that look
+/// like `output.pattern`'s in its folder), as paths relative to `dir`.
+pub fn read_folder(dir: &Path, output: &OutputDesc) -> Result<FolderState> {
+    let mut state = FolderState::default();
+    for name in names_in(dir)? {
         if name.starts_with("frame_") && (name.ends_with(".png") || name.ends_with(".exr")) {
             state.frames.insert(name);
+        }
+    }
+    let (folder, _, _) = frame_files(output);
+    for name in names_in(&dir.join(&folder))? {
+        if looks_like_frame(output, &name) {
+            let rel = if folder.is_empty() {
+                name
+            } else {
+                format!("{folder}/{name}")
+            };
+            state.frames.insert(rel);
         }
     }
     match std::fs::read(dir.join(MARKER)) {
@@ -204,7 +283,7 @@ impl OutputPlan {
 /// Checks that a run of `desc` may write into `dir`: refuses (input error naming
 /// `--out`) a folder holding another scene's frames unless `force`. Writes nothing.
 pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<OutputPlan> {
-    let state = read_folder(dir)?;
+    let state = read_folder(dir, &desc.output)?;
     let mut marker = Marker::of(desc);
     let foreign = match (&state.marker, state.bad_marker) {
         (Some(m), _) if m.hash == marker.hash => None,
@@ -214,7 +293,7 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
         )),
         (None, true) => Some(format!("has a {MARKER} file that is not a scene marker")),
         (None, false) if !state.frames.is_empty() => Some(format!(
-            "holds {} frame_*.png file(s) and no {MARKER} marker saying which scene made them",
+            "holds {} frame file(s) and no {MARKER} marker saying which scene made them",
             state.frames.len()
         )),
         (None, false) => None,
@@ -248,28 +327,36 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
     }
 }
 
-/// Whether `name` is one of this program's temporary files: `.frame_*.png.partial`
-/// or the marker's `..snowfall-scene.partial` (see [`write_atomically`]).
+/// Whether `name` is one of this program's temporary files: `.frame_*.png.partial`,
+/// `.frame_*.exr.partial`, or the marker's `..snowfall-scene.partial` (see
+/// [`write_atomically`]).
 pub fn is_own_temp(name: &str) -> bool {
     (name.starts_with(".frame_")
         && (name.ends_with(".png.partial") || name.ends_with(".exr.partial")))
         || name == format!(".{MARKER}.partial")
 }
 
-/// Removes the temporary files a killed run left in `dir`; returns how many.
-pub fn remove_stale_temps(dir: &Path) -> Result<usize> {
+/// Removes the temporary files a killed run of `output` left in `dir` and in its
+/// pattern's folder ([`is_own_temp`], or `.NAME.partial` for a NAME that looks like
+/// one of the pattern's frames); returns how many.
+pub fn remove_stale_temps(dir: &Path, output: &OutputDesc) -> Result<usize> {
+    let (folder, _, _) = frame_files(output);
     let mut removed = 0;
-    let entries = match std::fs::read_dir(dir) {
-        Ok(e) => e,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
-        Err(e) => return Err(Error::io(dir, &e)),
-    };
-    for entry in entries {
-        let entry = entry.map_err(|e| Error::io(dir, &e))?;
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if is_own_temp(&name) && entry.file_type().is_ok_and(|t| t.is_file()) {
-            std::fs::remove_file(entry.path()).map_err(|e| Error::io(&entry.path(), &e))?;
-            removed += 1;
+    let mut folders = vec![dir.to_path_buf()];
+    if !folder.is_empty() {
+        folders.push(dir.join(folder));
+    }
+    for d in folders {
+        for name in names_in(&d)? {
+            let of_pattern = name
+                .strip_prefix('.')
+                .and_then(|n| n.strip_suffix(".partial"))
+                .is_some_and(|n| looks_like_frame(output, n));
+            if is_own_temp(&name) || of_pattern {
+                let path = d.join(&name);
+                std::fs::remove_file(&path).map_err(|e| Error::io(&path, &e))?;
+                removed += 1;
+            }
         }
     }
     Ok(removed)
@@ -332,27 +419,27 @@ pub fn frame_is_complete(path: &Path, output: &OutputDesc) -> bool {
     decoder.read_image(&mut buf).is_ok()
 }
 
-/// The file name of frame `k` in a shot of `frames` frames.
+/// The file name of frame `k` in a shot of `frames` frames numbered from 0, by
+/// the default pattern (`frame_0007.png`; more than 4 digits for a shot past 9999).
 pub fn frame_file_name(k: u32, frames: u32) -> String {
     let width = (frames.saturating_sub(1).max(1) as f64).log10().floor() as usize + 1;
     format!("frame_{:0w$}.png", k, w = width.max(4))
 }
 
-/// The file name of frame `k` of the scene `desc`: [`frame_file_name`], with the method's name
-/// added (`frame_0000_basic.png`) when the config asks for several methods, and
-/// `.exr` in place of `.png` for EXR frames.
+/// The file of frame index `k` (0 = the shot's first) of the scene `desc`, as a
+/// path relative to the output folder: its number `output.first_frame + k` in
+/// `output.pattern` (default `frame_NNNN.png`, `.exr` for EXR frames), with the
+/// method's name before the extension (`frame_0000_basic.png`) when the config
+/// asks for several methods.
 pub fn scene_frame_file_name(desc: &SceneDesc, k: u32) -> String {
-    let name = frame_file_name(k, desc.output.frames);
-    let stem = name.trim_end_matches(".png");
-    let ext = desc.output.format.extension();
+    let (prefix, width, suffix) = naming(&desc.output);
+    let number = desc.output.first_frame as u64 + k as u64;
+    let name = format!("{prefix}{number:0width$}{suffix}");
     let texture = &desc.texture;
     if texture.methods.len() > 1 {
-        format!(
-            "{stem}_{}.{ext}",
-            crate::config::method_name(texture.method)
-        )
+        with_method(&name, crate::config::method_name(texture.method))
     } else {
-        format!("{stem}.{ext}")
+        name
     }
 }
 
@@ -365,6 +452,40 @@ mod tests {
         assert_eq!(frame_file_name(7, 48), "frame_0007.png");
         assert_eq!(frame_file_name(12345, 20000), "frame_12345.png");
         assert_eq!(frame_file_name(0, 1), "frame_0000.png");
+    }
+
+    #[test]
+    fn the_hash_leaves_out_the_shot_length_but_not_the_names() {
+        let desc = |text: &str| crate::config::parse(text, Path::new("a.toml")).unwrap();
+        let hash = |text: &str| scene_hash(&desc(text));
+        assert_eq!(
+            hash("[output]\nframes = 96"),
+            hash("[output]\nframes = 120")
+        );
+        // Past frame 9999 the default names take a fifth digit: other names.
+        assert_ne!(
+            hash("[output]\nframes = 10000"),
+            hash("[output]\nframes = 10001")
+        );
+        let fixed = "[output]\npattern = \"f.####.png\"\nframes = ";
+        assert_eq!(
+            hash(&format!("{fixed}10000")),
+            hash(&format!("{fixed}10001"))
+        );
+        assert_ne!(
+            hash("[output]\nfirst_frame = 1"),
+            hash("[output]\nfirst_frame = 0")
+        );
+        assert_ne!(
+            hash("[output]\nexposure = 2"),
+            hash("[output]\nexposure = 1")
+        );
+        let d = desc("[output]\npattern = \"out/snow.%04d.png\"\nfirst_frame = 1001");
+        assert_eq!(scene_frame_file_name(&d, 2), "out/snow.1003.png");
+        assert_eq!(name_pattern(&d), "out/snow.%04d.png");
+        let d = desc("[output]\nfirst_frame = 99998\nframes = 3");
+        assert_eq!(scene_frame_file_name(&d, 0), "frame_099998.png");
+        assert_eq!(name_pattern(&d), "frame_NNNNNN.png");
     }
 
     #[test]

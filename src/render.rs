@@ -23,7 +23,10 @@ use crate::scene::{Frame, PrepareTimes, Scene};
 /// What a run did and how long each phase took.
 #[derive(Debug, Clone, Default)]
 pub struct RunSummary {
+    /// The frames rendered, by index (0 = the shot's first).
     pub frames: Vec<u32>,
+    /// `output.first_frame`: frame index k is numbered `first_frame + k` in the report.
+    pub first_frame: u32,
     pub flakes_total: usize,
     pub in_view: Vec<usize>,
     pub prepare: PrepareTimes,
@@ -307,6 +310,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     let encoding = crate::output::encoding(&scene.desc.output);
     let mut summary = RunSummary {
         flakes_total: scene.flakes.len(),
+        first_frame: scene.desc.output.first_frame,
         out_dir: opts.out_dir.to_path_buf(),
         resumed: opts.resume.is_some(),
         ..Default::default()
@@ -316,6 +320,9 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     for (done, k) in opts.frames.clone().enumerate() {
         let file = crate::output::scene_frame_file_name(&scene.desc, k);
         let path = opts.out_dir.join(&file);
+        if let Some(folder) = path.parent() {
+            std::fs::create_dir_all(folder).map_err(|e| Error::io(folder, &e))?;
+        }
         if let Some(plan) = opts.resume {
             // Step: a verified frame is kept; one that fails the check is redone.
             let t = Instant::now();
@@ -382,7 +389,8 @@ impl RunSummary {
     pub fn report(&self, scene_name: &str) -> String {
         let mut s = String::new();
         let n = self.frames.len().max(1);
-        let range = frame_ranges(&self.frames);
+        let numbers: Vec<u32> = self.frames.iter().map(|k| k + self.first_frame).collect();
+        let range = frame_ranges(&numbers);
         s += &format!(
             "rendered {} frame(s) {} of '{}' into {} in {}\n",
             self.frames.len(),

@@ -113,11 +113,12 @@ fn another_scenes_folder_is_refused_and_nothing_is_written() {
     assert_refused(&o, &bare);
     assert!(String::from_utf8_lossy(&o.stderr).contains("no .snowfall-scene marker"));
     assert_eq!(common::files(&bare), ["frame_0000.png"]);
-    // Another frame count is another scene: the file names depend on it.
+    // Another frame count is the same scene (issue 13: extending a shot changes no
+    // pixel, tests/naming.rs), unless the default names take a fifth digit.
     let longer = write_config(
         &dir,
         "longer.toml",
-        &common::SMALL.replace("frames = 6", "frames = 7"),
+        &common::SMALL.replace("frames = 6", "frames = 10001"),
     );
     assert_refused(&run(&longer, &out, &["--quiet"]), &out);
     // An empty folder, or one holding other files only, is fine.

@@ -80,6 +80,110 @@ pub struct OutputDesc {
     pub background: Background,
     /// The extra EXR channels, in the order given (`output.channels`).
     pub channels: Vec<Channel>,
+    /// The frame files' names (`output.pattern`); `None`: `frame_NNNN.<ext>`.
+    pub pattern: Option<FramePattern>,
+    /// The number of the shot's first frame (`output.first_frame`): frame k of the
+    /// shot is numbered `first_frame + k` in its file name and in `--frames`.
+    pub first_frame: u32,
+}
+
+/// A frame file-name pattern, such as `frames/snow.####.exr`: the text before the
+/// frame number (a relative path, perhaps with folders), the number's zero-padded
+/// width (at least; a larger number takes more digits), and the text after it
+/// (ending in the format's extension).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FramePattern {
+    /// As written in the file.
+    pub text: String,
+    pub prefix: String,
+    pub width: usize,
+    pub suffix: String,
+}
+
+impl FramePattern {
+    /// Parses `text`: a relative path (no `..`, `.` or empty parts, no whitespace or
+    /// backslash, the file name not starting with `.`) whose file name holds exactly
+    /// one frame number, a run of `#` (its length is the width) or `%0Nd` / `%d`,
+    /// and ends in `.png` or `.exr`. The error says what is wrong.
+    pub fn parse(text: &str) -> std::result::Result<FramePattern, String> {
+        if text
+            .chars()
+            .any(|c| c.is_whitespace() || c.is_control() || c == '\\')
+        {
+            return Err("holds whitespace or a backslash".into());
+        }
+        if text.starts_with('/') {
+            return Err("is an absolute path".into());
+        }
+        let parts: Vec<&str> = text.split('/').collect();
+        if parts
+            .iter()
+            .any(|p| p.is_empty() || *p == "." || *p == "..")
+        {
+            return Err("has an empty, `.` or `..` part".into());
+        }
+        let file = parts[parts.len() - 1];
+        if file.starts_with('.') {
+            return Err("names a hidden file (starting with `.`)".into());
+        }
+        let folders = &text[..text.len() - file.len()];
+        if folders.contains('#') || folders.contains('%') {
+            return Err("has the frame number in a folder name".into());
+        }
+        // The number: one run of `#`, or one printf-style `%0Nd` / `%d`.
+        let hashes: Vec<usize> = file.match_indices('#').map(|(i, _)| i).collect();
+        let (start, end, width) = match (hashes.first(), file.find('%')) {
+            (Some(&a), None) => {
+                let b = hashes[hashes.len() - 1] + 1;
+                if b - a != hashes.len() {
+                    return Err("has more than one run of `#`".into());
+                }
+                (a, b, b - a)
+            }
+            (None, Some(a)) => {
+                let rest = &file[a + 1..];
+                let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+                if !rest[digits.len()..].starts_with('d')
+                    || (!digits.is_empty() && !digits.starts_with('0'))
+                {
+                    return Err("has a `%` that is not `%0Nd` or `%d`".into());
+                }
+                let width = if digits.is_empty() {
+                    1
+                } else {
+                    digits.parse().unwrap_or(0)
+                };
+                if !(1..=10).contains(&width) {
+                    return Err("has a `%0Nd` width outside 1 to 10".into());
+                }
+                let end = a + 1 + digits.len() + 1;
+                if file[end..].contains('%') {
+                    return Err("has more than one `%`".into());
+                }
+                (a, end, width)
+            }
+            (Some(_), Some(_)) => return Err("mixes `#` and `%`".into()),
+            (None, None) => return Err("has no frame number (`####` or `%04d`)".into()),
+        };
+        if width > 10 {
+            return Err("has a frame number wider than 10 digits".into());
+        }
+        let suffix = &file[end..];
+        if !(suffix.ends_with(".png") || suffix.ends_with(".exr")) {
+            return Err("does not end in .png or .exr".into());
+        }
+        Ok(FramePattern {
+            text: text.to_string(),
+            prefix: format!("{folders}{}", &file[..start]),
+            width,
+            suffix: suffix.to_string(),
+        })
+    }
+
+    /// The extension the pattern ends in (`png` or `exr`).
+    pub fn extension(&self) -> &str {
+        self.suffix.rsplit('.').next().unwrap_or("")
+    }
 }
 
 /// The frame files' format.

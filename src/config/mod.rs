@@ -56,7 +56,7 @@ use glam::{DVec3, Vec3};
 pub use desc::*;
 
 use crate::error::{Error, Result};
-use raw::{Bool, Choice, Float, Int, Name, Section, Text};
+use raw::{Bool, Choice, Float, Int, Name, Pattern, Section, Text};
 
 /// Every texture method by its name in the file: the one list that `texture.method`,
 /// messages and [`method_name`] read.
@@ -134,8 +134,31 @@ fn check_output(s: &Section, output: &OutputDesc) -> Result<()> {
             "extra channels need EXR frames; allowed: an empty list, or output.format = \"exr\"",
         ));
     }
+    if let Some(why) = pattern_mismatch(output) {
+        return Err(s.error("pattern", why));
+    }
     Ok(())
 }
+
+/// Why `output.pattern` does not fit `output.format`, if it does not.
+pub fn pattern_mismatch(output: &OutputDesc) -> Option<String> {
+    let pattern = output.pattern.as_ref()?;
+    let want = output.format.extension();
+    (pattern.extension() != want).then(|| {
+        format!(
+            "{:?} ends in .{} but the frames are {}; allowed: a pattern ending in .{want}",
+            pattern.text,
+            pattern.extension(),
+            FORMATS
+                .iter()
+                .find(|(_, f)| *f == output.format)
+                .map_or("", |f| f.0)
+        )
+    })
+}
+
+/// Largest `output.first_frame`.
+pub const MAX_FIRST_FRAME: i64 = 1_000_000_000;
 
 /// Every renderer by its name in the file (`render.renderer`, `--renderer`).
 pub const RENDERERS: &[(&str, Renderer)] = &[
@@ -292,6 +315,8 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         exr_precision: s.get("exr_precision", ExrPrecision::Half, &Choice(EXR_PRECISIONS))?,
         background: s.get("background", Background::Sky, &Choice(BACKGROUNDS))?,
         channels: s.list("channels", Vec::new(), CHANNELS.len(), &Choice(CHANNELS))?,
+        pattern: s.get("pattern", None, &Pattern)?,
+        first_frame: s.get("first_frame", 0, &Int::range(0, MAX_FIRST_FRAME))? as u32,
     };
     check_output(&s, &output)?;
     s.finish()?;

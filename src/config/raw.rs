@@ -353,6 +353,33 @@ impl Spec for Text {
     }
 }
 
+/// A frame file-name pattern ([`crate::config::FramePattern`]); absent: `None`.
+pub struct Pattern;
+
+impl Spec for Pattern {
+    type Out = Option<crate::config::FramePattern>;
+
+    fn show(&self, value: &Self::Out) -> String {
+        format!("{:?}", value.as_ref().map_or("", |p| p.text.as_str()))
+    }
+
+    fn describe(&self) -> String {
+        "\"\" (frame_NNNN.png), or a relative path whose file name holds one frame number, `####` or `%04d`, and ends in .png or .exr, such as \"frames/snow.####.exr\"".into()
+    }
+
+    fn check(&self, value: &Value) -> std::result::Result<Self::Out, Problem> {
+        let Value::String(s) = value else {
+            return Err(Problem::WrongType);
+        };
+        if s.is_empty() {
+            return Ok(None);
+        }
+        crate::config::FramePattern::parse(s)
+            .map(Some)
+            .map_err(|why| Problem::bad(shown(value), why))
+    }
+}
+
 /// One TOML table being read: the getters record which keys they asked for, and
 /// [`Section::finish`] reports any other key as unknown. An absent table reads as empty,
 /// so every getter returns its default.

@@ -176,6 +176,8 @@ fn full_file_sets_every_field() {
             exr_precision: ExrPrecision::Half,
             background: Background::Sky,
             channels: Vec::new(),
+            pattern: None,
+            first_frame: 0,
         },
         camera: CameraDesc {
             position: Vec3::new(1.0, 2.0, 3.0),
