@@ -117,6 +117,12 @@ pub struct InspectArgs {
     /// `texture.memory_budget_mib`.
     #[arg(long, value_name = "MIB")]
     pub memory_budget: Option<String>,
+    /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
+    /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
+    /// string). Repeatable; checked like the key in the file. Applied before the scene
+    /// hash, so `--resume` tells an overridden scene from the file's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Write every texture as DIR/pP_METHOD_lL.snowtex (pP_METHOD_lL_oN.snowtex with
     /// --orientations) and every polygon model as DIR/pP.obj (and .mtl when coloured).
     #[arg(long, value_name = "DIR")]
@@ -167,6 +173,12 @@ pub struct RenderArgs {
     /// need more is refused before any is built. Overrides `texture.memory_budget_mib`.
     #[arg(long, value_name = "MIB")]
     pub memory_budget: Option<String>,
+    /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
+    /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
+    /// string). Repeatable; checked like the key in the file. Applied before the scene
+    /// hash, so `--resume` tells an overridden scene from the file's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// Applies `--memory-budget` to `desc`; a bad value is an input error naming the flag.
@@ -323,11 +335,7 @@ fn sweep<T: Send>(
     summary: impl Fn(&T) -> String,
 ) -> Result<()> {
     let out_dir = flags.out.clone().unwrap_or(default_out);
-    if out_dir.exists() && !out_dir.is_dir() {
-        return Err(Error::input("exists and is not a folder")
-            .at("--out")
-            .in_file(&out_dir));
-    }
+    crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(flags.threads)?;
     let options = crate::study::StudyOptions {
         out_dir,
@@ -343,7 +351,7 @@ fn sweep<T: Send>(
 
 fn inspect(args: InspectArgs) -> Result<()> {
     // Step 1: check everything the user gave before anything is built or written.
-    let mut desc = config::load(&args.config)?;
+    let mut desc = config::load_with(&args.config, &args.set)?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let levels = desc.texture.resolution.trailing_zeros() + 1;
     let options = InspectOptions {
@@ -373,7 +381,7 @@ fn inspect(args: InspectArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     // Step 1: check everything the user gave before anything is written.
-    let mut desc = config::load(&args.config)?;
+    let mut desc = config::load_with(&args.config, &args.set)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
     apply_format(&mut desc, args.format.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
@@ -385,11 +393,7 @@ fn render(args: RenderArgs) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&desc.name));
-    if out_dir.exists() && !out_dir.is_dir() {
-        return Err(Error::input("exists and is not a folder")
-            .at("--out")
-            .in_file(&out_dir));
-    }
+    crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(args.threads)?;
     let plan = crate::output::plan(&out_dir, &desc, args.resume, args.force)?;
 

@@ -72,6 +72,12 @@ pub struct ExportArgs {
     /// Print no summary.
     #[arg(long)]
     pub quiet: bool,
+    /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
+    /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
+    /// string). Repeatable; checked like the key in the file. Applied before the scene
+    /// hash, so `--resume` tells an overridden scene from the file's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// The mesh formats `--format` accepts.
@@ -124,33 +130,6 @@ pub fn parse_frame(text: &str, first: u32, total: u32) -> Result<u32> {
         .at("--frame"));
     }
     Ok(range.start - first)
-}
-
-/// Refuses an `--out` that is, or lies inside, something other than a folder.
-fn check_out_dir(out: &Path) -> Result<()> {
-    let mut p = Some(out);
-    while let Some(dir) = p {
-        if dir.as_os_str().is_empty() {
-            break;
-        }
-        if dir.exists() {
-            if !dir.is_dir() {
-                let what = if dir == out {
-                    "exists and is not a folder".to_string()
-                } else {
-                    format!("{} is not a folder", dir.display())
-                };
-                return Err(Error::input(format!(
-                    "{what}; allowed: a folder, or a path where one can be made"
-                ))
-                .at("--out")
-                .in_file(out));
-            }
-            break;
-        }
-        p = dir.parent();
-    }
-    Ok(())
 }
 
 /// One exported file, made in memory.
@@ -217,13 +196,13 @@ impl ExportSummary {
 pub fn export(args: ExportArgs) -> Result<()> {
     let start = Instant::now();
     // Step 1: check everything the user gave before anything is built or written.
-    let mut desc = config::load(&args.config)?;
+    let mut desc = config::load_with(&args.config, &args.set)?;
     let format = args
         .format
         .as_deref()
         .map_or(Ok(Format::Obj), parse_format)?;
     let frame = parse_frame(&args.frame, desc.output.first_frame, desc.output.frames)?;
-    check_out_dir(&args.out)?;
+    crate::output::check_out_folder(&args.out, "--out")?;
     // The geometry renderer's scene builds no texture; its instances are the same.
     desc.render.renderer = Renderer::Geometry;
     let scene = Scene::new(&desc).map_err(|e| e.in_file(&args.config))?;

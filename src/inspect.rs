@@ -193,11 +193,7 @@ pub fn check_options(desc: &SceneDesc, options: &InspectOptions) -> Result<()> {
         .at("--orientations"));
     }
     if let Some(dir) = &options.write {
-        if dir.exists() && !dir.is_dir() {
-            return Err(Error::input("exists and is not a folder")
-                .at("--write")
-                .in_file(dir));
-        }
+        crate::output::check_out_folder(dir, "--write")?;
     }
     Ok(())
 }

@@ -365,6 +365,36 @@ pub fn remove_stale_temps(dir: &Path, output: &OutputDesc) -> Result<usize> {
 /// The last 12 bytes of every complete PNG: the empty IEND chunk and its CRC.
 const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82];
 
+/// Refuses (input error naming `flag`, exit 2) a folder to write into that is, or
+/// lies inside, something other than a folder: every subcommand's `--out` and
+/// inspect's `--write` make the same check, before anything is built or written, so
+/// the same mistake gets the same message and exit code everywhere.
+pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
+    let mut p = Some(out);
+    while let Some(dir) = p {
+        if dir.as_os_str().is_empty() {
+            break;
+        }
+        if dir.exists() {
+            if !dir.is_dir() {
+                let what = if dir == out {
+                    "exists and is not a folder".to_string()
+                } else {
+                    format!("{} is not a folder", dir.display())
+                };
+                return Err(Error::input(format!(
+                    "{what}; allowed: a folder, or a path where one can be made"
+                ))
+                .at(flag)
+                .in_file(out));
+            }
+            break;
+        }
+        p = dir.parent();
+    }
+    Ok(())
+}
+
 /// How the frames of `output` are written.
 pub fn encoding(output: &OutputDesc) -> crate::film::Encoding {
     use crate::config::{Channel, ExrPrecision};

@@ -207,9 +207,81 @@ const OBJECT_KINDS: &[(&str, ObjectKind)] = &[
 pub const MAX_FLAKES: u32 = 4_000_000;
 
 pub fn load(path: &Path) -> Result<SceneDesc> {
+    load_with(path, &[])
+}
+
+/// [`load`] with `--set KEY=VALUE` overrides applied to the file's table before it
+/// is checked, so each is validated as the same key in the file would be (its
+/// error names `--set KEY` in place of the file). `KEY` is a dotted key
+/// (`output.width`); `VALUE` is TOML (`1920`, `"improved"`, `[1, 2, 3]`), and a
+/// bare word that is not TOML is taken as a string (`texture.method=improved`).
+pub fn load_with(path: &Path, sets: &[String]) -> Result<SceneDesc> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
-    parse(&text, path)
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| syntax_error(&text, &e).in_file(path))?;
+    let mut keys = Vec::new();
+    for set in sets {
+        keys.push(apply_set(&mut table, set)?);
+    }
+    let base = path.parent().unwrap_or(Path::new(""));
+    build(&table, &default_name(path), base).map_err(|e| {
+        let from_set = e.location.as_deref().and_then(|loc| {
+            keys.iter()
+                .find(|k| *k == loc || k.starts_with(&format!("{loc}.")))
+        });
+        match from_set {
+            Some(key) => Error {
+                file: None,
+                location: Some(format!("--set {key}")),
+                ..e
+            },
+            None => e.in_file(path),
+        }
+    })
+}
+
+/// Sets one `KEY=VALUE` in `table` (sections made as needed); returns the key.
+fn apply_set(table: &mut toml::Table, set: &str) -> Result<String> {
+    let allowed = "allowed: KEY=VALUE, KEY a dotted config key and VALUE in TOML syntax, e.g. output.width=1920 or texture.method=\"improved\"";
+    let bad = |why: String| Error::input(format!("{set:?} {why}; {allowed}")).at("--set");
+    let Some((key, value)) = set.split_once('=') else {
+        return Err(bad("has no `=`".into()));
+    };
+    let key = key.trim();
+    let parts: Vec<&str> = key.split('.').map(str::trim).collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("has an empty key".into()));
+    }
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"));
+    let bare_word = !value.is_empty()
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-./".contains(c));
+    let value = match parsed {
+        Some(v) => v,
+        None if bare_word => toml::Value::String(value.to_string()),
+        None => return Err(bad(format!("has a value that is not TOML: {value}"))),
+    };
+    let (last, sections) = parts.split_last().unwrap_or((&"", &[]));
+    let mut at = table;
+    for (i, part) in sections.iter().enumerate() {
+        let entry = at
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let toml::Value::Table(next) = entry else {
+            return Err(bad(format!(
+                "names a key inside `{}`, which is not a table",
+                parts[..=i].join(".")
+            )));
+        };
+        at = next;
+    }
+    at.insert(last.to_string(), value);
+    Ok(parts.join("."))
 }
 
 /// Validate the scene in `text`. `file` names the source in error messages and gives
