@@ -152,6 +152,7 @@ mod tests {
                 channels: Vec::new(),
                 pattern: None,
                 first_frame: 0,
+                preview: false,
             },
         );
         for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
@@ -191,6 +192,7 @@ mod tests {
                 channels: Vec::new(),
                 pattern: None,
                 first_frame: 0,
+                preview: false,
             },
         )
     }

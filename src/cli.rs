@@ -15,7 +15,8 @@ use crate::config;
 use crate::error::{Error, Result};
 use crate::frames::{parse_frames, parse_levels};
 use crate::inspect::{check_options, parse_orientations, InspectOptions};
-use crate::render::{render_sequence, SequenceOptions};
+use crate::progress::{Mode, Progress};
+use crate::render::{render_sequence, Event, SequenceOptions};
 use crate::scene::Scene;
 
 /// What `--help` prints after the subcommands.
@@ -61,6 +62,10 @@ pub enum Command {
     /// some (train) and score them on the others (test): selection.csv, report.md.
     #[command(after_help = AFTER_HELP)]
     Select(SelectArgs),
+    /// Write an animated GIF of a rendered shot at its fps and a contact sheet of
+    /// every Nth frame, each tile labelled with its frame number.
+    #[command(after_help = AFTER_HELP)]
+    Preview(crate::preview::PreviewArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -123,6 +128,9 @@ pub struct InspectArgs {
     /// hash, so `--resume` tells an overridden scene from the file's.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Print no progress lines (the tables still go to stdout).
+    #[arg(long)]
+    pub quiet: bool,
     /// Write every texture as DIR/pP_METHOD_lL.snowtex (pP_METHOD_lL_oN.snowtex with
     /// --orientations) and every polygon model as DIR/pP.obj (and .mtl when coloured).
     #[arg(long, value_name = "DIR")]
@@ -283,6 +291,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(args) => study(args),
         Command::Select(args) => select(args),
         Command::Export(args) => crate::export::export(args),
+        Command::Preview(args) => crate::preview::preview(args),
     }
 }
 
@@ -366,7 +375,7 @@ fn inspect(args: InspectArgs) -> Result<()> {
             .map(|l| parse_levels(l, levels))
             .transpose()?,
         write: args.write.clone(),
-        progress: true,
+        progress: !args.quiet,
     };
     check_options(&desc, &options)?;
     // Step 2: build, measure, write; then print.
@@ -396,6 +405,7 @@ fn render(args: RenderArgs) -> Result<()> {
     crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(args.threads)?;
     let plan = crate::output::plan(&out_dir, &desc, args.resume, args.force)?;
+    let progress_mode = Mode::detect(args.quiet);
 
     // Step 2: build the scene and render, once per method the config names.
     // Every method's scene is built (and checked) before the first frame is written.
@@ -425,21 +435,37 @@ fn render(args: RenderArgs) -> Result<()> {
             } else {
                 desc.name.clone()
             };
-            let bar = if args.quiet {
-                indicatif::ProgressBar::hidden()
-            } else {
-                let bar = indicatif::ProgressBar::new(frames.len() as u64);
-                bar.set_style(
-                    indicatif::ProgressStyle::with_template(
-                        "{prefix} [{bar:30}] {pos}/{len} frames  {elapsed} elapsed, {eta} left",
-                    )
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                    .progress_chars("=> "),
-                );
-                bar.set_prefix(format!("rendering {label}"));
-                bar
+            // The bar moves a row at a time: frames times rows.
+            let rows = scene.camera.height as u64;
+            let bar = Progress::new(
+                progress_mode,
+                frames.len() as u64 * rows,
+                "{prefix} [{bar:30}] {msg}  {elapsed} elapsed, {eta} left",
+                format!("rendering {label}"),
+            );
+            bar.message(format!("0/{} frames", frames.len()));
+            let progress = |event: Event| match event {
+                Event::Row => bar.inc(1),
+                Event::Frame {
+                    number,
+                    done,
+                    total,
+                    seconds,
+                    path,
+                    kept,
+                } => {
+                    bar.message(format!("{done}/{total} frames"));
+                    if kept {
+                        bar.inc(rows);
+                    }
+                    let what = if kept { "complete, kept" } else { "" };
+                    bar.line(&format!(
+                        "frame {number} ({done}/{total}) {seconds:.2} s{}{what} -> {}",
+                        if kept { ", " } else { "" },
+                        path.display()
+                    ));
+                }
             };
-            let progress = |done: u64, _total: u64| bar.set_position(done);
             let result = render_sequence(
                 &scene,
                 &SequenceOptions {
@@ -449,7 +475,7 @@ fn render(args: RenderArgs) -> Result<()> {
                     resume,
                 },
             );
-            bar.finish_and_clear();
+            bar.finish();
             let mut summary = result?;
             if i == 0 {
                 summary.stale_removed = stale;
@@ -468,6 +494,30 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         if marker != plan.marker {
             marker.write(&out_dir)?;
+        }
+        // Step 5: with `output.preview`, the GIF and the sheet once the shot is whole.
+        if desc.output.preview {
+            let all = (0..desc.output.frames).all(|k| {
+                desc.texture.methods.iter().all(|&m| {
+                    let mut d = desc.clone();
+                    d.texture.method = m;
+                    out_dir
+                        .join(crate::output::scene_frame_file_name(&d, k))
+                        .exists()
+                })
+            });
+            if all {
+                let summary = crate::preview::write_previews(
+                    &out_dir,
+                    &out_dir.join("preview.gif"),
+                    &out_dir.join("sheet.png"),
+                    None,
+                    320,
+                )?;
+                if !args.quiet {
+                    eprintln!("{}", summary.report());
+                }
+            }
         }
         if !args.quiet && desc.texture.methods.len() > 1 {
             eprintln!(

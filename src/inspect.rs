@@ -242,8 +242,11 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         }
         Ok(())
     };
+    // A farm log (stderr not a terminal) gets every stage; a terminal those after
+    // the first second.
+    let lines = crate::progress::Mode::detect(false) == crate::progress::Mode::Lines;
     let say = |what: String| {
-        if options.progress && start.elapsed() > Duration::from_secs(1) {
+        if options.progress && (lines || start.elapsed() > Duration::from_secs(1)) {
             eprintln!(
                 "inspect: {what} ({:.1} s so far)",
                 start.elapsed().as_secs_f64()

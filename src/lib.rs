@@ -60,6 +60,8 @@ pub mod integrator;
 pub mod math;
 pub mod metrics;
 pub mod output;
+pub mod preview;
+pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod study;

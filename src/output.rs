@@ -135,13 +135,16 @@ fn looks_like_frame(output: &OutputDesc, name: &str) -> bool {
 }
 
 /// A marker as read from a folder.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Marker {
     pub name: String,
     pub hash: u64,
     pub pattern: String,
     /// Frame files `--resume` must not trust (see the module docs).
     pub untrusted: BTreeSet<String>,
+    /// The shot's frames per second (`snowfall preview` plays it at this rate; 24
+    /// when a marker of an earlier version has none).
+    pub fps: f32,
 }
 
 impl Marker {
@@ -152,6 +155,7 @@ impl Marker {
             hash: scene_hash(desc),
             pattern: name_pattern(desc),
             untrusted: BTreeSet::new(),
+            fps: desc.output.fps,
         }
     }
 
@@ -159,11 +163,12 @@ impl Marker {
     pub fn to_text(&self) -> String {
         let untrusted: Vec<&str> = self.untrusted.iter().map(|s| s.as_str()).collect();
         format!(
-            "{MARKER_HEADER}\nname = {}\nhash = {:016x}\npattern = {}\nuntrusted = {}\n",
+            "{MARKER_HEADER}\nname = {}\nhash = {:016x}\npattern = {}\nuntrusted = {}\nfps = {}\n",
             self.name,
             self.hash,
             self.pattern,
-            untrusted.join(" ")
+            untrusted.join(" "),
+            self.fps
         )
     }
 
@@ -174,6 +179,7 @@ impl Marker {
             return None;
         }
         let (mut name, mut hash, mut pattern, mut untrusted) = (None, None, None, None);
+        let mut fps = 24.0;
         for line in lines {
             let (key, value) = line
                 .split_once(" = ")
@@ -185,6 +191,7 @@ impl Marker {
                 "untrusted" => {
                     untrusted = Some(value.split_whitespace().map(String::from).collect())
                 }
+                "fps" => fps = value.parse::<f32>().ok().filter(|f| *f > 0.0)?,
                 _ => return None,
             }
         }
@@ -193,6 +200,7 @@ impl Marker {
             hash: hash?,
             pattern: pattern?,
             untrusted: untrusted?,
+            fps,
         })
     }
 
@@ -525,6 +533,7 @@ mod tests {
             hash: 0x0123_4567_89ab_cdef,
             pattern: "frame_NNNN.png".into(),
             untrusted: BTreeSet::new(),
+            fps: 12.5,
         };
         assert_eq!(Marker::parse(&m.to_text()), Some(m.clone()));
         m.untrusted.insert("frame_0003.png".into());

@@ -75,7 +75,7 @@ pub fn extras_of(output: &OutputDesc) -> Extras {
 /// per-pixel values the scene's `[output]` asks for ([`extras_of`]).
 pub fn render_frame(scene: &Scene, frame: &Frame, integrator: Integrator) -> Film {
     let extras = extras_of(&scene.desc.output);
-    render_pixels(scene, frame, integrator, 0, false, extras).0
+    render_pixels(scene, frame, integrator, 0, false, extras, &|| {}).0
 }
 
 /// [`render_frame`] keeping `extras` whatever the scene's `[output]` says.
@@ -85,7 +85,7 @@ pub fn render_frame_with(
     integrator: Integrator,
     extras: Extras,
 ) -> Film {
-    render_pixels(scene, frame, integrator, 0, false, extras).0
+    render_pixels(scene, frame, integrator, 0, false, extras, &|| {}).0
 }
 
 /// [`render_frame`] with the geometry renderer's sample positions drawn from another
@@ -116,6 +116,7 @@ pub fn render_frame_stream(
         stream,
         variance,
         Extras::default(),
+        &|| {},
     )
 }
 
@@ -137,6 +138,7 @@ fn render_pixels(
     stream: u64,
     variance: bool,
     extras: Extras,
+    row_done: &(dyn Fn() + Sync),
 ) -> (Film, Option<Vec<glam::Vec3>>) {
     let (w, h) = (scene.camera.width, scene.camera.height);
     let mut film = Film::new(w, h);
@@ -231,6 +233,7 @@ fn render_pixels(
                         more_row[x] = pixel_extras(samples);
                     }
                 }
+                row_done();
             },
         );
     if extras.coverage {
@@ -291,12 +294,31 @@ pub fn render_one(scene: &Scene, index: u32) -> Film {
     render_frame(scene, &frame, Integrator::for_scene(&scene.desc))
 }
 
+/// What a sequence render reports as it goes.
+#[derive(Debug, Clone, Copy)]
+pub enum Event<'a> {
+    /// One row of the current frame's pixels is done (from any worker thread).
+    Row,
+    /// A frame is written, or (`kept`) was found complete by `--resume`.
+    Frame {
+        /// Its number (`output.first_frame` + index).
+        number: u32,
+        /// Frames of the range done, this one included, and in the range.
+        done: u64,
+        total: u64,
+        /// Time this frame took (prepare, render and write).
+        seconds: f64,
+        path: &'a Path,
+        kept: bool,
+    },
+}
+
 /// Options of a sequence render.
 pub struct SequenceOptions<'a> {
     pub frames: Range<u32>,
     pub out_dir: &'a Path,
-    /// Called after each frame with (frames done, frames total).
-    pub progress: &'a dyn Fn(u64, u64),
+    /// Called as the render goes ([`Event`]).
+    pub progress: &'a (dyn Fn(Event) + Sync),
     /// `--resume`: frames already on disk that this plan trusts and that verify as
     /// complete ([`crate::output::frame_is_complete`]) are skipped.
     pub resume: Option<&'a crate::output::OutputPlan>,
@@ -320,6 +342,16 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     for (done, k) in opts.frames.clone().enumerate() {
         let file = crate::output::scene_frame_file_name(&scene.desc, k);
         let path = opts.out_dir.join(&file);
+        let frame_done = |took: Duration, kept: bool| {
+            (opts.progress)(Event::Frame {
+                number: scene.desc.output.first_frame + k,
+                done: done as u64 + 1,
+                total,
+                seconds: took.as_secs_f64(),
+                path: &path,
+                kept,
+            })
+        };
         if let Some(folder) = path.parent() {
             std::fs::create_dir_all(folder).map_err(|e| Error::io(folder, &e))?;
         }
@@ -333,16 +365,19 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             summary.verifying += t.elapsed();
             if complete {
                 summary.skipped.push(k);
-                (opts.progress)(done as u64 + 1, total);
+                frame_done(t.elapsed(), true);
                 continue;
             }
             if exists {
                 summary.rerendered.push(k);
             }
         }
+        let frame_start = Instant::now();
         let frame = scene.prepare(k, bvh, &mut summary.prepare);
         let t = Instant::now();
-        let film = render_frame(scene, &frame, integrator);
+        let extras = extras_of(&scene.desc.output);
+        let row_done = || (opts.progress)(Event::Row);
+        let (film, _) = render_pixels(scene, &frame, integrator, 0, false, extras, &row_done);
         summary.rendering += t.elapsed();
         let t = Instant::now();
         film.write_frame(&path, &encoding)?;
@@ -354,7 +389,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             * integrator.samples_per_pixel() as u64;
         summary.in_view.push(frame.flakes_in_view());
         bvh = frame.bvh;
-        (opts.progress)(done as u64 + 1, total);
+        frame_done(frame_start.elapsed(), false);
     }
     summary.textures = scene.cache.records();
     summary.voxelizations = scene.cache.voxelization_records();

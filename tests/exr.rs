@@ -7,7 +7,7 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 use snowfall::config::{Background, Channel, ExrPrecision, FrameFormat, SceneDesc};
 use snowfall::film::{read_exr, Film};
@@ -15,10 +15,7 @@ use snowfall::output::encoding;
 use snowfall::{render_one, Scene};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("snowfall-exr-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("snowfall-exr", name)
 }
 
 /// Frame 3 of `desc` with every extra channel, as the renderer leaves it.
@@ -251,11 +248,8 @@ level = 1
     }
 }
 
-fn snowfall(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_snowfall"))
-        .args(args)
-        .output()
-        .unwrap()
+fn snowfall(args: &[&str]) -> Output {
+    common::snowfall(args)
 }
 
 fn write_config(dir: &Path, text: &str) -> PathBuf {

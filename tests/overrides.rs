@@ -8,17 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("snowfall-over-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::temp_dir("snowfall-over", name)
 }
 
 fn snowfall(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_snowfall"))
-        .args(args)
-        .output()
-        .unwrap()
+    common::snowfall(args)
 }
 
 fn small(dir: &Path) -> String {
@@ -196,7 +190,7 @@ fn the_same_mistake_gets_the_same_exit_code_from_every_subcommand() {
         assert_eq!(code, Some(1), "{args:?}: {err}");
     }
     // --help documents the codes, for every subcommand.
-    for sub in ["render", "export", "inspect", "study", "select"] {
+    for sub in ["render", "export", "inspect", "study", "select", "preview"] {
         let run = snowfall(&[sub, "--help"]);
         let help = String::from_utf8_lossy(&run.stdout);
         for line in ["0  done", "1  a failure while running", "2  bad input"] {

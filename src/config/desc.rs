@@ -85,6 +85,8 @@ pub struct OutputDesc {
     /// The number of the shot's first frame (`output.first_frame`): frame k of the
     /// shot is numbered `first_frame + k` in its file name and in `--frames`.
     pub first_frame: u32,
+    /// Whether `render` writes `preview.gif` and `sheet.png` when the shot completes.
+    pub preview: bool,
 }
 
 /// A frame file-name pattern, such as `frames/snow.####.exr`: the text before the

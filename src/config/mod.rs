@@ -389,6 +389,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         channels: s.list("channels", Vec::new(), CHANNELS.len(), &Choice(CHANNELS))?,
         pattern: s.get("pattern", None, &Pattern)?,
         first_frame: s.get("first_frame", 0, &Int::range(0, MAX_FIRST_FRAME))? as u32,
+        preview: s.get("preview", false, &Bool)?,
     };
     check_output(&s, &output)?;
     s.finish()?;

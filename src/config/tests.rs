@@ -178,6 +178,7 @@ fn full_file_sets_every_field() {
             channels: Vec::new(),
             pattern: None,
             first_frame: 0,
+            preview: false,
         },
         camera: CameraDesc {
             position: Vec3::new(1.0, 2.0, 3.0),

@@ -582,6 +582,14 @@ pub struct StudyOutcome {
     pub phases: Vec<(&'static str, Duration)>,
 }
 
+/// Prints `text` as one line when progress is shown and stderr is not a terminal
+/// (a farm log; in a terminal the bar shows it), as `render` does per frame.
+fn log_line(show: bool, text: &str) {
+    if show && crate::progress::Mode::detect(false) == crate::progress::Mode::Lines {
+        eprintln!("{text}");
+    }
+}
+
 /// A progress bar, or a hidden one.
 fn bar(total: u64, show: bool) -> indicatif::ProgressBar {
     if !show {
@@ -757,8 +765,13 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             _ => study.reference_spp,
         };
         bar.set_message(format!("reference ({spp} spp)"));
+        let t = Instant::now();
         let r = render_reference(study, &reference_of(shadows)?, spp, exposure)?;
         bar.inc(nframes);
+        log_line(
+            opts.progress,
+            &format!("reference ({spp} spp) {:.2} s", t.elapsed().as_secs_f64()),
+        );
         references.insert(shadows, r);
     }
     phases.push(("references", start.elapsed()));
@@ -846,6 +859,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         let desc = &descs[i];
         let label = labels[i].clone();
         bar.set_message(label.clone());
+        let point_start = Instant::now();
         let scene = Scene::new(desc).map_err(|e| e.in_file(&study.scene_file))?;
         let warm = run_once(&scene, study.frames.clone());
         bar.inc(nframes);
@@ -909,6 +923,15 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             .canonical(),
         );
         measured += 1;
+        log_line(
+            opts.progress,
+            &format!(
+                "point {} ({measured}/{}) {:.2} s",
+                labels[i],
+                todo.len(),
+                point_start.elapsed().as_secs_f64()
+            ),
+        );
         let done: Vec<PointResult> = results.iter().flatten().cloned().collect();
         report::write_csv(&csv_path, &done, nframes >= 2)?;
     }

@@ -146,3 +146,11 @@ pub fn files(dir: &Path) -> Vec<String> {
     names.sort();
     names
 }
+
+/// Runs the `snowfall` binary with `args`.
+pub fn snowfall(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_snowfall"))
+        .args(args)
+        .output()
+        .unwrap()
+}
