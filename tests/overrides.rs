@@ -43,20 +43,22 @@ fn set_overrides_a_key_and_is_validated_like_the_key_in_the_file() {
         "camera.fov_deg = 14",
         "--set",
         "scene.seed=7",
+        "--set",
+        "output.pattern=f.####.png",
     ]);
     assert!(
         run.status.success(),
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let img = image::open(out.join("frame_0000.png")).unwrap();
+    let img = image::open(out.join("f.0000.png")).unwrap();
     assert_eq!((img.width(), img.height()), (32, 48));
     // The same frame as a file that says so.
     let edited = dir.join("edited.toml");
     let text = common::edit(
         common::SMALL,
         &[
-            ("output", "width = 32"),
+            ("output", "width = 32\npattern = \"f.####.png\""),
             ("texture", "method = \"improved\""),
             ("camera", "fov_deg = 14"),
             ("scene", "seed = 7"),
@@ -75,8 +77,8 @@ fn set_overrides_a_key_and_is_validated_like_the_key_in_the_file() {
     ]);
     assert!(run.status.success());
     assert_eq!(
-        std::fs::read(out.join("frame_0000.png")).unwrap(),
-        std::fs::read(out2.join("frame_0000.png")).unwrap()
+        std::fs::read(out.join("f.0000.png")).unwrap(),
+        std::fs::read(out2.join("f.0000.png")).unwrap()
     );
     // The hash is the overridden scene's: the file's scene is another one here.
     let run = snowfall(&[

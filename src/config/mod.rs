@@ -254,13 +254,17 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<String> {
         return Err(bad("has an empty key".into()));
     }
     let value = value.trim();
-    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
-        .ok()
+    // `#` would start a TOML comment: unquoted, it belongs to a bare word
+    // (`output.pattern=snow.####.exr`).
+    let quoted = value.starts_with('"') || value.starts_with('\'');
+    let parsed = (quoted || !value.contains('#'))
+        .then(|| toml::from_str::<toml::Table>(&format!("v = {value}")).ok())
+        .flatten()
         .and_then(|mut t| t.remove("v"));
     let bare_word = !value.is_empty()
         && value
             .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "_-./".contains(c));
+            .all(|c| c.is_ascii_alphanumeric() || "_-./#%".contains(c));
     let value = match parsed {
         Some(v) => v,
         None if bare_word => toml::Value::String(value.to_string()),

@@ -350,7 +350,6 @@ fn march(
         let mut pairs = [(u32::MAX, 0.0f32); 4];
         let mut n_pairs = 0;
         for a in active.iter_mut() {
-            a.sample_depth = 0.0;
             let inst = &frame.instances[a.instance as usize];
             // Every instance of a volume frame has its texture (see Instance::texture).
             let Some(texture) = &inst.texture else {
@@ -426,7 +425,10 @@ fn march(
                 }
                 Emit::Level => level_colour(inst.level) * rho,
             };
-            a.sample_depth = gamma * rho * fine;
+            if track {
+                // Back to 0 once counted below, so 0 at every sample's start.
+                a.sample_depth = gamma * rho * fine;
+            }
             depth += gamma * rho * fine;
             emission += emitted * fine;
         }
@@ -439,6 +441,7 @@ fn march(
                 let per_depth = before * one_minus_exp_over(depth);
                 for a in active.iter_mut() {
                     a.cover += a.sample_depth * per_depth;
+                    a.sample_depth = 0.0;
                 }
             }
             if before > 0.5 && acc.transmittance <= 0.5 {
