@@ -146,6 +146,13 @@ mod tests {
                 fps: 24.0,
                 exposure: 1.0,
                 view: crate::config::ViewMode::Shaded,
+                format: crate::config::FrameFormat::Png,
+                exr_precision: crate::config::ExrPrecision::Half,
+                background: crate::config::Background::Sky,
+                channels: Vec::new(),
+                pattern: None,
+                first_frame: 0,
+                preview: false,
             },
         );
         for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
@@ -179,6 +186,13 @@ mod tests {
                 fps: 24.0,
                 exposure: 1.0,
                 view: ViewMode::Shaded,
+                format: crate::config::FrameFormat::Png,
+                exr_precision: crate::config::ExrPrecision::Half,
+                background: crate::config::Background::Sky,
+                channels: Vec::new(),
+                pattern: None,
+                first_frame: 0,
+                preview: false,
             },
         )
     }

@@ -15,7 +15,8 @@ use crate::config;
 use crate::error::{Error, Result};
 use crate::frames::{parse_frames, parse_levels};
 use crate::inspect::{check_options, parse_orientations, InspectOptions};
-use crate::render::{render_sequence, SequenceOptions};
+use crate::progress::{Mode, Progress};
+use crate::render::{render_sequence, Event, SequenceOptions};
 use crate::scene::Scene;
 
 /// What `--help` prints after the subcommands.
@@ -61,6 +62,10 @@ pub enum Command {
     /// some (train) and score them on the others (test): selection.csv, report.md.
     #[command(after_help = AFTER_HELP)]
     Select(SelectArgs),
+    /// Write an animated GIF of a rendered shot at its fps and a contact sheet of
+    /// every Nth frame, each tile labelled with its frame number.
+    #[command(after_help = AFTER_HELP)]
+    Preview(crate::preview::PreviewArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -117,6 +122,15 @@ pub struct InspectArgs {
     /// `texture.memory_budget_mib`.
     #[arg(long, value_name = "MIB")]
     pub memory_budget: Option<String>,
+    /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
+    /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
+    /// string). Repeatable; checked like the key in the file. Applied before the scene
+    /// hash, so `--resume` tells an overridden scene from the file's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Print no progress lines (the tables still go to stdout).
+    #[arg(long)]
+    pub quiet: bool,
     /// Write every texture as DIR/pP_METHOD_lL.snowtex (pP_METHOD_lL_oN.snowtex with
     /// --orientations) and every polygon model as DIR/pP.obj (and .mtl when coloured).
     #[arg(long, value_name = "DIR")]
@@ -127,9 +141,10 @@ pub struct InspectArgs {
 pub struct RenderArgs {
     /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
-    /// Frames to render, as a Rust range: `A..B` renders A up to but not including B;
-    /// `A..` runs to the end of the shot, `..B` starts at 0, `K` renders frame K alone.
-    /// Default: the whole shot.
+    /// Frames to render by number (from `output.first_frame`, default 0), as a Rust
+    /// range: `A..B` renders A up to but not including B; `A..` runs to the end of
+    /// the shot, `..B` starts at its first frame, `K` renders frame K alone. Default:
+    /// the whole shot.
     #[arg(long, value_name = "A..B")]
     pub frames: Option<String>,
     /// The folder that receives the frames. Default: out/NAME, the scene's name.
@@ -148,6 +163,10 @@ pub struct RenderArgs {
     /// Samples per pixel of the geometry renderer, 1 to 4096. Overrides `[render] spp`.
     #[arg(long, value_name = "N")]
     pub spp: Option<String>,
+    /// The frame files' format: `png` (8-bit sRGB), `png16` (16-bit sRGB) or `exr`
+    /// (linear, RGBA, with `output.channels`). Overrides `[output] format`.
+    #[arg(long, value_name = "NAME")]
+    pub format: Option<String>,
     /// Skip frames already in the folder that are complete: each is decoded as a PNG
     /// of the scene's size, and the folder's .snowfall-scene marker must be this
     /// scene's. A truncated or corrupt frame is rendered again.
@@ -162,6 +181,12 @@ pub struct RenderArgs {
     /// need more is refused before any is built. Overrides `texture.memory_budget_mib`.
     #[arg(long, value_name = "MIB")]
     pub memory_budget: Option<String>,
+    /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
+    /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
+    /// string). Repeatable; checked like the key in the file. Applied before the scene
+    /// hash, so `--resume` tells an overridden scene from the file's.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// Applies `--memory-budget` to `desc`; a bad value is an input error naming the flag.
@@ -182,6 +207,36 @@ pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> R
             .at("--memory-budget")
         })?;
     desc.texture.memory_budget = (n as u64) << 20;
+    Ok(())
+}
+
+/// Applies `--format` to `desc`: a name that is not a format, or a format that cannot
+/// hold the file's `output.channels`, is an input error naming the flag.
+pub fn apply_format(desc: &mut config::SceneDesc, format: Option<&str>) -> Result<()> {
+    let Some(name) = format else {
+        return Ok(());
+    };
+    let names: Vec<String> = config::FORMATS
+        .iter()
+        .map(|(n, _)| format!("{n:?}"))
+        .collect();
+    let Some(&(_, f)) = config::FORMATS.iter().find(|(n, _)| *n == name.trim()) else {
+        return Err(Error::input(format!(
+            "{name:?} is not a frame format; allowed: one of {}",
+            names.join(", ")
+        ))
+        .at("--format"));
+    };
+    if f != config::FrameFormat::Exr && !desc.output.channels.is_empty() {
+        return Err(Error::input(format!(
+            "{name:?} cannot hold the extra channels output.channels names; allowed: \"exr\", or a config without output.channels"
+        ))
+        .at("--format"));
+    }
+    desc.output.format = f;
+    if let Some(why) = config::pattern_mismatch(&desc.output) {
+        return Err(Error::input(why).at("--format"));
+    }
     Ok(())
 }
 
@@ -236,6 +291,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Study(args) => study(args),
         Command::Select(args) => select(args),
         Command::Export(args) => crate::export::export(args),
+        Command::Preview(args) => crate::preview::preview(args),
     }
 }
 
@@ -288,11 +344,7 @@ fn sweep<T: Send>(
     summary: impl Fn(&T) -> String,
 ) -> Result<()> {
     let out_dir = flags.out.clone().unwrap_or(default_out);
-    if out_dir.exists() && !out_dir.is_dir() {
-        return Err(Error::input("exists and is not a folder")
-            .at("--out")
-            .in_file(&out_dir));
-    }
+    crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(flags.threads)?;
     let options = crate::study::StudyOptions {
         out_dir,
@@ -308,7 +360,7 @@ fn sweep<T: Send>(
 
 fn inspect(args: InspectArgs) -> Result<()> {
     // Step 1: check everything the user gave before anything is built or written.
-    let mut desc = config::load(&args.config)?;
+    let mut desc = config::load_with(&args.config, &args.set)?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let levels = desc.texture.resolution.trailing_zeros() + 1;
     let options = InspectOptions {
@@ -323,7 +375,7 @@ fn inspect(args: InspectArgs) -> Result<()> {
             .map(|l| parse_levels(l, levels))
             .transpose()?,
         write: args.write.clone(),
-        progress: true,
+        progress: !args.quiet,
     };
     check_options(&desc, &options)?;
     // Step 2: build, measure, write; then print.
@@ -338,24 +390,22 @@ fn inspect(args: InspectArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     // Step 1: check everything the user gave before anything is written.
-    let mut desc = config::load(&args.config)?;
+    let mut desc = config::load_with(&args.config, &args.set)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
+    apply_format(&mut desc, args.format.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let frames = match &args.frames {
-        Some(f) => parse_frames(f, desc.output.frames)?,
+        Some(f) => parse_frames(f, desc.output.first_frame, desc.output.frames)?,
         None => 0..desc.output.frames,
     };
     let out_dir = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&desc.name));
-    if out_dir.exists() && !out_dir.is_dir() {
-        return Err(Error::input("exists and is not a folder")
-            .at("--out")
-            .in_file(&out_dir));
-    }
+    crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(args.threads)?;
     let plan = crate::output::plan(&out_dir, &desc, args.resume, args.force)?;
+    let progress_mode = Mode::detect(args.quiet);
 
     // Step 2: build the scene and render, once per method the config names.
     // Every method's scene is built (and checked) before the first frame is written.
@@ -370,7 +420,7 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         // Step 3: claim the folder and clear what a killed run left, then render.
         std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, &e))?;
-        let stale = crate::output::remove_stale_temps(&out_dir)?;
+        let stale = crate::output::remove_stale_temps(&out_dir, &desc.output)?;
         plan.marker.write(&out_dir)?;
         let resume = args.resume.then_some(&plan);
         let mut written = Vec::new();
@@ -385,21 +435,37 @@ fn render(args: RenderArgs) -> Result<()> {
             } else {
                 desc.name.clone()
             };
-            let bar = if args.quiet {
-                indicatif::ProgressBar::hidden()
-            } else {
-                let bar = indicatif::ProgressBar::new(frames.len() as u64);
-                bar.set_style(
-                    indicatif::ProgressStyle::with_template(
-                        "{prefix} [{bar:30}] {pos}/{len} frames  {elapsed} elapsed, {eta} left",
-                    )
-                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                    .progress_chars("=> "),
-                );
-                bar.set_prefix(format!("rendering {label}"));
-                bar
+            // The bar moves a row at a time: frames times rows.
+            let rows = scene.camera.height as u64;
+            let bar = Progress::new(
+                progress_mode,
+                frames.len() as u64 * rows,
+                "{prefix} [{bar:30}] {msg}  {elapsed} elapsed, {eta} left",
+                format!("rendering {label}"),
+            );
+            bar.message(format!("0/{} frames", frames.len()));
+            let progress = |event: Event| match event {
+                Event::Row => bar.inc(1),
+                Event::Frame {
+                    number,
+                    done,
+                    total,
+                    seconds,
+                    path,
+                    kept,
+                } => {
+                    bar.message(format!("{done}/{total} frames"));
+                    if kept {
+                        bar.inc(rows);
+                    }
+                    let what = if kept { "complete, kept" } else { "" };
+                    bar.line(&format!(
+                        "frame {number} ({done}/{total}) {seconds:.2} s{}{what} -> {}",
+                        if kept { ", " } else { "" },
+                        path.display()
+                    ));
+                }
             };
-            let progress = |done: u64, _total: u64| bar.set_position(done);
             let result = render_sequence(
                 &scene,
                 &SequenceOptions {
@@ -409,7 +475,7 @@ fn render(args: RenderArgs) -> Result<()> {
                     resume,
                 },
             );
-            bar.finish_and_clear();
+            bar.finish();
             let mut summary = result?;
             if i == 0 {
                 summary.stale_removed = stale;
@@ -428,6 +494,30 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         if marker != plan.marker {
             marker.write(&out_dir)?;
+        }
+        // Step 5: with `output.preview`, the GIF and the sheet once the shot is whole.
+        if desc.output.preview {
+            let all = (0..desc.output.frames).all(|k| {
+                desc.texture.methods.iter().all(|&m| {
+                    let mut d = desc.clone();
+                    d.texture.method = m;
+                    out_dir
+                        .join(crate::output::scene_frame_file_name(&d, k))
+                        .exists()
+                })
+            });
+            if all {
+                let summary = crate::preview::write_previews(
+                    &out_dir,
+                    &out_dir.join("preview.gif"),
+                    &out_dir.join("sheet.png"),
+                    None,
+                    320,
+                )?;
+                if !args.quiet {
+                    eprintln!("{}", summary.report());
+                }
+            }
         }
         if !args.quiet && desc.texture.methods.len() > 1 {
             eprintln!(

@@ -56,7 +56,7 @@ use glam::{DVec3, Vec3};
 pub use desc::*;
 
 use crate::error::{Error, Result};
-use raw::{Bool, Choice, Float, Int, Name, Section, Text};
+use raw::{Bool, Choice, Float, Int, Name, Pattern, Section, Text};
 
 /// Every texture method by its name in the file: the one list that `texture.method`,
 /// messages and [`method_name`] read.
@@ -96,6 +96,76 @@ pub const MAX_ORIENTATIONS: i64 = 8192;
 
 /// Every view mode by its name in the file.
 pub const VIEWS: &[(&str, ViewMode)] = &[("shaded", ViewMode::Shaded), ("level", ViewMode::Level)];
+
+/// The frame formats by name (`output.format`, `--format`).
+pub const FORMATS: &[(&str, FrameFormat)] = &[
+    ("png", FrameFormat::Png),
+    ("png16", FrameFormat::Png16),
+    ("exr", FrameFormat::Exr),
+];
+
+/// The EXR sample types by name (`output.exr_precision`).
+pub const EXR_PRECISIONS: &[(&str, ExrPrecision)] =
+    &[("half", ExrPrecision::Half), ("float", ExrPrecision::Float)];
+
+/// The backgrounds by name (`output.background`).
+pub const BACKGROUNDS: &[(&str, Background)] = &[
+    ("sky", Background::Sky),
+    ("transparent", Background::Transparent),
+];
+
+/// The extra EXR channels by name (`output.channels`).
+pub const CHANNELS: &[(&str, Channel)] = &[
+    ("depth", Channel::Depth),
+    ("level", Channel::Level),
+    ("coverage", Channel::Coverage),
+];
+
+/// `output.channels` against the format: only EXR frames hold extra channels, each
+/// at most once.
+fn check_output(s: &Section, output: &OutputDesc) -> Result<()> {
+    let channels = &output.channels;
+    if let Some(i) = (1..channels.len()).find(|&i| channels[..i].contains(&channels[i])) {
+        let name = CHANNELS
+            .iter()
+            .find(|(_, c)| *c == channels[i])
+            .map_or("", |c| c.0);
+        return Err(s.error(
+            "channels",
+            format!("lists \"{name}\" twice; allowed: each channel at most once"),
+        ));
+    }
+    if !channels.is_empty() && output.format != FrameFormat::Exr {
+        return Err(s.error(
+            "channels",
+            "extra channels need EXR frames; allowed: an empty list, or output.format = \"exr\"",
+        ));
+    }
+    if let Some(why) = pattern_mismatch(output) {
+        return Err(s.error("pattern", why));
+    }
+    Ok(())
+}
+
+/// Why `output.pattern` does not fit `output.format`, if it does not.
+pub fn pattern_mismatch(output: &OutputDesc) -> Option<String> {
+    let pattern = output.pattern.as_ref()?;
+    let want = output.format.extension();
+    (pattern.extension() != want).then(|| {
+        format!(
+            "{:?} ends in .{} but the frames are {}; allowed: a pattern ending in .{want}",
+            pattern.text,
+            pattern.extension(),
+            FORMATS
+                .iter()
+                .find(|(_, f)| *f == output.format)
+                .map_or("", |f| f.0)
+        )
+    })
+}
+
+/// Largest `output.first_frame`.
+pub const MAX_FIRST_FRAME: i64 = 1_000_000_000;
 
 /// Every renderer by its name in the file (`render.renderer`, `--renderer`).
 pub const RENDERERS: &[(&str, Renderer)] = &[
@@ -144,9 +214,85 @@ const OBJECT_KINDS: &[(&str, ObjectKind)] = &[
 pub const MAX_FLAKES: u32 = 4_000_000;
 
 pub fn load(path: &Path) -> Result<SceneDesc> {
+    load_with(path, &[])
+}
+
+/// [`load`] with `--set KEY=VALUE` overrides applied to the file's table before it
+/// is checked, so each is validated as the same key in the file would be (its
+/// error names `--set KEY` in place of the file). `KEY` is a dotted key
+/// (`output.width`); `VALUE` is TOML (`1920`, `"improved"`, `[1, 2, 3]`), and a
+/// bare word that is not TOML is taken as a string (`texture.method=improved`).
+pub fn load_with(path: &Path, sets: &[String]) -> Result<SceneDesc> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
-    parse(&text, path)
+    let mut table: toml::Table =
+        toml::from_str(&text).map_err(|e| syntax_error(&text, &e).in_file(path))?;
+    let mut keys = Vec::new();
+    for set in sets {
+        keys.push(apply_set(&mut table, set)?);
+    }
+    let base = path.parent().unwrap_or(Path::new(""));
+    build(&table, &default_name(path), base).map_err(|e| {
+        let from_set = e.location.as_deref().and_then(|loc| {
+            keys.iter()
+                .find(|k| *k == loc || k.starts_with(&format!("{loc}.")))
+        });
+        match from_set {
+            Some(key) => Error {
+                file: None,
+                location: Some(format!("--set {key}")),
+                ..e
+            },
+            None => e.in_file(path),
+        }
+    })
+}
+
+/// Sets one `KEY=VALUE` in `table` (sections made as needed); returns the key.
+fn apply_set(table: &mut toml::Table, set: &str) -> Result<String> {
+    let allowed = "allowed: KEY=VALUE, KEY a dotted config key and VALUE in TOML syntax, e.g. output.width=1920 or texture.method=\"improved\"";
+    let bad = |why: String| Error::input(format!("{set:?} {why}; {allowed}")).at("--set");
+    let Some((key, value)) = set.split_once('=') else {
+        return Err(bad("has no `=`".into()));
+    };
+    let key = key.trim();
+    let parts: Vec<&str> = key.split('.').map(str::trim).collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(bad("has an empty key".into()));
+    }
+    let value = value.trim();
+    // `#` would start a TOML comment: unquoted, it belongs to a bare word
+    // (`output.pattern=snow.####.exr`).
+    let quoted = value.starts_with('"') || value.starts_with('\'');
+    let parsed = (quoted || !value.contains('#'))
+        .then(|| toml::from_str::<toml::Table>(&format!("v = {value}")).ok())
+        .flatten()
+        .and_then(|mut t| t.remove("v"));
+    let bare_word = !value.is_empty()
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_-./#%".contains(c));
+    let value = match parsed {
+        Some(v) => v,
+        None if bare_word => toml::Value::String(value.to_string()),
+        None => return Err(bad(format!("has a value that is not TOML: {value}"))),
+    };
+    let (last, sections) = parts.split_last().unwrap_or((&"", &[]));
+    let mut at = table;
+    for (i, part) in sections.iter().enumerate() {
+        let entry = at
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let toml::Value::Table(next) = entry else {
+            return Err(bad(format!(
+                "names a key inside `{}`, which is not a table",
+                parts[..=i].join(".")
+            )));
+        };
+        at = next;
+    }
+    at.insert(last.to_string(), value);
+    Ok(parts.join("."))
 }
 
 /// Validate the scene in `text`. `file` names the source in error messages and gives
@@ -248,7 +394,15 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         )?,
         exposure: s.get("exposure", 1.0, &Float::open_closed(0.0, 1e6))?,
         view: s.get("view", ViewMode::Shaded, &Choice(VIEWS))?,
+        format: s.get("format", FrameFormat::Png, &Choice(FORMATS))?,
+        exr_precision: s.get("exr_precision", ExrPrecision::Half, &Choice(EXR_PRECISIONS))?,
+        background: s.get("background", Background::Sky, &Choice(BACKGROUNDS))?,
+        channels: s.list("channels", Vec::new(), CHANNELS.len(), &Choice(CHANNELS))?,
+        pattern: s.get("pattern", None, &Pattern)?,
+        first_frame: s.get("first_frame", 0, &Int::range(0, MAX_FIRST_FRAME))? as u32,
+        preview: s.get("preview", false, &Bool)?,
     };
+    check_output(&s, &output)?;
     s.finish()?;
 
     // [render]
