@@ -211,18 +211,48 @@ pub fn export(args: ExportArgs) -> Result<()> {
         ..Default::default()
     };
 
+    // Progress as every subcommand shows it: a bar over the three stages in a
+    // terminal, a line per stage in a log.
+    let progress = crate::progress::Progress::new(
+        crate::progress::Mode::detect(args.quiet),
+        3,
+        "{prefix:>10} [{bar:30}] {pos}/{len} {msg}  {elapsed} elapsed",
+        "export".into(),
+    );
+    let stage = |what: String| {
+        progress.inc(1);
+        progress.message(what.clone());
+        progress.line(&format!(
+            "export: {what} ({:.2} s so far)",
+            start.elapsed().as_secs_f64()
+        ));
+    };
+
     // Step 2: the frame's flakes, as what the renderer draws.
     let prepared = scene.prepare(frame, FlakeBvh::new(), &mut summary.prepare);
+    stage(format!(
+        "frame {frame}: {} flakes in view",
+        prepared.instances.len()
+    ));
 
     // Step 3: the files, in memory.
     let t = Instant::now();
     let (files, counts) = export_files(&scene, frame, &prepared.instances, format);
     summary.meshes = t.elapsed();
+    stage(format!("meshes: {} triangles", counts.triangles));
 
     // Step 4: write them; on a failure, take back what this run wrote.
     let t = Instant::now();
-    write_all(&args.out, &files)?;
+    let written = write_all(&args.out, &files);
+    progress.finish();
+    written?;
     summary.writing = t.elapsed();
+    progress.line(&format!(
+        "export: wrote {} file(s) into {} ({:.2} s so far)",
+        files.len(),
+        args.out.display(),
+        start.elapsed().as_secs_f64()
+    ));
     summary.frame = frame;
     summary.time_s = scene.time(frame);
     summary.flakes = prepared.instances.len();

@@ -242,22 +242,33 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         }
         Ok(())
     };
-    // A farm log (stderr not a terminal) gets every stage; a terminal those after
-    // the first second.
-    let lines = crate::progress::Mode::detect(false) == crate::progress::Mode::Lines;
-    let say = |what: String| {
-        if options.progress && (lines || start.elapsed() > Duration::from_secs(1)) {
-            eprintln!(
-                "inspect: {what} ({:.1} s so far)",
-                start.elapsed().as_secs_f64()
-            );
-        }
-    };
-
     // Step 2: each method's textures, the basic type once per orientation count.
     let counts: Vec<Option<u32>> = match &options.orientations {
         Some(c) => c.iter().copied().map(Some).collect(),
         None => vec![None],
+    };
+    // Progress as every subcommand shows it: a bar over the stages (one per method,
+    // the basic type one per orientation count) in a terminal, a line per stage in
+    // a log.
+    let total_stages: usize = desc
+        .texture
+        .methods
+        .iter()
+        .map(|&m| if m == Method::Basic { counts.len() } else { 1 })
+        .sum();
+    let progress = crate::progress::Progress::new(
+        crate::progress::Mode::detect(!options.progress),
+        total_stages as u64,
+        "{prefix:>10} [{bar:30}] {pos}/{len} {msg}  {elapsed} elapsed, {eta} left",
+        "inspect".into(),
+    );
+    let say = |what: String| {
+        progress.inc(1);
+        progress.message(what.clone());
+        progress.line(&format!(
+            "inspect: {what} ({:.1} s so far)",
+            start.elapsed().as_secs_f64()
+        ));
     };
     let mut stages: HashMap<(Method, Option<u32>), Vec<TextureRow>> = HashMap::new();
     let mut voxelize_time = Duration::ZERO;
@@ -445,6 +456,7 @@ pub fn inspect(desc: &SceneDesc, options: &InspectOptions) -> Result<Report> {
         .iter()
         .filter(|o| o.prototype as usize >= desc.snow.prototypes as usize)
         .count();
+    progress.finish();
     Ok(Report {
         scene: desc.name.clone(),
         resolution: desc.texture.resolution,

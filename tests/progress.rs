@@ -129,6 +129,27 @@ fn quiet_keeps_only_errors_and_the_other_subcommands_log_too() {
         err.lines().count() >= 1 && err.lines().all(|l| l.starts_with("inspect: ")),
         "{err}"
     );
+    // export logs its three stages in order, then its summary.
+    let xout = dir.join("export-out");
+    let run = snowfall(&[
+        "export",
+        c.as_str(),
+        "--frame",
+        "0",
+        "--out",
+        xout.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert!(lines.len() >= 4, "{err}");
+    assert!(lines[0].starts_with("export: frame 0: "), "{err}");
+    assert!(lines[1].starts_with("export: meshes: "), "{err}");
+    assert!(
+        lines[2].starts_with("export: wrote 3 file(s) into "),
+        "{err}"
+    );
+    assert!(lines[3].starts_with("exported frame 0 "), "{err}");
     std::fs::write(dir.join("scene.toml"), common::TINY_STUDY_SCENE).unwrap();
     let study = dir.join("study.toml");
     std::fs::write(
