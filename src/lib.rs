@@ -68,6 +68,7 @@ pub mod study;
 pub mod texture;
 
 pub use cache::TextureCache;
+pub use config::select::{load_select, SelectDesc};
 pub use config::study::{load_study, StudyDesc};
 pub use config::{load as load_config, parse as parse_config, SceneDesc};
 pub use error::{Error, Result};
@@ -75,5 +76,6 @@ pub use film::Film;
 pub use integrator::Integrator;
 pub use render::{render_frame, render_one, render_sequence, RunSummary, SequenceOptions};
 pub use scene::{mesh_prototype, Frame, Scene};
+pub use study::select::{run as run_select, SelectOutcome};
 pub use study::{run as run_study, StudyOptions, StudyOutcome};
 pub use texture::Texture;
