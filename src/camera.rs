@@ -128,6 +128,18 @@ impl Camera {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    /// The default output at `width x height`.
+    fn output(width: u32, height: u32) -> OutputDesc {
+        let mut o = crate::config::parse("", std::path::Path::new("t.toml"))
+            .expect("the empty file is valid")
+            .output;
+        o.width = width;
+        o.height = height;
+        o
+    }
+
     #[test]
     fn project_inverts_ray() {
         let cam = super::Camera::new(
@@ -139,21 +151,7 @@ mod tests {
                 near: 0.01,
                 far: 10.0,
             },
-            &crate::config::OutputDesc {
-                width: 64,
-                height: 48,
-                frames: 1,
-                fps: 24.0,
-                exposure: 1.0,
-                view: crate::config::ViewMode::Shaded,
-                format: crate::config::FrameFormat::Png,
-                exr_precision: crate::config::ExrPrecision::Half,
-                background: crate::config::Background::Sky,
-                channels: Vec::new(),
-                pattern: None,
-                first_frame: 0,
-                preview: false,
-            },
+            &output(64, 48),
         );
         for (x, y) in [(0.5f32, 0.5f32), (10.25, 40.0), (63.5, 1.0)] {
             let r = cam.ray(x, y);
@@ -166,9 +164,6 @@ mod tests {
         assert!(cam.project(-cam.forward).is_none());
     }
 
-    use super::*;
-    use crate::config::ViewMode;
-
     fn cam() -> Camera {
         Camera::new(
             &CameraDesc {
@@ -179,21 +174,7 @@ mod tests {
                 near: 0.1,
                 far: 10.0,
             },
-            &OutputDesc {
-                width: 200,
-                height: 100,
-                frames: 1,
-                fps: 24.0,
-                exposure: 1.0,
-                view: ViewMode::Shaded,
-                format: crate::config::FrameFormat::Png,
-                exr_precision: crate::config::ExrPrecision::Half,
-                background: crate::config::Background::Sky,
-                channels: Vec::new(),
-                pattern: None,
-                first_frame: 0,
-                preview: false,
-            },
+            &output(200, 100),
         )
     }
 

@@ -316,22 +316,7 @@ fn decode_basic(
     coloured: bool,
 ) -> Result<BasicLevel, String> {
     let cells = cells_in(r, n)?;
-    let np = r.u32("the orientation count")? as usize;
-    if !(1..=MAX_ORIENTATIONS as usize).contains(&np) {
-        return Err(format!(
-            "{np} orientations; allowed: 1 to {MAX_ORIENTATIONS}"
-        ));
-    }
-    let interpolation = match r.u8("the interpolation")? {
-        0 => Interpolation::Normalised,
-        1 => Interpolation::Source,
-        i => {
-            return Err(format!(
-                "unknown interpolation {i}; allowed: 0 (normalised), 1 (source)"
-            ))
-        }
-    };
-    let snow = r.side()?;
+    let (np, interpolation, snow) = read_basic_prelude(r)?;
     // Every voxel holds at least its sphere and a shading-point count.
     r.need(cells.len() * (np * 4 + 1), "the density spheres")?;
     let wide = np > 1 << 16;
@@ -512,6 +497,27 @@ fn write_reduction(w: &mut Writer, red: &ReductionDesc, sides: &SideTable) {
     }
 }
 
+/// The basic type's prelude, in both file versions: its orientation count (checked),
+/// density interpolation and snow side.
+fn read_basic_prelude(r: &mut Reader) -> Result<(usize, Interpolation, Side), String> {
+    let np = r.u32("the orientation count")? as usize;
+    if !(1..=MAX_ORIENTATIONS as usize).contains(&np) {
+        return Err(format!(
+            "{np} orientations; allowed: 1 to {MAX_ORIENTATIONS}"
+        ));
+    }
+    let interpolation = match r.u8("the interpolation")? {
+        0 => Interpolation::Normalised,
+        1 => Interpolation::Source,
+        i => {
+            return Err(format!(
+                "unknown interpolation {i}; allowed: 0 (normalised), 1 (source)"
+            ))
+        }
+    };
+    Ok((np, interpolation, r.side()?))
+}
+
 /// The improved type's prelude, in both file versions: its reduction (`max_entries`,
 /// `kept_fraction`, `c1`, `c2`, `c3`), its sides and each material's front and back side.
 fn read_reduction(r: &mut Reader, coloured: bool) -> Result<(ReductionDesc, SideTable), String> {
@@ -631,22 +637,7 @@ fn decode_quantized(
     let prelude = match method {
         ISOTROPIC => Prelude::Iso,
         BASIC => {
-            let np = r.u32("the orientation count")? as usize;
-            if !(1..=MAX_ORIENTATIONS as usize).contains(&np) {
-                return Err(format!(
-                    "{np} orientations; allowed: 1 to {MAX_ORIENTATIONS}"
-                ));
-            }
-            let interpolation = match r.u8("the interpolation")? {
-                0 => Interpolation::Normalised,
-                1 => Interpolation::Source,
-                i => {
-                    return Err(format!(
-                        "unknown interpolation {i}; allowed: 0 (normalised), 1 (source)"
-                    ))
-                }
-            };
-            let snow = r.side()?;
+            let (np, interpolation, snow) = read_basic_prelude(r)?;
             Prelude::Basic(Arc::new(SphereDirs::new(np)), interpolation, snow)
         }
         IMPROVED => {
