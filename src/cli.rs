@@ -210,36 +210,6 @@ pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> R
     Ok(())
 }
 
-/// Applies `--format` to `desc`: a name that is not a format, or a format that cannot
-/// hold the file's `output.channels`, is an input error naming the flag.
-pub fn apply_format(desc: &mut config::SceneDesc, format: Option<&str>) -> Result<()> {
-    let Some(name) = format else {
-        return Ok(());
-    };
-    let names: Vec<String> = config::FORMATS
-        .iter()
-        .map(|(n, _)| format!("{n:?}"))
-        .collect();
-    let Some(&(_, f)) = config::FORMATS.iter().find(|(n, _)| *n == name.trim()) else {
-        return Err(Error::input(format!(
-            "{name:?} is not a frame format; allowed: one of {}",
-            names.join(", ")
-        ))
-        .at("--format"));
-    };
-    if f != config::FrameFormat::Exr && !desc.output.channels.is_empty() {
-        return Err(Error::input(format!(
-            "{name:?} cannot hold the extra channels output.channels names; allowed: \"exr\", or a config without output.channels"
-        ))
-        .at("--format"));
-    }
-    desc.output.format = f;
-    if let Some(why) = config::pattern_mismatch(&desc.output) {
-        return Err(Error::input(why).at("--format"));
-    }
-    Ok(())
-}
-
 /// Most worker threads `--threads` accepts (each thread has its own stack).
 pub const MAX_THREADS: usize = 256;
 
@@ -390,9 +360,15 @@ fn inspect(args: InspectArgs) -> Result<()> {
 fn render(args: RenderArgs) -> Result<()> {
     let start = Instant::now();
     // Step 1: check everything the user gave before anything is written.
-    let mut desc = config::load_with(&args.config, &args.set)?;
+    // `--format` is `output.format`, checked with the whole config (its channels and
+    // name pattern) as the key in the file would be.
+    let format: Vec<(&str, String)> = args
+        .format
+        .iter()
+        .map(|f| ("--format", format!("output.format={:?}", f.trim())))
+        .collect();
+    let mut desc = config::load_with_flags(&args.config, &args.set, &format)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
-    apply_format(&mut desc, args.format.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
     let frames = match &args.frames {
         Some(f) => parse_frames(f, desc.output.first_frame, desc.output.frames)?,

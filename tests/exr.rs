@@ -356,6 +356,27 @@ fn bad_formats_and_channels_are_input_errors_naming_the_key_or_flag() {
         assert!(err.contains(named), "{text}: {err}");
         assert!(!out.exists(), "nothing written for {text}");
     }
+    // `--format exr` is checked with the whole config: it makes channels that
+    // `--set` adds valid (it is `output.format`, not a check after the file's).
+    let config = write_config(&dir, "[output]\nframes = 1\nwidth = 8\nheight = 8");
+    let run = snowfall(&[
+        "render",
+        config.to_str().unwrap(),
+        "--out",
+        o,
+        "--quiet",
+        "--format",
+        "exr",
+        "--set",
+        "output.channels=[\"depth\"]",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(out.join("frame_0000.exr").is_file());
+    std::fs::remove_dir_all(&out).unwrap();
     // An empty list is the default, and allowed.
     let config = write_config(
         &dir,

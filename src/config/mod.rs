@@ -135,14 +135,20 @@ fn check_output(s: &Section, output: &OutputDesc) -> Result<()> {
             format!("lists \"{name}\" twice; allowed: each channel at most once"),
         ));
     }
+    // The checks across keys are reported at `format`, the key both name, so that
+    // a `--format` flag that makes the conflict is the one named.
     if !channels.is_empty() && output.format != FrameFormat::Exr {
+        let name = FORMATS
+            .iter()
+            .find(|(_, f)| *f == output.format)
+            .map_or("", |f| f.0);
         return Err(s.error(
-            "channels",
-            "extra channels need EXR frames; allowed: an empty list, or output.format = \"exr\"",
+            "format",
+            format!("\"{name}\" cannot hold the extra channels output.channels names; allowed: \"exr\", or an empty output.channels"),
         ));
     }
     if let Some(why) = pattern_mismatch(output) {
-        return Err(s.error("pattern", why));
+        return Err(s.error("format", why));
     }
     Ok(())
 }
@@ -223,6 +229,17 @@ pub fn load(path: &Path) -> Result<SceneDesc> {
 /// (`output.width`); `VALUE` is TOML (`1920`, `"improved"`, `[1, 2, 3]`), and a
 /// bare word that is not TOML is taken as a string (`texture.method=improved`).
 pub fn load_with(path: &Path, sets: &[String]) -> Result<SceneDesc> {
+    load_with_flags(path, sets, &[])
+}
+
+/// [`load_with`], then each `(flag, KEY=VALUE)` of `flags` applied as a `--set`
+/// after the others, its errors named by the flag alone (`--format` sets
+/// `output.format`): so a flag is checked against the whole config as the key is.
+pub fn load_with_flags(
+    path: &Path,
+    sets: &[String],
+    flags: &[(&str, String)],
+) -> Result<SceneDesc> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
     let mut table: toml::Table =
@@ -231,8 +248,22 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<SceneDesc> {
     for set in sets {
         keys.push(apply_set(&mut table, set)?);
     }
+    let mut flag_keys = Vec::new();
+    for (flag, set) in flags {
+        flag_keys.push((*flag, apply_set(&mut table, set).map_err(|e| e.at(*flag))?));
+    }
     let base = path.parent().unwrap_or(Path::new(""));
     build(&table, &default_name(path), base).map_err(|e| {
+        if let Some((flag, _)) = flag_keys
+            .iter()
+            .find(|(_, k)| e.location.as_deref() == Some(k.as_str()))
+        {
+            return Error {
+                file: None,
+                location: Some(flag.to_string()),
+                ..e
+            };
+        }
         let from_set = e.location.as_deref().and_then(|loc| {
             keys.iter()
                 .find(|k| *k == loc || k.starts_with(&format!("{loc}.")))
