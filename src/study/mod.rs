@@ -173,19 +173,25 @@ impl Reference {
 /// [`crate::metrics::bucket_of_level`] of the level [`Scene::pick_level`] gives it at
 /// its distance with the reference scene's settings (the study's scene with
 /// `[base]`), widened flakes in the far bucket.
-fn pixel_buckets(scene: &Scene, frame: &Frame) -> Vec<u8> {
-    use crate::metrics::{bucket_of_level, NO_BUCKET};
-    let cam = &scene.camera;
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let bucket: Vec<u8> = frame
+/// Each instance's level bucket: the level the footprint rule gives it at its
+/// distance, or far when widened.
+fn instance_buckets(scene: &Scene, frame: &Frame) -> Vec<u8> {
+    frame
         .instances
         .iter()
         .map(|i| {
             let g = scene.cache.frame(i.prototype);
             let (level, k) = scene.pick_level(g.fine_voxel() * 1e-3, g.levels(), i.distance);
-            bucket_of_level(level, g.levels(), k > 1.0)
+            crate::metrics::bucket_of_level(level, g.levels(), k > 1.0)
         })
-        .collect();
+        .collect()
+}
+
+fn pixel_buckets(scene: &Scene, frame: &Frame) -> Vec<u8> {
+    use crate::metrics::NO_BUCKET;
+    let cam = &scene.camera;
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let bucket = instance_buckets(scene, frame);
     // The bound rule: farthest first, so the nearest flake's bound wins.
     let mut owner = vec![u32::MAX; w * h];
     let mut order: Vec<usize> = (0..frame.instances.len()).collect();
@@ -1427,7 +1433,7 @@ mod tests {
     /// wider) too, and the sky far from both in none.
     #[test]
     fn pixels_take_the_bucket_of_the_flake_they_show() {
-        use crate::metrics::{bucket_of_level, NO_BUCKET};
+        use crate::metrics::NO_BUCKET;
         let text = r#"
 [output]
 width = 64
@@ -1457,15 +1463,7 @@ position = [0.8, 0.0, 8.0]
         let frame = scene.prepare_frame(0);
         assert_eq!(frame.instances.len(), 2);
         let buckets = pixel_buckets(&scene, &frame);
-        let expect: Vec<u8> = frame
-            .instances
-            .iter()
-            .map(|i| {
-                let g = scene.cache.frame(i.prototype);
-                let (l, k) = scene.pick_level(g.fine_voxel() * 1e-3, g.levels(), i.distance);
-                bucket_of_level(l, g.levels(), k > 1.0)
-            })
-            .collect();
+        let expect = instance_buckets(&scene, &frame);
         assert_eq!(expect, [0, 2], "near plate near, far plate far");
         let cam = &scene.camera;
         let w = cam.width as usize;
