@@ -45,7 +45,7 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Render a scene's frames as PNG files into out/SCENE/ (frame_0000.png, ...).
+    /// Render a scene's frames into out/SCENE/ as PNG or EXR files (frame_0000.png, ... or the scene's output.pattern).
     #[command(after_help = AFTER_HELP)]
     Render(RenderArgs),
     /// Build every texture a scene uses and print its size, on disk and in memory,
