@@ -20,7 +20,6 @@
 
 use std::path::Path;
 
-use snowfall::accel::FlakeBvh;
 use snowfall::config::Storage;
 use snowfall::metrics::{compare, Shot};
 use snowfall::{render_frame, Film, Frame, Integrator, Scene, SceneDesc};
@@ -39,14 +38,7 @@ fn scene_text(base: &str, method: &str, storage: &str, small: bool) -> String {
 }
 
 fn background(scene: &Scene, index: u32, integrator: Integrator) -> Film {
-    let mut bvh = FlakeBvh::new();
-    bvh.build(&[]);
-    let frame = Frame {
-        index,
-        instances: Vec::new(),
-        bvh,
-    };
-    render_frame(scene, &frame, integrator)
+    render_frame(scene, &Frame::empty(index), integrator)
 }
 
 /// (absolute, relative) flake-pixel RMSE of `image` against `reference`.

@@ -30,6 +30,8 @@ pub struct FlakeBvh {
     /// The wide BVH that rays traverse, converted from `bvh` after each build.
     cwbvh: CwBvh,
     aabbs: Vec<Aabb>,
+    /// The instance index of each of `aabbs`.
+    ids: Vec<u32>,
     /// Instance index of each wide-BVH primitive slot.
     slot_instance: Vec<u32>,
 }
@@ -47,15 +49,30 @@ impl FlakeBvh {
             bvh: Bvh2::default(),
             cwbvh: CwBvh::default(),
             aabbs: Vec::new(),
+            ids: Vec::new(),
             slot_instance: Vec::new(),
         }
     }
 
     /// Rebuilds over `bounds` (index = instance id).
     pub fn build(&mut self, bounds: &[Bounds]) {
+        self.ids.clear();
+        self.ids.extend(0..bounds.len() as u32);
+        self.rebuild(bounds.iter());
+    }
+
+    /// Rebuilds over the instances `ids` only, of `bounds` (index = instance id).
+    pub fn build_subset(&mut self, bounds: &[Bounds], ids: &[u32]) {
+        self.ids.clear();
+        self.ids.extend_from_slice(ids);
+        self.rebuild(ids.iter().map(|&i| &bounds[i as usize]));
+    }
+
+    /// Rebuilds over `bounds`, those of `self.ids` in order.
+    fn rebuild<'a>(&mut self, bounds: impl Iterator<Item = &'a Bounds>) {
         self.aabbs.clear();
         self.aabbs
-            .extend(bounds.iter().map(|b| Aabb::new(b.min.into(), b.max.into())));
+            .extend(bounds.map(|b| Aabb::new(b.min.into(), b.max.into())));
         self.slot_instance.clear();
         if self.aabbs.is_empty() {
             self.bvh = Bvh2::default();
@@ -79,8 +96,12 @@ impl FlakeBvh {
     fn convert(&mut self) {
         self.cwbvh = bvh2_to_cwbvh(&self.bvh, 3, true, false);
         self.slot_instance.clear();
-        self.slot_instance
-            .extend(self.cwbvh.primitive_indices.iter().copied());
+        self.slot_instance.extend(
+            self.cwbvh
+                .primitive_indices
+                .iter()
+                .map(|&p| self.ids[p as usize]),
+        );
     }
 
     /// Refits the last build to new `bounds` of the same instances (same count and
@@ -88,7 +109,10 @@ impl FlakeBvh {
     /// two: flakes that wrap around the region jump across it, so a refitted tree
     /// degrades within frames, and the rebuild measures cheap enough (docs/performance.md, "BVH: rebuild, not refit").
     pub fn refit(&mut self, bounds: &[Bounds]) {
-        if bounds.len() != self.aabbs.len() || self.aabbs.is_empty() {
+        if bounds.len() != self.aabbs.len()
+            || self.aabbs.is_empty()
+            || self.ids.len() != bounds.len()
+        {
             self.build(bounds);
             return;
         }

@@ -64,6 +64,7 @@ pub mod preview;
 pub mod progress;
 pub mod render;
 pub mod scene;
+pub mod splat;
 pub mod study;
 pub mod texture;
 

@@ -154,6 +154,11 @@ fn render_pixels(
             scene.geometry(p);
         }
     }
+    if matches!(integrator, Integrator::Volume | Integrator::Level) {
+        // The splats are binned (in parallel) before the pixels run, for the same
+        // reason.
+        crate::integrator::volume::splats(scene, frame);
+    }
     let spp = integrator.samples_per_pixel();
     let seed = if stream == 0 {
         scene.desc.seed

@@ -87,6 +87,10 @@ pub struct Scene {
     pub to_light: Vec3,
     /// Per prototype, its triangles for the geometry renderer, built on first use.
     geometry: Vec<std::sync::OnceLock<PrototypeGeometry>>,
+    /// Per prototype, the self-shadow of its widened (one-voxel) level over pairs of
+    /// view and light directions ([`crate::texture::blob::SelfLightTable`]), built
+    /// by the first frame that widens one of its flakes.
+    widened: Vec<std::sync::OnceLock<crate::texture::blob::SelfLightTable>>,
 }
 
 /// One prototype's triangles in flake space (mm), for the geometry reference
@@ -161,9 +165,10 @@ pub struct Instance {
     /// transmittance through the other flakes, found once per frame at its centre by
     /// the first ray that needs it (with `light.shadows`).
     pub shadow: std::sync::OnceLock<f32>,
-    /// For a widened flake: the light's mean transmittance through the flake itself,
-    /// found by the first ray that needs it (see `integrator::volume`).
-    pub self_light: std::sync::OnceLock<f32>,
+    /// For a widened flake: the light's mean transmittance through the flake itself
+    /// ([`crate::texture::blob::self_light`], read from its prototype's table); 1
+    /// for every other flake, which is shadowed sample by sample.
+    pub self_light: f32,
     /// Unit direction toward the light, in grid space.
     pub to_light: Vec3,
     /// `texture.calibration = "coverage"`: the factor on the direct light reaching
@@ -201,10 +206,33 @@ pub struct LevelPick {
 pub struct Frame {
     pub index: u32,
     pub instances: Vec<Instance>,
+    /// The BVH that camera rays walk: every instance but the splats.
     pub bvh: FlakeBvh,
+    /// With splats and `light.shadows`, the BVH over every instance, which shadow
+    /// rays walk; `None`: they walk `bvh`.
+    pub shadow_bvh: Option<FlakeBvh>,
+    /// The instances drawn by projection (`render.splat`: the widened ones), in
+    /// increasing order.
+    pub splat_ids: Vec<u32>,
+    /// Their binned records, made by the volume integrator on first use.
+    pub splats: std::sync::OnceLock<crate::splat::SplatSet>,
 }
 
 impl Frame {
+    /// Frame `index` with no flake in it: what each pixel shows behind the flakes.
+    pub fn empty(index: u32) -> Frame {
+        let mut bvh = FlakeBvh::new();
+        bvh.build(&[]);
+        Frame {
+            index,
+            instances: Vec::new(),
+            bvh,
+            shadow_bvh: None,
+            splat_ids: Vec::new(),
+            splats: std::sync::OnceLock::new(),
+        }
+    }
+
     /// Flakes in view: instances, a blended flake's two twins counted once.
     pub fn flakes_in_view(&self) -> usize {
         let twins = self.instances.iter().filter(|i| i.twin.is_some()).count();
@@ -287,6 +315,9 @@ impl Scene {
         let geometry = (0..prototypes.len())
             .map(|_| std::sync::OnceLock::new())
             .collect();
+        let widened = (0..prototypes.len())
+            .map(|_| std::sync::OnceLock::new())
+            .collect();
         if volume {
             check_sparse_memory(&desc.texture, &prototypes)?;
         }
@@ -318,6 +349,7 @@ impl Scene {
             objects,
             to_light: -desc.light.direction.normalize(),
             geometry,
+            widened,
         })
     }
 
@@ -413,6 +445,54 @@ impl Scene {
         self.prepare(index, FlakeBvh::new(), &mut PrepareTimes::default())
     }
 
+    /// Frame `index` of `instances`: the BVH over them (`bvh`'s buffers reused) and,
+    /// with `render.splat`, the widened ones set apart as splats (out of the camera
+    /// rays' BVH, and in a second one over everything when shadow rays need them).
+    pub fn assemble(&self, index: u32, instances: Vec<Instance>, bvh: FlakeBvh) -> Frame {
+        let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
+        let splat_ids: Vec<u32> = if self.desc.render.splat {
+            instances
+                .iter()
+                .enumerate()
+                .filter(|(_, i)| i.splatted())
+                .map(|(k, _)| k as u32)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let mut bvh = bvh;
+        let mut shadow_bvh = None;
+        if splat_ids.is_empty() {
+            bvh.build(&bounds);
+        } else {
+            let mut splat = splat_ids.iter().peekable();
+            let marched: Vec<u32> = (0..instances.len() as u32)
+                .filter(|k| {
+                    if splat.peek() == Some(&k) {
+                        splat.next();
+                        false
+                    } else {
+                        true
+                    }
+                })
+                .collect();
+            bvh.build_subset(&bounds, &marched);
+            if self.desc.light.shadows && self.desc.shading.gamma > 0.0 {
+                let mut all = FlakeBvh::new();
+                all.build(&bounds);
+                shadow_bvh = Some(all);
+            }
+        }
+        Frame {
+            index,
+            instances,
+            bvh,
+            shadow_bvh,
+            splat_ids,
+            splats: std::sync::OnceLock::new(),
+        }
+    }
+
     /// Everything frame `index` needs: flakes in view, their levels, the textures
     /// they use (built now if new), and the BVH over their bounds. A flake blended
     /// between two levels (`texture.lod_blend`) is two instances, next to each other
@@ -423,13 +503,18 @@ impl Scene {
         let start = Instant::now();
         // Step 1: positions and orientations; keep what the camera can see.
         let forced = self.desc.texture.level;
-        let mut placed = Vec::new();
-        for (id, flake) in self.flakes.iter().enumerate() {
-            let rel = self.relative_position(&flake.path, t);
-            if let Some(pick) = self.visible_level(flake.prototype, rel, forced) {
-                placed.push((id as u32, rel, pick));
-            }
-        }
+        // In parallel over the flakes; the order stays the flakes' own.
+        let placed: Vec<(u32, Vec3, LevelPick)> = self
+            .flakes
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .filter_map(|(id, flake)| {
+                let rel = self.relative_position(&flake.path, t);
+                self.visible_level(flake.prototype, rel, forced)
+                    .map(|pick| (id as u32, rel, pick))
+            })
+            .collect();
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
@@ -457,70 +542,104 @@ impl Scene {
         needed.dedup();
         if self.desc.render.renderer == Renderer::Volume {
             self.cache.ensure(&needed);
+            // The self-shadow tables of the widened levels, before the instances are
+            // made in parallel: a table builds in parallel itself, and a thread that
+            // took an instance's task while building must not wait on its own build.
+            let mut widened: Vec<u32> = placed
+                .iter()
+                .filter(|(_, _, pick)| pick.blow_up > 1.0)
+                .map(|(id, _, _)| self.flakes[*id as usize].prototype)
+                .chain(
+                    placed_objects
+                        .iter()
+                        .filter(|(_, _, _, pick)| pick.blow_up > 1.0)
+                        .map(|(j, _, _, _)| self.objects[*j].prototype),
+                )
+                .collect();
+            widened.sort_unstable();
+            widened.dedup();
+            for p in widened {
+                self.widened_table(p, self.cache.frame(p).levels() - 1);
+            }
         }
         times.textures += start.elapsed();
 
         // Step 3: instances and their bounds, then the BVH.
         let start = Instant::now();
+        // Each flake's instance (or blended pair) in parallel, in the flakes' order;
+        // a pair's twin links are set once they have their places.
+        let fade = |mut inst: Instance| {
+            inst.density_scale *= self.fade(inst.distance);
+            inst
+        };
+        let made: Vec<(Instance, Option<Instance>)> = placed
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&(id, rel, pick)| {
+                let flake = &self.flakes[id as usize];
+                let rotation: Quat = self.fall.rotation(&flake.path, t);
+                self.make_instances((id, flake.prototype), rel, rotation, pick, fade)
+            })
+            .collect();
         let mut instances: Vec<Instance> = Vec::with_capacity(placed.len());
-        for &(id, rel, pick) in &placed {
-            let flake = &self.flakes[id as usize];
-            let rotation: Quat = self.fall.rotation(&flake.path, t);
-            let fade = |mut inst: Instance| {
-                inst.density_scale *= self.fade(inst.distance);
-                inst
-            };
-            self.push_instances(
-                &mut instances,
-                (id, flake.prototype),
-                rel,
-                rotation,
-                pick,
-                fade,
-            );
-        }
         let first_object = self.flakes.len() as u32;
-        for &(j, rel, rotation, pick) in &placed_objects {
+        let objects = placed_objects.iter().map(|&(j, rel, rotation, pick)| {
             let id = (first_object + j as u32, self.objects[j].prototype);
-            self.push_instances(&mut instances, id, rel, rotation, pick, |inst| inst);
+            self.make_instances(id, rel, rotation, pick, |inst| inst)
+        });
+        for (first, second) in made.into_iter().chain(objects) {
+            match second {
+                None => instances.push(first),
+                Some(mut second) => {
+                    let i = instances.len() as u32;
+                    let mut first = first;
+                    first.twin = Some(i + 1);
+                    second.twin = Some(i);
+                    instances.push(first);
+                    instances.push(second);
+                }
+            }
         }
-        let bounds: Vec<Bounds> = instances.iter().map(|i| i.bounds).collect();
-        let mut bvh = bvh;
-        bvh.build(&bounds);
+        let frame = self.assemble(index, instances, bvh);
         times.bvh += start.elapsed();
-        Frame {
-            index,
-            instances,
-            bvh,
-        }
+        frame
     }
 
-    /// Appends the instance (or, blended, the two twin instances) of `(flake,
-    /// prototype)` drawn as `pick` says, each passed through `finish` (the fade), then
-    /// weighted.
-    fn push_instances(
+    /// The instance (or, blended, the two twin instances, finer level first) of
+    /// `(flake, prototype)` drawn as `pick` says, each passed through `finish` (the
+    /// fade), then weighted; the caller links the twins.
+    fn make_instances(
         &self,
-        instances: &mut Vec<Instance>,
         (flake, p): (u32, u32),
         rel: Vec3,
         rotation: Quat,
         pick: LevelPick,
         finish: impl Fn(Instance) -> Instance,
-    ) {
+    ) -> (Instance, Option<Instance>) {
         let first = finish(self.instance(flake, p, rel, rotation, pick.level, pick.blow_up));
         let Some((level, w)) = pick.blend else {
-            instances.push(first);
-            return;
+            return (first, None);
         };
-        let i = instances.len() as u32;
         let mut finer = first;
         finer.density_scale *= 1.0 - w;
-        finer.twin = Some(i + 1);
         let mut coarser = finish(self.instance(flake, p, rel, rotation, level, 1.0));
         coarser.density_scale *= w;
-        coarser.twin = Some(i);
-        instances.push(finer);
-        instances.push(coarser);
+        (finer, Some(coarser))
+    }
+
+    /// Prototype `p`'s self-shadow table of its widened level `level` (its one-voxel
+    /// level, the only one widened), built by the first caller.
+    fn widened_table(&self, p: u32, level: u32) -> &crate::texture::blob::SelfLightTable {
+        self.widened[p as usize].get_or_init(|| {
+            let built = self.cache.level(p, level);
+            let calibration = built.calibration.clone();
+            crate::texture::blob::SelfLightTable::build(
+                &built.texture,
+                (1u64 << level) as f32,
+                self.desc.shading.gamma,
+                |d| calibration.as_ref().map_or(1.0, |c| c.factor(d)),
+            )
+        })
     }
 
     /// The level(s) and blow-up of prototype `p` at camera-relative `rel`, or `None`
@@ -633,13 +752,26 @@ impl Scene {
             .map_or((1.0, 1.0), |c| {
                 (c.factor(view), c.light_factor(-view, to_light))
             });
-        let widening = match &texture {
-            Some(t) if k > 1.0 => {
-                let mut depths = depths_along(t, (1u64 << level) as f32, view, &mut Vec::new());
-                depths.iter_mut().for_each(|d| *d *= calibration);
-                widening_scale(&depths, self.desc.shading.gamma, k)
+        let fine_per_voxel = (1u64 << level) as f32;
+        let gamma = self.desc.shading.gamma;
+        let (widening, self_light) = match &texture {
+            Some(t) if k > 1.0 && crate::texture::blob::is_blob(t) => {
+                // The one-voxel level in closed form (texture::blob): its value along
+                // the view and the hat's projection give the depths, and the
+                // prototype's table the self-shadow.
+                let mut weights = Vec::new();
+                let v = crate::texture::blob::value_along(t, view, &mut weights);
+                let depths =
+                    crate::texture::blob::projected_depths(v * calibration, fine_per_voxel, view);
+                let table = self.widened_table(p, level);
+                (widening_scale(&depths, gamma, k), table.get(view, to_light))
             }
-            _ => 1.0,
+            Some(t) if k > 1.0 => {
+                let mut depths = depths_along(t, fine_per_voxel, view, &mut Vec::new());
+                depths.iter_mut().for_each(|d| *d *= calibration);
+                (widening_scale(&depths, gamma, k), 1.0)
+            }
+            _ => (1.0, 1.0),
         };
         let sky = built.and_then(|l| l.sky);
         Instance {
@@ -655,12 +787,12 @@ impl Scene {
             )
             .inverse(),
             n,
-            fine_per_voxel: (1u64 << level) as f32,
+            fine_per_voxel,
             density_scale: calibration * widening,
             widening,
             blow_up: k,
             shadow: std::sync::OnceLock::new(),
-            self_light: std::sync::OnceLock::new(),
+            self_light,
             to_light,
             light_calibration,
             light_weights: std::sync::OnceLock::new(),
@@ -861,6 +993,17 @@ impl Instance {
 
     /// The ray in this instance's grid space and the parameter interval inside the
     /// grid cube, clipped to `[0, t_max]`. Parameters are the world ray's.
+    /// Whether the volume renderer splats this instance (with `render.splat`): a
+    /// widened flake at its one-voxel level, not blended.
+    pub fn splatted(&self) -> bool {
+        self.blow_up > 1.0
+            && self.twin.is_none()
+            && self
+                .texture
+                .as_ref()
+                .is_some_and(|t| crate::texture::blob::is_blob(t))
+    }
+
     pub fn enter(&self, ray: &Ray, t_max: f32) -> Option<(Ray, f32, f32)> {
         let o = self.grid_from_world.transform_point3(ray.origin);
         let d = self.grid_from_world.transform_vector3(ray.dir);

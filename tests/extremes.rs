@@ -29,13 +29,7 @@ fn one_flake(scene: &Scene, rel: Vec3, rotation: Quat, level: Option<u32>) -> Fr
     let level = level.unwrap_or(picked);
     let k = if level == picked { k } else { 1.0 };
     let inst = scene.instance(0, 0, rel, rotation, level, k);
-    let mut bvh = FlakeBvh::new();
-    bvh.build(&[inst.bounds]);
-    Frame {
-        index: 0,
-        instances: vec![inst],
-        bvh,
-    }
+    scene.assemble(0, vec![inst], FlakeBvh::new())
 }
 
 fn assert_finite(film: &Film) {
@@ -46,15 +40,7 @@ fn assert_finite(film: &Film) {
 
 /// Light the flake adds over the sky, summed over the image.
 fn excess(scene: &Scene, film: &Film) -> f32 {
-    let sky = render_frame(
-        scene,
-        &Frame {
-            index: 0,
-            instances: vec![],
-            bvh: FlakeBvh::new(),
-        },
-        Integrator::Volume,
-    );
+    let sky = render_frame(scene, &Frame::empty(0), Integrator::Volume);
     film.pixels
         .iter()
         .zip(&sky.pixels)

@@ -17,21 +17,21 @@ use std::process::Command;
 type Golden = (&'static str, &'static [(&'static str, &'static str)], u64);
 
 const GOLDEN: &[Golden] = &[
-    ("isotropic", &[], 0x41bdee78dfa3d2fb),
+    ("isotropic", &[], 0xb9a77e8404d03edb),
     (
         "improved",
         &[("texture", "method = \"improved\"")],
-        0xe165643a2b55d1ce,
+        0xc68c6bc485f40cbe,
     ),
     (
         "basic",
         &[("texture", "method = \"basic\"\norientations = 24")],
-        0x9e7b248a89cea626,
+        0x5472559f720f480c,
     ),
     (
         "shadows",
         &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
-        0x631efdc62b31dacc,
+        0x8a5bde0e5757afc3,
     ),
     (
         "geometry",
@@ -46,12 +46,12 @@ const GOLDEN: &[Golden] = &[
             ("texture", "method = \"improved\"\nlod_bias = -1"),
             ("shading", "gamma = 0.3"),
         ],
-        0x07fe7d3362a77f5b,
+        0x4643a25dd6a9410d,
     ),
     (
         "blend",
         &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],
-        0xf42a245632caeedd,
+        0x752c8b288f359c61,
     ),
 ];
 

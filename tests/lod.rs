@@ -273,18 +273,8 @@ fn two_half_weight_twins_of_one_level_render_as_the_flake() {
         b.density_scale *= 0.5;
         a.twin = Some(1);
         b.twin = Some(0);
-        let frame_of = |instances: Vec<_>| {
-            let mut bvh = FlakeBvh::new();
-            let bounds: Vec<_> = instances
-                .iter()
-                .map(|i: &snowfall::scene::Instance| i.bounds)
-                .collect();
-            bvh.build(&bounds);
-            Frame {
-                index: 0,
-                instances,
-                bvh,
-            }
+        let frame_of = |instances: Vec<snowfall::scene::Instance>| {
+            scene.assemble(0, instances, FlakeBvh::new())
         };
         let sky = render_frame(&scene, &frame_of(vec![]), Integrator::Volume);
         let single = render_frame(&scene, &frame_of(vec![one]), Integrator::Volume);

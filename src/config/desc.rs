@@ -239,12 +239,18 @@ pub enum Channel {
 }
 
 /// Which renderer draws the frames, and how (`[render]`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RenderDesc {
     pub renderer: Renderer,
     /// Samples per pixel of the geometry renderer (1 to 4096; the volume renderer
     /// takes one ray per pixel whatever this says).
     pub spp: u32,
+    /// The volume renderer draws widened sub-pixel flakes by projection
+    /// (`crate::splat`) instead of tracing them through the BVH.
+    pub splat: bool,
+    /// A camera ray of the volume renderer stops once its transmittance falls
+    /// below this (0: never); the light behind is dropped.
+    pub min_transmittance: f32,
 }
 
 /// The two renderers.

@@ -72,6 +72,9 @@ pub const METHODS: &[(&str, Method)] = &[
 pub const DEFAULT_METHOD: Method = Method::Improved;
 pub const DEFAULT_LOD_BIAS: f32 = -1.0;
 pub const DEFAULT_GAMMA: f32 = 0.3;
+/// Default `render.min_transmittance`: a camera ray of the volume renderer stops
+/// once it lets less than this fraction of the light behind through.
+pub const DEFAULT_MIN_TRANSMITTANCE: f32 = 1e-3;
 
 /// The basic type's density interpolations by name.
 pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
@@ -441,6 +444,12 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
     let render = RenderDesc {
         renderer: s.get("renderer", Renderer::Volume, &Choice(RENDERERS))?,
         spp: s.get("spp", 1, &Int::range(1, MAX_SPP as i64))? as u32,
+        splat: s.get("splat", true, &Bool)?,
+        min_transmittance: s.get(
+            "min_transmittance",
+            DEFAULT_MIN_TRANSMITTANCE,
+            &Float::closed(0.0, 0.5),
+        )?,
     };
     s.finish()?;
 

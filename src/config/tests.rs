@@ -266,6 +266,8 @@ fn full_file_sets_every_field() {
         render: RenderDesc {
             renderer: Renderer::Geometry,
             spp: 16,
+            splat: true,
+            min_transmittance: 1e-3,
         },
         objects: vec![],
     };

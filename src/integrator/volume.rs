@@ -31,10 +31,13 @@
 
 use glam::Vec3;
 
+use rayon::prelude::*;
+
 use super::{level_colour, RaySample};
+use crate::accel::FlakeBvh;
 use crate::math::Ray;
 use crate::scene::{Frame, Instance, Scene};
-use crate::texture::profile::BlobRays;
+use crate::splat::{Crossing, Splat, SplatSet};
 
 /// What a sample emits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,11 +100,18 @@ pub fn one_minus_exp_over(x: f32) -> f32 {
     }
 }
 
-/// Collects the flakes `ray` crosses within `[0, t_max]`, but those of `exclude`,
-/// sorted by entry (then id).
-fn collect_hits(frame: &Frame, ray: &Ray, t_max: f32, exclude: &[u32], out: &mut Vec<Hit>) {
+/// Collects the flakes of `bvh` that `ray` crosses within `[0, t_max]`, but those of
+/// `exclude`, sorted by entry (then id).
+fn collect_hits(
+    frame: &Frame,
+    bvh: &FlakeBvh,
+    ray: &Ray,
+    t_max: f32,
+    exclude: &[u32],
+    out: &mut Vec<Hit>,
+) {
     out.clear();
-    frame.bvh.candidates(ray, t_max, |i| {
+    bvh.candidates(ray, t_max, |i| {
         if exclude.contains(&i) {
             return;
         }
@@ -216,7 +226,19 @@ pub fn sample(
         facing,
     } = scratch;
     weights.clear();
-    collect_hits(frame, ray, f32::INFINITY, &[], hits);
+    collect_hits(frame, &frame.bvh, ray, f32::INFINITY, &[], hits);
+    let splat_set = splats(scene, frame);
+    // Camera rays start at the camera, where the splats were binned from.
+    let mut cursor = SplatCursor {
+        list: if ray.origin == Vec3::ZERO {
+            splat_set.along(&scene.camera, ray.dir)
+        } else {
+            &[]
+        },
+        next: 0,
+        pending: None,
+    };
+    let min_transmittance = scene.desc.render.min_transmittance;
     let cx = RayContext {
         scene,
         frame,
@@ -232,10 +254,29 @@ pub fn sample(
     };
     let mut next_hit = 0;
     active.clear();
-    let mut t = hits.first().map_or(0.0, |h| h.t_in);
-    'ray: while next_hit < hits.len() || !active.is_empty() {
-        // Step 1: bring in every flake that starts here; composite blown-up ones.
-        while next_hit < hits.len() && hits[next_hit].t_in <= t {
+    let mut t = 0.0f32;
+    let opaque = |acc: &Gathered| acc.transmittance <= 0.0 || acc.transmittance < min_transmittance;
+    'ray: while next_hit < hits.len() || !active.is_empty() || cursor.peek(splat_set, ray).is_some()
+    {
+        // Step 1: bring in every flake that starts here, nearest first; composite
+        // the splats and blown-up ones.
+        loop {
+            let hit_t = hits.get(next_hit).map(|h| h.t_in);
+            let splat_t = cursor.peek(splat_set, ray);
+            let take_splat = match (hit_t, splat_t) {
+                (_, Some(st)) if st <= t && hit_t.is_none_or(|ht| st <= ht) => true,
+                (Some(ht), _) if ht <= t => false,
+                _ => break,
+            };
+            if take_splat {
+                let (k, crossing) = cursor.take();
+                composite_splat(cx, &splat_set.splats[k as usize], crossing, &mut acc);
+                if opaque(&acc) {
+                    acc.transmittance = 0.0;
+                    break 'ray;
+                }
+                continue;
+            }
             let h = hits[next_hit];
             next_hit += 1;
             let a = activate(frame, ray, &h, weights, facing);
@@ -252,7 +293,7 @@ pub fn sample(
                 acc.settle(frame, &alone[0]);
                 // Composited: its view weights are not needed again on this ray.
                 weights.truncate(a.weights.0 as usize);
-                if acc.transmittance < 1e-4 {
+                if opaque(&acc) {
                     acc.transmittance = 0.0;
                     break 'ray;
                 }
@@ -260,23 +301,30 @@ pub fn sample(
                 active.push(a);
             }
         }
+        let next_event = match (
+            hits.get(next_hit).map(|h| h.t_in),
+            cursor.peek(splat_set, ray),
+        ) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
         if active.is_empty() {
-            match hits.get(next_hit) {
-                Some(h) => {
-                    t = h.t_in;
+            match next_event {
+                Some(next) => {
+                    t = next;
                     continue;
                 }
                 None => break,
             }
         }
-        // Step 2: march the piece up to the next interval end.
+        // Step 2: march the piece up to the next interval end or event.
         let piece_end = active
             .iter()
             .map(|a| a.t_out)
             .fold(f32::INFINITY, f32::min)
-            .min(hits.get(next_hit).map_or(f32::INFINITY, |h| h.t_in));
+            .min(next_event.unwrap_or(f32::INFINITY));
         march(cx, active, (t, piece_end), &mut acc, weights, shadow_hits);
-        if acc.transmittance < 1e-4 {
+        if opaque(&acc) {
             acc.transmittance = 0.0;
             break;
         }
@@ -328,7 +376,6 @@ fn march(
         track,
     } = cx;
     let shading = &scene.desc.shading;
-    let light = &scene.desc.light;
     let gamma = shading.gamma;
     let step = scene.desc.texture.step;
     let dt_target = active
@@ -407,21 +454,11 @@ fn march(
                         _ => self_depth(inst, g, inst.to_light),
                     };
                     let self_light = if inst.blow_up > 1.0 {
-                        *inst
-                            .self_light
-                            .get_or_init(|| widened_self_light(scene, inst))
+                        inst.self_light
                     } else {
                         (-gamma * depth_to_light).exp()
                     };
-                    let lit = light.intensity * a.shadow * self_light * inst.light_calibration;
-                    // The sky seen from the side facing the eye (docs/method.md §12).
-                    let ambient = match &inst.sky {
-                        Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, a.to_eye)),
-                        None => light.ambient,
-                    };
-                    texture.shade(&sample, inst.to_light, a.to_eye, lit, ambient, shading)
-                        * shading.albedo
-                        * inst.density_scale
+                    emitted(scene, inst, &sample, g, a.to_eye, a.shadow * self_light)
                 }
                 Emit::Level => level_colour(inst.level) * rho,
             };
@@ -453,6 +490,147 @@ fn march(
     }
 }
 
+/// What a sample of `inst` at grid point `g` emits per finest-voxel edge (the
+/// shaded view), lit by the light's intensity times `light_in` (the transmittance
+/// toward it through the other flakes and the flake itself).
+fn emitted(
+    scene: &Scene,
+    inst: &Instance,
+    sample: &crate::texture::Lookup,
+    g: Vec3,
+    to_eye: Vec3,
+    light_in: f32,
+) -> Vec3 {
+    let shading = &scene.desc.shading;
+    let light = &scene.desc.light;
+    let Some(texture) = &inst.texture else {
+        return Vec3::ZERO;
+    };
+    let lit = light.intensity * light_in * inst.light_calibration;
+    // The sky seen from the side facing the eye (docs/method.md §12).
+    let ambient = match &inst.sky {
+        Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, to_eye)),
+        None => light.ambient,
+    };
+    texture.shade(sample, inst.to_light, to_eye, lit, ambient, shading)
+        * shading.albedo
+        * inst.density_scale
+}
+
+/// The frame's splats ([`crate::splat`]), made and binned by the first caller: each
+/// widened instance's record, its colour per unit density found at its centre as
+/// the march finds it for every sample of a widened flake (the same light toward
+/// it, the same view).
+pub fn splats<'f>(scene: &Scene, frame: &'f Frame) -> &'f SplatSet {
+    frame.splats.get_or_init(|| {
+        let records = frame
+            .splat_ids
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&i| splat_of(scene, frame, i))
+            .collect();
+        SplatSet::new(
+            &scene.camera,
+            |i| frame.instances[i as usize].bounds,
+            records,
+        )
+    })
+}
+
+/// The splat of widened instance `i`.
+fn splat_of(scene: &Scene, frame: &Frame, i: u32) -> Splat {
+    let inst = &frame.instances[i as usize];
+    let origin: Vec3 = inst.grid_from_world.translation.into();
+    let linear = glam::Mat3::from(inst.grid_from_world.matrix3);
+    let centre = Vec3::splat(0.5 * inst.n as f32);
+    let to_eye = (origin - centre).normalize_or_zero();
+    let (peak, colour) = match &inst.texture {
+        Some(texture) => {
+            let mut weights = Vec::new();
+            texture.facing(to_eye, &mut weights);
+            let sample =
+                texture.lookup(centre, to_eye, &weights, inst.to_light, &scene.desc.shading);
+            let rho = sample.density() * inst.density_scale;
+            let shadow = *inst.shadow.get_or_init(|| {
+                shadow_transmittance(scene, frame, i, inst.bounds.center(), &mut Vec::new())
+            });
+            let e = emitted(
+                scene,
+                inst,
+                &sample,
+                centre,
+                to_eye,
+                shadow * inst.self_light,
+            );
+            let colour = if rho > 0.0 { e / rho } else { Vec3::ZERO };
+            (rho * inst.fine_per_voxel, colour)
+        }
+        None => (0.0, Vec3::ZERO),
+    };
+    Splat {
+        linear,
+        origin,
+        peak,
+        colour,
+        instance: i,
+        depth: inst.distance,
+    }
+}
+
+/// The splats of one camera ray's tile, nearest first, and the next one the ray
+/// meets.
+struct SplatCursor<'a> {
+    list: &'a [u32],
+    next: usize,
+    pending: Option<(u32, Crossing)>,
+}
+
+impl SplatCursor<'_> {
+    /// Where the next splat the ray meets starts along it.
+    #[inline]
+    fn peek(&mut self, set: &SplatSet, ray: &Ray) -> Option<f32> {
+        while self.pending.is_none() && self.next < self.list.len() {
+            let k = self.list[self.next];
+            self.next += 1;
+            if let Some(c) = set.splats[k as usize].cross(ray.dir, f32::INFINITY) {
+                self.pending = Some((k, c));
+            }
+        }
+        self.pending.map(|(_, c)| c.t_in)
+    }
+
+    /// That splat, taken off the list ([`SplatCursor::peek`] found one).
+    fn take(&mut self) -> (u32, Crossing) {
+        self.pending.take().expect("peeked")
+    }
+}
+
+/// Composites splat `s`, crossed as `c`, onto the ray: density integral `D`, light
+/// `colour D (1 - exp(-gamma D)) / (gamma D)` through the transmittance so far, the
+/// exact integral of a medium whose emission is proportional to its density.
+fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
+    let gamma = cx.scene.desc.shading.gamma;
+    let inst = &cx.frame.instances[s.instance as usize];
+    let colour = match cx.emit {
+        Emit::Shaded => s.colour,
+        Emit::Level => level_colour(inst.level),
+    };
+    let x = gamma * c.depth;
+    let before = acc.transmittance;
+    acc.radiance += colour * (c.depth * before * one_minus_exp_over(x));
+    acc.transmittance *= (-x).exp();
+    if cx.track {
+        let cover = before - acc.transmittance;
+        if cover > acc.best.0 {
+            acc.best = (cover, inst.level as i32);
+        }
+    }
+    if before > 0.5 && acc.transmittance <= 0.5 && x > 0.0 {
+        let f = ((2.0 * before).ln() / x).clamp(0.0, 1.0);
+        acc.depth = c.t_in + f * (c.t_out - c.t_in);
+    }
+}
+
 /// `exp(-gamma * sum rho)` from the world point `world` toward the light through every
 /// flake but `instance` and its twin (1 when `light.shadows` is off). It is evaluated once per flake
 /// per camera ray, at the first sample where the ray meets the flake's density: the
@@ -474,7 +652,8 @@ fn shadow_transmittance(
         Some(twin) => [instance, twin],
         None => [instance, instance],
     };
-    collect_hits(frame, &ray, f32::INFINITY, &exclude, shadow_hits);
+    let bvh = frame.shadow_bvh.as_ref().unwrap_or(&frame.bvh);
+    collect_hits(frame, bvh, &ray, f32::INFINITY, &exclude, shadow_hits);
     let mut depth = 0.0;
     for h in shadow_hits.iter() {
         let other = &frame.instances[h.instance as usize];
@@ -503,7 +682,7 @@ fn shadow_transmittance(
 pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 {
     let gamma = scene.desc.shading.gamma;
     let mut hits = Vec::new();
-    collect_hits(frame, ray, f32::INFINITY, &[], &mut hits);
+    collect_hits(frame, &frame.bvh, ray, f32::INFINITY, &[], &mut hits);
     let mut weights = Vec::new();
     let mut depth = 0.0f32;
     for h in &hits {
@@ -533,6 +712,14 @@ pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 
             }
         }
     }
+    // The splatted flakes (which the BVH no longer holds), in closed form.
+    for s in &splats(scene, frame).splats {
+        let inst = &frame.instances[s.instance as usize];
+        let o = inst.grid_from_world.transform_point3(ray.origin);
+        let d = s.linear * ray.dir;
+        let (integral, _, _) = crate::texture::blob::line_integral_span(o, d, 0.0, t);
+        depth += s.peak * d.length() * integral;
+    }
     (-gamma * depth).exp()
 }
 
@@ -545,66 +732,6 @@ fn self_depth(inst: &Instance, g: Vec3, dir: Vec3) -> f32 {
         .intersect(&Ray::new(g, dir), 0.0, f32::INFINITY)
         .map_or(0.0, |(_, t1)| t1);
     march_depth(inst, g, dir, exit, inst.density_scale / inst.widening)
-}
-
-/// For a widened flake: the light's transmittance through the flake itself, averaged
-/// over what the flake at its true size sends toward the camera (each sample weighted
-/// by its emission and its transmittance toward the eye). The widened flake is lit by
-/// this one value everywhere, so that, with its density factor
-/// ([`crate::texture::profile::widening_scale`]), it sends the same light as the flake it
-/// stands for (docs/method.md §10): the widened blob is thinner along the view than
-/// the flake, and a position-dependent self-shadow would weigh its lit and unlit
-/// sides differently. Found once per instance, along the direction from the camera
-/// to its centre, with 5 x 5 parallel rays through its grid.
-fn widened_self_light(scene: &Scene, inst: &Instance) -> f32 {
-    let gamma = scene.desc.shading.gamma;
-    let Some(texture) = &inst.texture else {
-        return 1.0;
-    };
-    if gamma == 0.0 {
-        return 1.0;
-    }
-    let n = inst.n as f32;
-    let eye = inst.grid_from_world.transform_point3(Vec3::ZERO);
-    let view = (Vec3::splat(0.5 * n) - eye).normalize_or_zero();
-    if view == Vec3::ZERO {
-        return 1.0;
-    }
-    let scale = inst.density_scale / inst.widening;
-    let mut weights = Vec::new();
-    texture.facing(-view, &mut weights);
-    const RAYS: usize = 5;
-    const STEPS: u32 = 8;
-    let grid = BlobRays::new(n, view, RAYS, 1.5);
-    let dt = BlobRays::chord() / STEPS as f32;
-    let (mut lit, mut all) = (0.0f64, 0.0f64);
-    for i in 0..RAYS {
-        for j in 0..RAYS {
-            let start = grid.start(i, j);
-            let mut transmittance = 1.0f32;
-            for k in 0..STEPS {
-                let p = start + view * ((k as f32 + 0.5) * dt);
-                if !texture.maybe_occupied(p) {
-                    continue;
-                }
-                let rho = texture.density(p, -view, &weights) * scale;
-                let d = gamma * rho * dt * inst.fine_per_voxel;
-                if d <= 0.0 {
-                    continue;
-                }
-                let sent = transmittance * (1.0 - (-d).exp());
-                let to_light = (-gamma * self_depth(inst, p, inst.to_light)).exp();
-                lit += (sent * to_light) as f64;
-                all += sent as f64;
-                transmittance *= (-d).exp();
-            }
-        }
-    }
-    if all > 0.0 {
-        (lit / all) as f32
-    } else {
-        1.0
-    }
 }
 
 /// Midpoint-rule `sum rho * length` in finest-voxel edges along a grid-space segment of

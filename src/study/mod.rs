@@ -259,13 +259,7 @@ fn render_reference(
             render_frame_stream(&scene, &frame, integrator, REFERENCE_STREAM, true);
         render += t.elapsed();
         let variance = variance.unwrap_or_default();
-        let mut empty = FlakeBvh::new();
-        empty.build(&[]);
-        let nothing = Frame {
-            index: k,
-            instances: Vec::new(),
-            bvh: empty,
-        };
+        let nothing = Frame::empty(k);
         let bg = render_frame_stream(&scene, &nothing, integrator, REFERENCE_STREAM, false).0;
         let buckets = pixel_buckets(&scene, &frame);
         r.error.add(
@@ -392,14 +386,7 @@ fn reference_setting(study: &StudyDesc) -> String {
 /// The same frame with no flake: what each pixel shows behind the flakes, from the
 /// same renderer (its samples included).
 fn background(scene: &Scene, index: u32, integrator: Integrator) -> Film {
-    let mut bvh = FlakeBvh::new();
-    bvh.build(&[]);
-    let frame = Frame {
-        index,
-        instances: Vec::new(),
-        bvh,
-    };
-    render_frame(scene, &frame, integrator)
+    render_frame(scene, &Frame::empty(index), integrator)
 }
 
 /// Per frame: (flake id, level, distance in metres) of every instance.

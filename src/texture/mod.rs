@@ -29,6 +29,7 @@
 
 pub mod aniso;
 pub mod basic;
+pub mod blob;
 pub mod calibrate;
 pub mod clip;
 pub mod encode;

@@ -13,12 +13,12 @@ use glam::Vec3;
 use super::Texture;
 
 /// Rays per side of the grid of parallel rays (`RAYS^2` in all).
-const RAYS: usize = 8;
+pub(crate) const RAYS: usize = 8;
 /// Half the side of that grid, in voxels of the level: the density's support projects
 /// within `sqrt(3)` of the centre.
-const HALF: f32 = 1.8;
+pub(crate) const HALF: f32 = 1.8;
 /// Midpoint steps along each ray, across the support's longest chord `2 sqrt(3)`.
-const STEPS: usize = 12;
+pub(crate) const STEPS: usize = 12;
 
 /// A square of `rays x rays` parallel rays along the unit `dir` through a one-voxel
 /// level of `n` voxels per edge (halo included), centred on the level's centre and

@@ -1,0 +1,151 @@
+//! Splatting: the flakes widened to the pixel footprint, drawn by projection instead
+//! of through the BVH (docs/method.md §10, "Splatting").
+//!
+//! A widened flake is its one-voxel level, `v(d) tent(g)` in closed form
+//! ([`crate::texture::blob`]), and it sends a fixed colour per unit of density (its
+//! shading is found once, at its centre, as the march does for it). So along a camera
+//! ray it adds the density integral `D = v s f |d| int tent` (in finest-voxel edges)
+//! and the light `c D (1 - exp(-gamma D)) / (gamma D)`: no march. Each frame, every
+//! splat is binned into the screen tiles its bound covers, and each tile keeps its
+//! splats nearest first; a camera ray walks its tile's list in that order, merged
+//! with the flakes the BVH returns (which no longer hold the splats), so a near
+//! marched flake hides the splats behind it.
+
+use glam::{Mat3, Vec3};
+use rayon::prelude::*;
+
+use crate::camera::Camera;
+use crate::math::Bounds;
+use crate::texture::blob;
+
+/// Pixels per side of a screen tile.
+pub const TILE: u32 = 2;
+
+/// One widened flake as a camera ray sees it (72 bytes).
+#[derive(Debug, Clone, Copy)]
+pub struct Splat {
+    /// Camera-relative world directions to grid space (the instance's linear part).
+    pub linear: Mat3,
+    /// The camera (the world origin) in grid coordinates.
+    pub origin: Vec3,
+    /// `v s f`: density (per finest-voxel edge) at the hat's peak, times the finest
+    /// voxels per voxel, so `D = peak |d| int tent dt`.
+    pub peak: f32,
+    /// Light sent per unit of `D` (shaded view).
+    pub colour: Vec3,
+    /// Index in `Frame::instances`.
+    pub instance: u32,
+    /// Distance from the camera to the flake's centre, metres.
+    pub depth: f32,
+}
+
+/// What a splat adds to one ray: its density integral and where along the ray its
+/// support starts and ends.
+#[derive(Debug, Clone, Copy)]
+pub struct Crossing {
+    pub depth: f32,
+    pub t_in: f32,
+    pub t_out: f32,
+}
+
+impl Splat {
+    /// Along the camera ray of unit world direction `dir`, if it meets the splat.
+    #[inline]
+    pub fn cross(&self, dir: Vec3, t_max: f32) -> Option<Crossing> {
+        let d = self.linear * dir;
+        let (integral, t_in, t_out) = blob::line_integral_span(self.origin, d, 0.0, t_max);
+        let depth = self.peak * d.length() * integral;
+        (depth > 0.0).then_some(Crossing { depth, t_in, t_out })
+    }
+}
+
+/// The splats of one frame, binned by screen tile.
+#[derive(Debug, Default)]
+pub struct SplatSet {
+    pub splats: Vec<Splat>,
+    tiles_x: u32,
+    tiles_y: u32,
+    /// Tile `i`'s splats are `items[start[i]..start[i + 1]]`, nearest first.
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl SplatSet {
+    /// Bins `splats` by the tiles that their instances' bounds (`bounds(instance)`)
+    /// cover.
+    pub fn new(
+        camera: &Camera,
+        bounds: impl Fn(u32) -> Bounds + Sync,
+        splats: Vec<Splat>,
+    ) -> SplatSet {
+        let tiles_x = camera.width.div_ceil(TILE);
+        let tiles_y = camera.height.div_ceil(TILE);
+        let tiles = (tiles_x * tiles_y) as usize;
+        // (tile, depth, splat) for every tile a splat covers, sorted: nearest first
+        // in each tile, ties by splat (so by instance) for the same order on every
+        // thread count.
+        let mut entries: Vec<(u32, u32, u32)> = splats
+            .par_iter()
+            .enumerate()
+            .with_min_len(4096)
+            .flat_map_iter(|(k, s)| {
+                let window = camera.window(&bounds(s.instance), 0);
+                let depth = s.depth.to_bits();
+                window
+                    .into_iter()
+                    .flat_map(move |(x0, y0, x1, y1)| {
+                        let (tx0, ty0) = (x0 / TILE, y0 / TILE);
+                        let (tx1, ty1) = ((x1 - 1) / TILE, (y1 - 1) / TILE);
+                        (ty0..=ty1).flat_map(move |ty| (tx0..=tx1).map(move |tx| (tx, ty)))
+                    })
+                    .map(move |(tx, ty)| (ty * tiles_x + tx, depth, k as u32))
+            })
+            .collect();
+        entries.par_sort_unstable();
+        let mut start = vec![0u32; tiles + 1];
+        for &(tile, _, _) in &entries {
+            start[tile as usize + 1] += 1;
+        }
+        for i in 0..tiles {
+            start[i + 1] += start[i];
+        }
+        let items = entries.into_iter().map(|(_, _, k)| k).collect();
+        SplatSet {
+            splats,
+            tiles_x,
+            tiles_y,
+            start,
+            items,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.splats.is_empty()
+    }
+
+    /// The splats that the camera ray of unit direction `dir` may meet, nearest
+    /// first.
+    pub fn along(&self, camera: &Camera, dir: Vec3) -> &[u32] {
+        if self.splats.is_empty() {
+            return &[];
+        }
+        let Some((x, y)) = camera.project(dir) else {
+            return &[];
+        };
+        if !(x >= 0.0 && y >= 0.0) {
+            return &[];
+        }
+        let (tx, ty) = (x as u32 / TILE, y as u32 / TILE);
+        if tx >= self.tiles_x || ty >= self.tiles_y {
+            return &[];
+        }
+        let i = (ty * self.tiles_x + tx) as usize;
+        &self.items[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    /// Bytes held (splats and bins).
+    pub fn bytes(&self) -> usize {
+        self.splats.len() * std::mem::size_of::<Splat>()
+            + (self.start.len() + self.items.len()) * std::mem::size_of::<u32>()
+    }
+}

@@ -1,0 +1,409 @@
+//! A one-voxel level in closed form (docs/method.md §10, "Widened flakes"). The
+//! coarsest level of every method stores one voxel inside a one-voxel halo, so its
+//! grid is `3^3` and every lookup interpolates that voxel alone: along a direction
+//! `d`, its density at grid point `g` is `v(d) tent(g)`, with `v(d)` the voxel's
+//! value seen along `d` and
+//!
+//! `tent(g) = prod_i max(0, 1 - |g_i - 3/2|)`,
+//!
+//! the trilinear hat of the voxel centred in the grid. The emission of a lookup is
+//! proportional to its density in the same way, so along any line the flake is the
+//! hat's line integral times numbers that depend on the direction alone. This module
+//! gives that integral exactly ([`line_integral`]), the projected optical depths and
+//! the self-shadow of a widened flake from it ([`projected_depths`],
+//! [`self_light`]), and a table of the self-shadow over pairs of directions
+//! ([`SelfLightTable`]) so that a frame of a million widened flakes does not march
+//! any of them to find it.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::profile::BlobRays;
+use super::Texture;
+
+/// Stored voxels per edge of a one-voxel level (one voxel and its halo).
+pub const N: u32 = 3;
+/// The voxel's centre on each axis of the grid.
+const C: f32 = 1.5;
+
+/// Whether `texture` is a one-voxel level that this module describes.
+pub fn is_blob(texture: &Texture) -> bool {
+    texture.resolution() == N && texture.halo() == 1
+}
+
+/// The hat at grid point `g`.
+#[inline]
+pub fn tent(g: Vec3) -> f32 {
+    let h = |x: f32| (1.0 - (x - C).abs()).max(0.0);
+    h(g.x) * h(g.y) * h(g.z)
+}
+
+/// `int tent(o + d t) dt` over `t` in `[t0, t1]`, exactly: the hat is a product of
+/// three piecewise-linear factors, so between the points where a factor crosses its
+/// support's ends or its peak it is a cubic in `t`, integrated exactly by two-point
+/// Gauss-Legendre on each piece.
+pub fn line_integral(o: Vec3, d: Vec3, t0: f32, t1: f32) -> f32 {
+    line_integral_span(o, d, t0, t1).0
+}
+
+/// [`line_integral`], and the part `[lo, hi]` of `[t0, t1]` inside the hat's support
+/// (empty, with the integral 0, when the line misses it).
+#[inline]
+pub fn line_integral_span(o: Vec3, d: Vec3, t0: f32, t1: f32) -> (f32, f32, f32) {
+    if d == Vec3::ZERO {
+        return (0.0, t0, t0);
+    }
+    // The support [C - 1, C + 1] on each axis clips [t0, t1] (to a finite span, as
+    // `d` has a non-zero axis).
+    let (mut lo, mut hi) = (t0, t1);
+    for a in 0..3 {
+        let (oa, da) = (o[a] - C, d[a]);
+        if da == 0.0 {
+            if oa.abs() >= 1.0 {
+                return (0.0, t0, t0);
+            }
+            continue;
+        }
+        let (ta, tb) = ((-1.0 - oa) / da, (1.0 - oa) / da);
+        let (ta, tb) = if ta < tb { (ta, tb) } else { (tb, ta) };
+        lo = lo.max(ta);
+        hi = hi.min(tb);
+    }
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
+        return (0.0, t0, t0);
+    }
+    // The peaks inside (lo, hi): at most three breaks, four pieces.
+    let mut breaks = [lo, hi, hi, hi, hi];
+    let mut count = 1;
+    for a in 0..3 {
+        if d[a] != 0.0 {
+            let t = (C - o[a]) / d[a];
+            if t > lo && t < hi {
+                breaks[count] = t;
+                count += 1;
+            }
+        }
+    }
+    breaks[count] = hi;
+    breaks[..=count].sort_unstable_by(f32::total_cmp);
+    const G: f32 = 0.288_675_13; // 1 / (2 sqrt 3)
+    let mut sum = 0.0;
+    for w in breaks[..=count].windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (mid, half) = (0.5 * (a + b), b - a);
+        if half <= 0.0 {
+            continue;
+        }
+        let at = |t: f32| tent(o + d * t);
+        sum += 0.5 * half * (at(mid - G * half) + at(mid + G * half));
+    }
+    (sum, lo, hi)
+}
+
+/// The voxel's value seen along unit `dir`: the density at the grid's centre, where
+/// the hat is 1 (`weights`: a buffer for [`Texture::facing`]).
+pub fn value_along(texture: &Texture, dir: Vec3, weights: &mut Vec<(u32, f32)>) -> f32 {
+    texture.facing(dir, weights);
+    texture.density(Vec3::splat(C), dir, weights)
+}
+
+/// The optical depths (at gamma 1, in finest-voxel edges) of a one-voxel level whose
+/// voxel reads `value` along unit `dir`, along the parallel rays of
+/// [`super::profile::depths_along`], by the same midpoint steps but from the hat
+/// itself: no texture lookup.
+pub fn projected_depths(value: f32, fine_per_voxel: f32, dir: Vec3) -> [f32; 64] {
+    let grid = BlobRays::new(N as f32, dir, super::profile::RAYS, super::profile::HALF);
+    let steps = super::profile::STEPS;
+    let dt = BlobRays::chord() / steps as f32;
+    let rays = super::profile::RAYS;
+    let mut out = [0.0f32; 64];
+    for (r, depth) in out.iter_mut().enumerate().take(rays * rays) {
+        let start = grid.start(r % rays, r / rays);
+        let mut sum = 0.0;
+        for s in 0..steps {
+            sum += tent(start + dir * ((s as f32 + 0.5) * dt));
+        }
+        *depth = sum * value * dt * fine_per_voxel;
+    }
+    out
+}
+
+/// Rays per side and steps per ray of the self-shadow estimate.
+const LIGHT_RAYS: usize = 5;
+const LIGHT_STEPS: u32 = 8;
+
+/// The self-shadow of a widened flake: the light's transmittance through the flake at
+/// its true size, averaged over what the flake sends along the unit `view` (from the
+/// eye into the grid), each point weighted by its emission and its transmittance
+/// toward the eye. `a = gamma s v(view)` and `b = gamma s v(to_light)` are the
+/// optical depths per finest-voxel edge of the hat's peak along the two directions
+/// (`s` the flake's true-size density factor). 5 x 5 parallel rays, 8 steps each.
+pub fn self_light(a: f32, b: f32, fine_per_voxel: f32, view: Vec3, to_light: Vec3) -> f32 {
+    if !(a > 0.0 && b > 0.0) {
+        return 1.0;
+    }
+    let grid = BlobRays::new(N as f32, view, LIGHT_RAYS, 1.5);
+    let dt = BlobRays::chord() / LIGHT_STEPS as f32;
+    let (mut lit, mut all) = (0.0f64, 0.0f64);
+    for i in 0..LIGHT_RAYS {
+        for j in 0..LIGHT_RAYS {
+            let start = grid.start(i, j);
+            let mut transmittance = 1.0f32;
+            for k in 0..LIGHT_STEPS {
+                let p = start + view * ((k as f32 + 0.5) * dt);
+                let d = a * tent(p) * dt * fine_per_voxel;
+                if d <= 0.0 {
+                    continue;
+                }
+                let sent = transmittance * (1.0 - (-d).exp());
+                let depth = b * fine_per_voxel * line_integral(p, to_light, 0.0, f32::INFINITY);
+                lit += (sent * (-depth).exp()) as f64;
+                all += sent as f64;
+                transmittance *= (-d).exp();
+            }
+        }
+    }
+    if all > 0.0 {
+        (lit / all) as f32
+    } else {
+        1.0
+    }
+}
+
+/// Nodes per side of the full-sphere octahedral square of [`SelfLightTable`].
+const SIDE: usize = 8;
+
+/// Full-sphere octahedral coordinates in `[-1, 1]^2` of a direction.
+fn square(v: Vec3) -> Vec2 {
+    let l1 = v.x.abs() + v.y.abs() + v.z.abs();
+    if l1.is_nan() || l1 <= 0.0 {
+        return Vec2::ZERO;
+    }
+    let (x, y) = (v.x / l1, v.y / l1);
+    let q = if v.z >= 0.0 {
+        Vec2::new(x, y)
+    } else {
+        Vec2::new((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
+    };
+    q.clamp(Vec2::splat(-1.0), Vec2::splat(1.0))
+}
+
+/// The direction of octahedral coordinates `q`.
+fn unsquare(q: Vec2) -> Vec3 {
+    let z = 1.0 - q.x.abs() - q.y.abs();
+    let (x, y) = if z >= 0.0 {
+        (q.x, q.y)
+    } else {
+        (
+            (1.0 - q.y.abs()) * q.x.signum(),
+            (1.0 - q.x.abs()) * q.y.signum(),
+        )
+    };
+    Vec3::new(x, y, z).normalize()
+}
+
+/// Node `n` of the square: the centre of cell `(n % SIDE, n / SIDE)`.
+fn node(n: usize) -> Vec3 {
+    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / SIDE as f32;
+    unsquare(Vec2::new(at(n % SIDE), at(n / SIDE)))
+}
+
+/// Bilinear taps `(node, weight)` of a direction (clamped at the square's edges).
+fn taps(v: Vec3) -> [(usize, f32); 4] {
+    let q = (square(v) + Vec2::ONE) * (0.5 * SIDE as f32) - Vec2::splat(0.5);
+    let last = (SIDE - 1) as f32;
+    let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
+    let (i, j) = ((x as usize).min(SIDE - 2), (y as usize).min(SIDE - 2));
+    let (tx, ty) = (x - i as f32, y - j as f32);
+    let n = |i: usize, j: usize| i + SIDE * j;
+    [
+        (n(i, j), (1.0 - tx) * (1.0 - ty)),
+        (n(i + 1, j), tx * (1.0 - ty)),
+        (n(i, j + 1), (1.0 - tx) * ty),
+        (n(i + 1, j + 1), tx * ty),
+    ]
+}
+
+/// [`self_light`] of one prototype's one-voxel level over pairs of view and light
+/// directions (`SIDE^2` each, octahedral), read bilinearly in both: a widened flake's
+/// self-shadow in 16 taps instead of 200 samples, each marched toward the light.
+/// The voxel's values along the nodes come from the texture, and the true-size
+/// density factor `s(view)` from `scale` (the level's calibration, 1 without).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelfLightTable {
+    /// `self_light` at `(view node e, light node l)`, `e + SIDE^2 l`.
+    values: Vec<f32>,
+}
+
+impl SelfLightTable {
+    pub fn build(
+        texture: &Texture,
+        fine_per_voxel: f32,
+        gamma: f32,
+        scale: impl Fn(Vec3) -> f32 + Sync,
+    ) -> SelfLightTable {
+        let m = SIDE * SIDE;
+        let mut weights = Vec::new();
+        let values_along: Vec<f32> = (0..m)
+            .map(|n| value_along(texture, node(n), &mut weights))
+            .collect();
+        let values = (0..m * m)
+            .into_par_iter()
+            .map(|i| {
+                let (e, l) = (i % m, i / m);
+                let (view, to_light) = (node(e), node(l));
+                let s = scale(view);
+                let a = gamma * s * values_along[e];
+                let b = gamma * s * values_along[l];
+                self_light(a, b, fine_per_voxel, view, to_light)
+            })
+            .collect();
+        SelfLightTable { values }
+    }
+
+    /// The self-shadow seen along unit `view` (eye into the grid) with the light
+    /// toward unit `to_light`.
+    pub fn get(&self, view: Vec3, to_light: Vec3) -> f32 {
+        let m = SIDE * SIDE;
+        let mut out = 0.0;
+        for (e, we) in taps(view) {
+            if we == 0.0 {
+                continue;
+            }
+            for (l, wl) in taps(to_light) {
+                out += we * wl * self.values[e + m * l];
+            }
+        }
+        out
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.values.len() * std::mem::size_of::<f32>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn unit(r: &mut impl Rng) -> Vec3 {
+        loop {
+            let v = Vec3::new(
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+                r.random_range(-1.0..1.0),
+            );
+            if v.length_squared() > 1e-3 && v.length_squared() <= 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+
+    #[test]
+    fn the_line_integral_is_exact() {
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(5);
+        for _ in 0..200 {
+            let o = Vec3::new(
+                r.random_range(-1.0..4.0),
+                r.random_range(-1.0..4.0),
+                r.random_range(-1.0..4.0),
+            );
+            let d = unit(&mut r) * r.random_range(0.1..3.0);
+            let (t0, t1) = (r.random_range(-3.0..1.0), r.random_range(1.0..5.0));
+            let got = line_integral(o, d, t0, t1);
+            // Fine midpoint sum.
+            let n = 20000;
+            let dt = (t1 - t0) / n as f32;
+            let want: f32 = (0..n)
+                .map(|k| tent(o + d * (t0 + (k as f32 + 0.5) * dt)) * dt)
+                .sum();
+            assert!((got - want).abs() < 2e-4, "{o} {d}: {got} vs {want}");
+        }
+        // Through the centre along an axis: the 1D hat's area, 1.
+        let x = line_integral(Vec3::new(-5.0, 1.5, 1.5), Vec3::X, 0.0, 10.0);
+        assert!((x - 1.0).abs() < 1e-6, "{x}");
+        assert_eq!(
+            line_integral(Vec3::new(-5.0, 2.6, 1.5), Vec3::X, 0.0, 10.0),
+            0.0
+        );
+        assert_eq!(line_integral(Vec3::splat(1.5), Vec3::X, 2.0, 1.0), 0.0);
+    }
+
+    /// Every method's one-voxel level is the hat times a value per direction, so the
+    /// closed forms stand for its lookups.
+    #[test]
+    fn every_one_voxel_level_is_the_hat() {
+        for method in ["isotropic", "basic", "improved"] {
+            for storage in ["float", "quantized"] {
+                let desc = crate::config::parse(
+                    &format!("[snow]\nprototypes = 3\n[texture]\nmethod = \"{method}\"\nresolution = 16\nstorage = \"{storage}\""),
+                    std::path::Path::new("t.toml"),
+                )
+                .unwrap();
+                let protos =
+                    std::sync::Arc::new(crate::flake::generate_prototypes(&desc.snow, desc.seed));
+                let cache = crate::cache::TextureCache::new(protos, &desc.texture, &desc.shading);
+                let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(9);
+                let mut weights = Vec::new();
+                for p in 0..3 {
+                    let t = cache.get(p, 4);
+                    assert!(is_blob(&t), "{method}: level 4 of 16^3 is one voxel");
+                    for _ in 0..50 {
+                        let dir = unit(&mut r);
+                        let v = value_along(&t, dir, &mut weights);
+                        assert!(v > 0.0);
+                        let g = Vec3::new(
+                            r.random_range(0.0..3.0),
+                            r.random_range(0.0..3.0),
+                            r.random_range(0.0..3.0),
+                        );
+                        let want = if t.maybe_occupied(g) {
+                            t.density(g, dir, &weights)
+                        } else {
+                            0.0
+                        };
+                        let got = v * tent(g);
+                        assert!(
+                            (got - want).abs() <= 1e-5 * v,
+                            "{method} {storage} p{p} {g}: {got} vs {want}"
+                        );
+                    }
+                    // The projected depths equal the marched ones.
+                    let dir = unit(&mut r);
+                    let v = value_along(&t, dir, &mut weights);
+                    let want = super::super::profile::depths_along(&t, 16.0, dir, &mut weights);
+                    let got = projected_depths(v, 16.0, dir);
+                    for (g, w) in got.iter().zip(want.iter()) {
+                        assert!((g - w).abs() <= 1e-4 * w.max(v), "{method}: {g} vs {w}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_self_light_table_reads_its_nodes_and_stays_bounded() {
+        let desc = crate::config::parse(
+            "[snow]\nprototypes = 1\n[texture]\nmethod = \"improved\"\nresolution = 16",
+            std::path::Path::new("t.toml"),
+        )
+        .unwrap();
+        let protos = std::sync::Arc::new(crate::flake::generate_prototypes(&desc.snow, desc.seed));
+        let cache = crate::cache::TextureCache::new(protos, &desc.texture, &desc.shading);
+        let t = cache.get(0, 4);
+        let table = SelfLightTable::build(&t, 16.0, 3.0, |_| 1.0);
+        assert_eq!(table, SelfLightTable::build(&t, 16.0, 3.0, |_| 1.0));
+        let mut weights = Vec::new();
+        for (e, l) in [(0, 0), (9, 40), (63, 17)] {
+            let (view, light) = (node(e), node(l));
+            let a = 3.0 * value_along(&t, view, &mut weights);
+            let b = 3.0 * value_along(&t, light, &mut weights);
+            let want = self_light(a, b, 16.0, view, light);
+            assert!((table.get(view, light) - want).abs() < 1e-5);
+        }
+        assert!(table.values.iter().all(|v| (0.0..=1.0).contains(v)));
+        let clear = SelfLightTable::build(&t, 16.0, 0.0, |_| 1.0);
+        assert!(clear.values.iter().all(|&v| v == 1.0));
+    }
+}
