@@ -75,7 +75,7 @@ pub const KEYS: &[KeyText] = &[
     key("render.renderer", "", "`\"volume\"` marches the flakes' 3D textures; `\"geometry\"` ray-traces their triangles (the reference, docs/guide.md); `--renderer` overrides it"),
     key("render.spp", "", "Samples per pixel of the geometry renderer (stratified, box filter); the volume renderer takes one ray per pixel; `--spp` overrides it"),
     key("render.splat", "", "Whether the volume renderer draws the flakes widened to the pixel footprint (those smaller than a pixel, at their one-voxel level) by projection: each is binned into the screen tiles it covers and its density integrated in closed form along the pixel's ray, composited in depth order with the flakes the BVH returns (docs/method.md §10, \"Splatting\"). The same picture as tracing them (`false`), whose cost grows with the flakes a ray passes; the geometry renderer ignores it"),
-    key("render.min_transmittance", "", "The volume renderer stops a camera ray once the light it still lets through falls below this fraction, and drops what lies behind: at most this fraction of the light behind the cut is lost (docs/method.md §8). 0 never stops early"),
+    key("render.min_transmittance", "", "The volume renderer stops a camera ray once the light it still lets through falls below this fraction, and drops what lies behind: at most this fraction of the light behind the cut is lost (docs/method.md §12, \"Early termination\"). 0 never stops early"),
     key("camera.position", "m", "Eye position"),
     key("camera.target", "m", "Point looked at")
         .also("not equal to `position`"),
