@@ -558,6 +558,9 @@ impl Scene {
                 .collect();
             widened.sort_unstable();
             widened.dedup();
+            if !widened.is_empty() {
+                crate::texture::blob::widening_table();
+            }
             for p in widened {
                 self.widened_table(p, self.cache.frame(p).levels() - 1);
             }
@@ -757,14 +760,16 @@ impl Scene {
         let (widening, self_light) = match &texture {
             Some(t) if k > 1.0 && crate::texture::blob::is_blob(t) => {
                 // The one-voxel level in closed form (texture::blob): its value along
-                // the view and the hat's projection give the depths, and the
-                // prototype's table the self-shadow.
+                // the view scales the hat's absorption, tabulated once for every
+                // prototype, and the prototype's table gives the self-shadow.
                 let mut weights = Vec::new();
                 let v = crate::texture::blob::value_along(t, view, &mut weights);
-                let depths =
-                    crate::texture::blob::projected_depths(v * calibration, fine_per_voxel, view);
+                let a = gamma * v * calibration * fine_per_voxel;
                 let table = self.widened_table(p, level);
-                (widening_scale(&depths, gamma, k), table.get(view, to_light))
+                (
+                    crate::texture::blob::widening_table().scale(view, a, k),
+                    table.get(view, to_light),
+                )
             }
             Some(t) if k > 1.0 => {
                 let mut depths = depths_along(t, fine_per_voxel, view, &mut Vec::new());

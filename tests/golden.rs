@@ -17,21 +17,21 @@ use std::process::Command;
 type Golden = (&'static str, &'static [(&'static str, &'static str)], u64);
 
 const GOLDEN: &[Golden] = &[
-    ("isotropic", &[], 0xb9a77e8404d03edb),
+    ("isotropic", &[], 0x80ec29856380d103),
     (
         "improved",
         &[("texture", "method = \"improved\"")],
-        0xc68c6bc485f40cbe,
+        0x2b72081d0975e25b,
     ),
     (
         "basic",
         &[("texture", "method = \"basic\"\norientations = 24")],
-        0x5472559f720f480c,
+        0xc2b297a5deec0a73,
     ),
     (
         "shadows",
         &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
-        0x8a5bde0e5757afc3,
+        0x96202499b4454ee9,
     ),
     (
         "geometry",
@@ -46,12 +46,12 @@ const GOLDEN: &[Golden] = &[
             ("texture", "method = \"improved\"\nlod_bias = -1"),
             ("shading", "gamma = 0.3"),
         ],
-        0x4643a25dd6a9410d,
+        0x8be6236d1c3f145a,
     ),
     (
         "blend",
         &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],
-        0x752c8b288f359c61,
+        0x489a5c8e6f1015a5,
     ),
 ];
 

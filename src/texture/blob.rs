@@ -204,18 +204,28 @@ fn unsquare(q: Vec2) -> Vec3 {
 
 /// Node `n` of the square: the centre of cell `(n % SIDE, n / SIDE)`.
 fn node(n: usize) -> Vec3 {
-    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / SIDE as f32;
-    unsquare(Vec2::new(at(n % SIDE), at(n / SIDE)))
+    node_of(n, SIDE)
+}
+
+/// Node `n` of a square of `side` nodes per side.
+fn node_of(n: usize, side: usize) -> Vec3 {
+    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / side as f32;
+    unsquare(Vec2::new(at(n % side), at(n / side)))
 }
 
 /// Bilinear taps `(node, weight)` of a direction (clamped at the square's edges).
 fn taps(v: Vec3) -> [(usize, f32); 4] {
-    let q = (square(v) + Vec2::ONE) * (0.5 * SIDE as f32) - Vec2::splat(0.5);
-    let last = (SIDE - 1) as f32;
+    taps_of(v, SIDE)
+}
+
+/// [`taps`] on a square of `side` nodes per side.
+fn taps_of(v: Vec3, side: usize) -> [(usize, f32); 4] {
+    let q = (square(v) + Vec2::ONE) * (0.5 * side as f32) - Vec2::splat(0.5);
+    let last = (side - 1) as f32;
     let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
-    let (i, j) = ((x as usize).min(SIDE - 2), (y as usize).min(SIDE - 2));
+    let (i, j) = ((x as usize).min(side - 2), (y as usize).min(side - 2));
     let (tx, ty) = (x - i as f32, y - j as f32);
-    let n = |i: usize, j: usize| i + SIDE * j;
+    let n = |i: usize, j: usize| i + side * j;
     [
         (n(i, j), (1.0 - tx) * (1.0 - ty)),
         (n(i + 1, j), tx * (1.0 - ty)),
@@ -279,6 +289,151 @@ impl SelfLightTable {
 
     pub fn bytes(&self) -> usize {
         self.values.len() * std::mem::size_of::<f32>()
+    }
+}
+
+/// Nodes per side of the octahedral square of [`WideningTable`].
+const WIDEN_SIDE: usize = 32;
+/// The absorption curve's samples: `y_j = 2^(Y_FIRST + j / Y_PER_OCTAVE)`.
+const Y_FIRST: f32 = -20.0;
+const Y_PER_OCTAVE: f32 = 2.0;
+const Y_COUNT: usize = 65;
+/// Rays per side of the parallel rays whose exact line integrals make the table.
+const WIDEN_RAYS: usize = 32;
+
+/// The widening scale of every one-voxel level, without a march: along a view `d`
+/// the hat's depth on a ray across it is `a p(d)`, with `a = gamma v(d) c f` (the
+/// voxel's value, the level's calibration and its finest voxels per voxel) and `p`
+/// the line integral of [`tent`] alone, the same for every prototype. The table holds
+/// the absorption `G_d(y) = sum (1 - exp(-y p))` over `WIDEN_RAYS^2` parallel rays
+/// (exact line integrals), for `WIDEN_SIDE^2` octahedral directions and `Y_COUNT`
+/// values of `y` half an octave apart (260 KiB, built once per process);
+/// [`WideningTable::scale`] solves `k^2 G_d(s a) = G_d(a)` on it, bilinear in the
+/// direction and linear in `(log y, log G)`. [`super::profile::widening_scale`] on
+/// [`projected_depths`] (8 x 8 rays, 12 midpoint steps each, Newton's method) solves
+/// the same equation for one flake, less accurately and about a hundred times slower.
+#[derive(Debug)]
+pub struct WideningTable {
+    /// `G` at `(node n, sample j)`, `j + Y_COUNT n`.
+    absorbed: Vec<f32>,
+}
+
+/// The process's one [`WideningTable`], built (in 0.05 s, on the calling thread) by
+/// the first caller.
+pub fn widening_table() -> &'static WideningTable {
+    static TABLE: std::sync::OnceLock<WideningTable> = std::sync::OnceLock::new();
+    TABLE.get_or_init(WideningTable::build)
+}
+
+fn y_at(j: usize) -> f32 {
+    (Y_FIRST + j as f32 / Y_PER_OCTAVE).exp2()
+}
+
+impl WideningTable {
+    fn build() -> WideningTable {
+        let side = WIDEN_SIDE;
+        let mut absorbed = vec![0.0f32; side * side * Y_COUNT];
+        let rays = WIDEN_RAYS;
+        // The hat is symmetric under x -> -x and y -> -y, which flip the octahedral
+        // square's coordinates: each node with both coordinates positive stands for
+        // its four mirrors.
+        let half = side / 2;
+        for jn in half..side {
+            for in_ in half..side {
+                let dir = node_of(in_ + side * jn, side);
+                let grid = BlobRays::new(N as f32, dir, rays, super::profile::HALF);
+                let p: Vec<f32> = (0..rays * rays)
+                    .map(|r| {
+                        line_integral(grid.start(r % rays, r / rays), dir, 0.0, BlobRays::chord())
+                    })
+                    .filter(|&p| p > 0.0)
+                    .collect();
+                let curve: Vec<f32> = (0..Y_COUNT)
+                    .map(|j| {
+                        let y = y_at(j) as f64;
+                        let g: f64 = p.iter().map(|&p| -(-y * p as f64).exp_m1()).sum();
+                        g as f32
+                    })
+                    .collect();
+                for (i, j) in [
+                    (in_, jn),
+                    (side - 1 - in_, jn),
+                    (in_, side - 1 - jn),
+                    (side - 1 - in_, side - 1 - jn),
+                ] {
+                    let n = i + side * j;
+                    absorbed[Y_COUNT * n..Y_COUNT * (n + 1)].copy_from_slice(&curve);
+                }
+            }
+        }
+        WideningTable { absorbed }
+    }
+
+    /// The density factor `s` of a flake widened `k` times, seen along unit `view`
+    /// (grid space), whose hat has depth scale `a = gamma v c f`: `1 / k^2` for a thin
+    /// flake, less for a thick one, `1` when `k <= 1`.
+    pub fn scale(&self, view: Vec3, a: f32, k: f32) -> f32 {
+        let k2 = k * k;
+        let thin = 1.0 / k2.max(1.0);
+        if k2 <= 1.0 || a.is_nan() || a <= 0.0 || !a.is_finite() {
+            return thin;
+        }
+        let taps = taps_of(view, WIDEN_SIDE);
+        let g = |j: usize| -> f32 {
+            taps.iter()
+                .map(|&(n, w)| w * self.absorbed[j + Y_COUNT * n])
+                .sum()
+        };
+        let last = Y_COUNT - 1;
+        // The absorption at `a`, read in (log y, log G).
+        let x = (a.log2() - Y_FIRST) * Y_PER_OCTAVE;
+        let at_a = if x <= 0.0 {
+            // Below the first sample the curve is linear in y.
+            g(0) * (a / y_at(0))
+        } else if x >= last as f32 {
+            g(last)
+        } else {
+            let j = x as usize;
+            let (g0, g1) = (g(j), g(j + 1));
+            if g0 <= 0.0 || g1 <= 0.0 {
+                return thin;
+            }
+            (g0.ln() + (x - j as f32) * (g1.ln() - g0.ln())).exp()
+        };
+        let target = at_a / k2;
+        let g0 = g(0);
+        if g0.is_nan() || g0 <= 0.0 {
+            return thin;
+        }
+        let y = if target <= g0 {
+            target / g0 * y_at(0)
+        } else {
+            // The last sample whose absorption is at most the target.
+            let (mut lo, mut hi) = (0usize, last);
+            if g(hi) <= target {
+                return (y_at(last) / a).min(1.0);
+            }
+            while hi - lo > 1 {
+                let mid = (lo + hi) / 2;
+                if g(mid) <= target {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let (l0, l1) = (g(lo).ln(), g(hi).ln());
+            let t = if l1 > l0 {
+                (target.ln() - l0) / (l1 - l0)
+            } else {
+                0.0
+            };
+            (Y_FIRST + (lo as f32 + t) / Y_PER_OCTAVE).exp2()
+        };
+        (y / a).clamp(0.0, 1.0)
+    }
+
+    pub fn bytes(&self) -> usize {
+        self.absorbed.len() * std::mem::size_of::<f32>()
     }
 }
 
@@ -405,5 +560,62 @@ mod tests {
         assert!(table.values.iter().all(|v| (0.0..=1.0).contains(v)));
         let clear = SelfLightTable::build(&t, 16.0, 0.0, |_| 1.0);
         assert!(clear.values.iter().all(|&v| v == 1.0));
+    }
+
+    /// The hat's depths on a fine grid of `rays^2` rays, by its exact line integral.
+    fn fine_depths(value: f32, fine_per_voxel: f32, dir: Vec3, rays: usize) -> Vec<f32> {
+        let grid = BlobRays::new(N as f32, dir, rays, super::super::profile::HALF);
+        (0..rays * rays)
+            .map(|r| {
+                let start = grid.start(r % rays, r / rays);
+                value * fine_per_voxel * line_integral(start, dir, 0.0, BlobRays::chord())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_widening_table_solves_what_the_march_solves() {
+        use super::super::profile::widening_scale;
+        let start = std::time::Instant::now();
+        let table = widening_table();
+        eprintln!("built in {:?}", start.elapsed());
+        let mut r = rand_pcg::Pcg64Mcg::seed_from_u64(11);
+        // Against a converged solve (48 x 48 exact line integrals), the table and the
+        // 8 x 8 march, for flakes thin to opaque (a = gamma v f up to 64, a one-voxel
+        // level at gamma 10 whose voxel is full) and beyond.
+        for (a_max, table_bound, mean_bound) in [(64.0f32, 0.08f32, 0.005f64), (1000.0, 0.08, 0.01)]
+        {
+            let (mut worst, mut worst_march, mut sum, mut sum_march) = (0.0f32, 0.0f32, 0.0, 0.0);
+            let cases = 300;
+            for _ in 0..cases {
+                let dir = unit(&mut r);
+                let a = a_max * r.random_range(1e-4f32..1.0);
+                let k = 2f32.powf(r.random_range(0.01f32..7.0));
+                let truth = widening_scale(&fine_depths(a, 1.0, dir, 48), 1.0, k);
+                let march = widening_scale(&projected_depths(a, 1.0, dir), 1.0, k);
+                let got = table.scale(dir, a, k);
+                let (e, em) = ((got / truth - 1.0).abs(), (march / truth - 1.0).abs());
+                worst = worst.max(e);
+                worst_march = worst_march.max(em);
+                sum += e as f64;
+                sum_march += em as f64;
+            }
+            let n = cases as f64;
+            eprintln!(
+                "a up to {a_max}: table worst {worst:.2e} mean {:.2e}; march worst {worst_march:.2e} mean {:.2e}",
+                sum / n,
+                sum_march / n
+            );
+            assert!(worst < table_bound, "worst relative error {worst}");
+            assert!(sum / n < mean_bound);
+        }
+        // The thin limit, the unwidened case and bad input.
+        let d = Vec3::new(0.3, -0.5, 0.8).normalize();
+        assert!((table.scale(d, 1e-9, 4.0) * 16.0 - 1.0).abs() < 1e-4);
+        assert_eq!(table.scale(d, 5.0, 1.0), 1.0);
+        assert_eq!(table.scale(d, f32::NAN, 4.0), 1.0 / 16.0);
+        assert_eq!(table.scale(d, 0.0, 4.0), 1.0 / 16.0);
+        let huge = table.scale(d, 1e30, 4.0);
+        assert!(huge.is_finite() && (0.0..=1.0 / 16.0).contains(&huge));
     }
 }
