@@ -327,7 +327,10 @@ impl Scene {
         let cache =
             TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading).with_sky(sky);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
+        // In parallel: each flake's path is keyed by its id alone.
         let flakes = (0..count)
+            .into_par_iter()
+            .with_min_len(4096)
             .map(|id| {
                 let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
                 let prototype = r.random_range(0..snow_prototypes);

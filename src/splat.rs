@@ -21,7 +21,7 @@ use crate::texture::blob;
 /// Pixels per side of a screen tile.
 pub const TILE: u32 = 2;
 
-/// One widened flake as a camera ray sees it (72 bytes).
+/// One widened flake as a camera ray sees it (76 bytes).
 #[derive(Debug, Clone, Copy)]
 pub struct Splat {
     /// Camera-relative world directions to grid space (the instance's linear part).
@@ -35,6 +35,9 @@ pub struct Splat {
     pub colour: Vec3,
     /// Index in `Frame::instances`.
     pub instance: u32,
+    /// The instance's level (for the level view and the coverage channels), so that
+    /// compositing a splat reads no instance record.
+    pub level: u32,
     /// Distance from the camera to the flake's centre, metres.
     pub depth: f32,
 }
@@ -59,6 +62,18 @@ impl Splat {
     }
 }
 
+/// Interleaves the bits of `x` and `y` (16 each).
+fn morton(x: u32, y: u32) -> u64 {
+    let spread = |v: u32| {
+        let mut v = v as u64 & 0xffff;
+        v = (v | (v << 8)) & 0x00ff_00ff;
+        v = (v | (v << 4)) & 0x0f0f_0f0f;
+        v = (v | (v << 2)) & 0x3333_3333;
+        (v | (v << 1)) & 0x5555_5555
+    };
+    spread(x) | (spread(y) << 1)
+}
+
 /// The splats of one frame, binned by screen tile.
 #[derive(Debug, Default)]
 pub struct SplatSet {
@@ -72,15 +87,27 @@ pub struct SplatSet {
 
 impl SplatSet {
     /// Bins `splats` by the tiles that their instances' bounds (`bounds(instance)`)
-    /// cover.
+    /// cover. The records are first put in screen order (the Morton order of the
+    /// tile of their centre, then by instance), so that the splats of one tile, and
+    /// of its neighbours, lie together in memory.
     pub fn new(
         camera: &Camera,
         bounds: impl Fn(u32) -> Bounds + Sync,
-        splats: Vec<Splat>,
+        mut splats: Vec<Splat>,
     ) -> SplatSet {
         let tiles_x = camera.width.div_ceil(TILE);
         let tiles_y = camera.height.div_ceil(TILE);
         let tiles = (tiles_x * tiles_y) as usize;
+        splats.par_sort_by_cached_key(|s| {
+            let at = camera
+                .project(bounds(s.instance).center())
+                .filter(|(x, y)| x.is_finite() && y.is_finite());
+            let key = at.map_or(u64::MAX >> 32, |(x, y)| {
+                let clamp = |v: f32| (v.max(0.0) as u32 / TILE).min(0xffff);
+                morton(clamp(x), clamp(y))
+            });
+            (key, s.instance)
+        });
         // (tile, depth, splat) for every tile a splat covers, sorted: nearest first
         // in each tile, ties by splat (so by instance) for the same order on every
         // thread count.

@@ -573,6 +573,7 @@ fn splat_of(scene: &Scene, frame: &Frame, i: u32) -> Splat {
         peak,
         colour,
         instance: i,
+        level: inst.level,
         depth: inst.distance,
     }
 }
@@ -610,10 +611,9 @@ impl SplatCursor<'_> {
 /// exact integral of a medium whose emission is proportional to its density.
 fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
     let gamma = cx.scene.desc.shading.gamma;
-    let inst = &cx.frame.instances[s.instance as usize];
     let colour = match cx.emit {
         Emit::Shaded => s.colour,
-        Emit::Level => level_colour(inst.level),
+        Emit::Level => level_colour(s.level),
     };
     let x = gamma * c.depth;
     let before = acc.transmittance;
@@ -622,7 +622,7 @@ fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
     if cx.track {
         let cover = before - acc.transmittance;
         if cover > acc.best.0 {
-            acc.best = (cover, inst.level as i32);
+            acc.best = (cover, s.level as i32);
         }
     }
     if before > 0.5 && acc.transmittance <= 0.5 && x > 0.0 {
