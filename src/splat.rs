@@ -108,35 +108,56 @@ impl SplatSet {
             });
             (key, s.instance)
         });
-        // (tile, depth, splat) for every tile a splat covers, sorted: nearest first
-        // in each tile, ties by splat (so by instance) for the same order on every
-        // thread count.
-        let mut entries: Vec<(u32, u32, u32)> = splats
+        // Every tile a splat covers, by a counting sort on the tile (count, offsets,
+        // place; O(entries), in the splats' order within a tile); then each tile's
+        // list is sorted nearest first, ties by splat (so by instance), for the same
+        // order on every thread count.
+        let windows: Vec<Option<(u32, u32, u32, u32)>> = splats
             .par_iter()
-            .enumerate()
             .with_min_len(4096)
-            .flat_map_iter(|(k, s)| {
-                let window = camera.window(&bounds(s.instance), 0);
-                let depth = s.depth.to_bits();
-                window
-                    .into_iter()
-                    .flat_map(move |(x0, y0, x1, y1)| {
-                        let (tx0, ty0) = (x0 / TILE, y0 / TILE);
-                        let (tx1, ty1) = ((x1 - 1) / TILE, (y1 - 1) / TILE);
-                        (ty0..=ty1).flat_map(move |ty| (tx0..=tx1).map(move |tx| (tx, ty)))
+            .map(|s| {
+                camera
+                    .window(&bounds(s.instance), 0)
+                    .map(|(x0, y0, x1, y1)| {
+                        (x0 / TILE, y0 / TILE, (x1 - 1) / TILE, (y1 - 1) / TILE)
                     })
-                    .map(move |(tx, ty)| (ty * tiles_x + tx, depth, k as u32))
             })
             .collect();
-        entries.par_sort_unstable();
+        let tiles_of = |w: &(u32, u32, u32, u32)| {
+            let &(tx0, ty0, tx1, ty1) = w;
+            (ty0..=ty1).flat_map(move |ty| (tx0..=tx1).map(move |tx| (ty * tiles_x + tx) as usize))
+        };
         let mut start = vec![0u32; tiles + 1];
-        for &(tile, _, _) in &entries {
-            start[tile as usize + 1] += 1;
+        for w in windows.iter().flatten() {
+            for i in tiles_of(w) {
+                start[i + 1] += 1;
+            }
         }
         for i in 0..tiles {
             start[i + 1] += start[i];
         }
-        let items = entries.into_iter().map(|(_, _, k)| k).collect();
+        let mut next = start.clone();
+        let mut items = vec![0u32; start[tiles] as usize];
+        for (k, w) in windows.iter().enumerate() {
+            if let Some(w) = w {
+                for i in tiles_of(w) {
+                    items[next[i] as usize] = k as u32;
+                    next[i] += 1;
+                }
+            }
+        }
+        drop((windows, next));
+        // Nearest first within each tile.
+        let mut lists: Vec<&mut [u32]> = Vec::with_capacity(tiles);
+        let mut rest = items.as_mut_slice();
+        for i in 0..tiles {
+            let (list, tail) = rest.split_at_mut((start[i + 1] - start[i]) as usize);
+            lists.push(list);
+            rest = tail;
+        }
+        lists.par_iter_mut().with_min_len(64).for_each(|list| {
+            list.sort_unstable_by_key(|&k| (splats[k as usize].depth.to_bits(), k));
+        });
         SplatSet {
             splats,
             tiles_x,
