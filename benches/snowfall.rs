@@ -212,7 +212,7 @@ fn bvh_refit_or_rebuild(c: &mut Criterion) {
             .instances
             .iter()
             .map(|i| {
-                let flake = &scene.flakes[i.flake as usize];
+                let flake = scene.flake(i.flake);
                 let rel = scene.relative_position(&flake.path, t);
                 let rotation = scene.fall.rotation(&flake.path, t);
                 scene

@@ -256,7 +256,7 @@ pub fn export(args: ExportArgs) -> Result<()> {
     summary.frame = frame;
     summary.time_s = scene.time(frame);
     summary.flakes = prepared.instances.len();
-    summary.simulated = scene.flakes.len() + scene.objects.len();
+    summary.simulated = scene.flake_count() + scene.objects.len();
     summary.polygons = counts.polygons;
     summary.triangles = counts.triangles;
     summary.vertices = counts.vertices;

@@ -276,10 +276,12 @@ pub struct FallPath {
     pub start: DVec3,
     /// Steady velocity (m/s): wind plus the scaled terminal velocity downwards.
     pub drift: DVec3,
-    /// Orientation at t = 0 (flake space to world), uniform over rotations.
-    pub orientation: Quat,
-    /// Unit tumble axis in flake space.
-    pub tumble_axis: Vec3,
+    /// The draws of the orientation at t = 0 ([`FallPath::orientation`]): kept as
+    /// drawn, so that placing a flake that turns out not to be in view costs no
+    /// trigonometry.
+    orientation_draws: [f64; 3],
+    /// The draws of the tumble axis ([`FallPath::tumble_axis`]).
+    tumble_draws: [f64; 2],
     /// Tumble rate, radians per second.
     pub tumble_rate: f64,
     /// Unit horizontal direction of the sway.
@@ -290,6 +292,18 @@ pub struct FallPath {
     pub sway_phase: f64,
     /// Time offset (seconds) at which this flake sees the shared gusts.
     pub gust_offset: f64,
+}
+
+impl FallPath {
+    /// Orientation at t = 0 (flake space to world), uniform over rotations.
+    pub fn orientation(&self) -> Quat {
+        uniform_rotation(self.orientation_draws)
+    }
+
+    /// Unit tumble axis in flake space, uniform over directions.
+    pub fn tumble_axis(&self) -> Vec3 {
+        uniform_direction(self.tumble_draws)
+    }
 }
 
 /// One sinusoid `amplitude * sin(omega * t + phase)` of the gust velocity (m/s).
@@ -346,25 +360,19 @@ impl FallModel {
         let d = &self.desc;
 
         // Step 1: start, uniform in the region.
-        let local = DVec3::new(
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-            r.random_range(-1.0..1.0),
-        ) * self.region.half.as_dvec3();
-        let start = self.region.center + self.region.axes.as_dmat3() * local;
+        let start = self.draw_start(&mut r);
 
         // Step 2: steady drift.
-        let speed = f64::from(finite_or(speed, 0.0)) * f64::from(finite_or(d.speed_scale, 1.0));
-        let wind = if d.wind.is_finite() {
-            d.wind.as_dvec3()
-        } else {
-            DVec3::ZERO
-        };
-        let drift = wind - DVec3::Y * speed;
+        let drift = self.drift(speed);
 
-        // Step 3: orientation and tumble.
-        let orientation = uniform_rotation(&mut r);
-        let tumble_axis = uniform_direction(&mut r);
+        // Step 3: orientation and tumble (drawn now, turned into a rotation and an
+        // axis when asked).
+        let orientation_draws = [
+            r.random(),
+            r.random_range(0.0..TAU),
+            r.random_range(0.0..TAU),
+        ];
+        let tumble_draws = [r.random_range(-1.0..1.0), r.random_range(0.0..TAU)];
         let tumble_rate =
             f64::from(finite_or(d.tumble_deg_per_s, 0.0)).to_radians() * r.random_range(0.5..1.5);
 
@@ -378,14 +386,29 @@ impl FallModel {
             id,
             start,
             drift,
-            orientation,
-            tumble_axis,
+            orientation_draws,
+            tumble_draws,
             tumble_rate,
             sway_dir: DVec3::new(theta.cos(), 0.0, theta.sin()),
             sway_omega: TAU / sway_period,
             sway_phase,
             gust_offset,
         }
+    }
+
+    /// Flake `id`'s start ([`FallPath::start`]) alone, without the rest of its path.
+    pub fn start(&self, id: u32) -> DVec3 {
+        self.draw_start(&mut rng(self.seed, Stream::Fall, &[u64::from(id)]))
+    }
+
+    /// The first draws of a flake's stream: its start, uniform in the region.
+    fn draw_start(&self, r: &mut Pcg64Mcg) -> DVec3 {
+        let local = DVec3::new(
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+            r.random_range(-1.0..1.0),
+        ) * self.region.half.as_dvec3();
+        self.region.center + self.region.axes.as_dmat3() * local
     }
 
     /// Wrapped world position of the flake centre at time t (seconds).
@@ -401,6 +424,46 @@ impl FallModel {
         let sway = sway_amplitude
             * ((path.sway_omega * t + path.sway_phase).sin() - path.sway_phase.sin());
         path.start + path.drift * t + gust + path.sway_dir * sway
+    }
+
+    /// The part of [`FallModel::position_unwrapped`] that every flake of one drift
+    /// shares at time `t`: `drift t + G(t) - G(0)`, `G` the gusts' antiderivative.
+    /// A flake's own displacement from its start differs from it by at most
+    /// [`FallModel::shared_deviation`] (its gust offset and its sway).
+    pub fn shared_displacement(&self, drift: DVec3, t: f64) -> DVec3 {
+        drift * t + self.gust_integral(t) - self.gust_integral(0.0)
+    }
+
+    /// A bound (metres) on how far a flake's displacement departs from
+    /// [`FallModel::shared_displacement`] of its drift: the gusts seen up to a tenth of
+    /// their period early or late (`|G(t + tau) - G(t)| + |G(tau) - G(0)|`, each at
+    /// most `|tau|` times the gusts' peak speed, `sqrt 2` times the larger axis's sum
+    /// of amplitudes) and the sway (at most twice its amplitude), on each axis of any
+    /// frame. Infinite when a setting is not finite.
+    pub fn shared_deviation(&self) -> f64 {
+        let tau = 0.1 * f64::from(positive_or(self.desc.gust_period, 1.0));
+        let axis = |a: usize| -> f64 { self.gusts[a].iter().map(|g| g.amplitude.abs()).sum() };
+        let peak = std::f64::consts::SQRT_2 * axis(0).max(axis(1));
+        let sway = 2.0 * f64::from(finite_or(self.desc.sway, 0.0)).abs();
+        let bound = 2.0 * tau * peak + sway;
+        if bound.is_finite() {
+            bound
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    /// The steady drift (m/s) of a flake of terminal velocity `speed` (before
+    /// `speed_scale`): the wind plus its fall.
+    pub fn drift(&self, speed: f32) -> DVec3 {
+        let d = &self.desc;
+        let speed = f64::from(finite_or(speed, 0.0)) * f64::from(finite_or(d.speed_scale, 1.0));
+        let wind = if d.wind.is_finite() {
+            d.wind.as_dvec3()
+        } else {
+            DVec3::ZERO
+        };
+        wind - DVec3::Y * speed
     }
 
     /// Velocity (m/s) of the flake centre at time t: the time derivative of
@@ -423,7 +486,7 @@ impl FallModel {
         // not only of the rotation) so that late times keep full f32 precision.
         let angle = (path.tumble_rate * t).rem_euclid(2.0 * TAU);
         let angle = if angle.is_finite() { angle as f32 } else { 0.0 };
-        (path.orientation * Quat::from_axis_angle(path.tumble_axis, angle)).normalize()
+        (path.orientation() * Quat::from_axis_angle(path.tumble_axis(), angle)).normalize()
     }
 
     /// Maps flake space (MILLIMETRES, flake centred on origin) to world (metres): scale
@@ -466,10 +529,7 @@ fn positive_or(x: f32, fallback: f32) -> f32 {
 }
 
 /// A uniform random rotation (Shoemake 1992, Graphics Gems III).
-fn uniform_rotation(r: &mut Pcg64Mcg) -> Quat {
-    let u1: f64 = r.random();
-    let a: f64 = r.random_range(0.0..TAU);
-    let b: f64 = r.random_range(0.0..TAU);
+fn uniform_rotation([u1, a, b]: [f64; 3]) -> Quat {
     let (s1, s2) = ((1.0 - u1).sqrt(), u1.sqrt());
     Quat::from_xyzw(
         (s1 * a.sin()) as f32,
@@ -480,10 +540,8 @@ fn uniform_rotation(r: &mut Pcg64Mcg) -> Quat {
     .normalize()
 }
 
-/// A uniform random unit vector.
-fn uniform_direction(r: &mut Pcg64Mcg) -> Vec3 {
-    let z: f64 = r.random_range(-1.0..1.0);
-    let phi: f64 = r.random_range(0.0..TAU);
+/// A uniform random unit vector, from `z` uniform in [-1, 1) and `phi` in [0, 2 pi).
+fn uniform_direction([z, phi]: [f64; 2]) -> Vec3 {
     let s = (1.0 - z * z).max(0.0).sqrt();
     Vec3::new((s * phi.cos()) as f32, (s * phi.sin()) as f32, z as f32).normalize_or(Vec3::Z)
 }

@@ -45,6 +45,7 @@ pub(crate) mod camera;
 #[doc(hidden)]
 pub mod cli;
 pub mod config;
+pub(crate) mod cull;
 pub mod error;
 pub(crate) mod export;
 pub(crate) mod fall;

@@ -336,7 +336,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     let integrator = Integrator::for_scene(&scene.desc);
     let encoding = crate::output::encoding(&scene.desc.output);
     let mut summary = RunSummary {
-        flakes_total: scene.flakes.len(),
+        flakes_total: scene.flake_count(),
         first_frame: scene.desc.output.first_frame,
         out_dir: opts.out_dir.to_path_buf(),
         resumed: opts.resume.is_some(),

@@ -80,8 +80,15 @@ pub struct Scene {
     pub prototypes: Arc<Vec<Prototype>>,
     pub cache: TextureCache,
     pub fall: FallModel,
-    pub flakes: Vec<Flake>,
-    /// Instance ids `flakes.len() + j` in a frame are `objects[j]`.
+    /// Flakes simulated: ids `0..flake_count`, each made from its id alone
+    /// ([`Scene::flake`]), none stored.
+    flake_count: u32,
+    /// The snow's prototypes (the first `snow_prototypes` of `prototypes`).
+    snow_prototypes: u32,
+    /// The flakes binned by prototype and start, so that a frame places only those
+    /// that may be in view ([`crate::cull`]).
+    cells: crate::cull::FlakeCells,
+    /// Instance ids `flake_count + j` in a frame are `objects[j]`.
     pub objects: Vec<PlacedObject>,
     /// Unit direction toward the light, world space.
     pub to_light: Vec3,
@@ -132,7 +139,7 @@ impl PrototypeGeometry {
 /// A flake in one frame.
 #[derive(Debug, Clone)]
 pub struct Instance {
-    /// Index into `Scene::flakes`, or `flakes.len() + j` for `Scene::objects[j]`.
+    /// A flake id ([`Scene::flake`]), or `flake_count() + j` for `Scene::objects[j]`.
     pub flake: u32,
     pub prototype: u32,
     pub level: u32,
@@ -327,33 +334,82 @@ impl Scene {
         let cache =
             TextureCache::new(prototypes.clone(), &desc.texture, &desc.shading).with_sky(sky);
         let fall = FallModel::new(&desc.fall, desc.seed, region);
-        // In parallel: each flake's path is keyed by its id alone.
-        let flakes = (0..count)
-            .into_par_iter()
-            .with_min_len(4096)
-            .map(|id| {
-                let mut r = rng(desc.seed, Stream::Fall, &[id as u64, 0xF1A]);
-                let prototype = r.random_range(0..snow_prototypes);
-                let proto = &prototypes[prototype as usize];
-                let speed = terminal_velocity(proto.kind, proto.size_mm);
-                Flake {
-                    prototype,
-                    path: fall.path(id, speed),
-                }
+        // Each flake's prototype and path come from its id alone (Scene::flake);
+        // the flakes are binned here by the cell of their start, and their paths
+        // made for the flakes a frame may see.
+        let drifts = (0..snow_prototypes)
+            .map(|p| {
+                let proto = &prototypes[p as usize];
+                fall.drift(terminal_velocity(proto.kind, proto.size_mm))
             })
             .collect();
+        let cells = crate::cull::FlakeCells::new(&fall, count, drifts, |id| {
+            (
+                flake_prototype(desc.seed, snow_prototypes, id),
+                fall.start(id),
+            )
+        });
         Ok(Scene {
             desc: desc.clone(),
             camera,
             prototypes,
             cache,
             fall,
-            flakes,
+            flake_count: count,
+            snow_prototypes,
+            cells,
             objects,
             to_light: -desc.light.direction.normalize(),
             geometry,
             widened,
         })
+    }
+
+    /// Flakes simulated (ids `0..flake_count()`).
+    pub fn flake_count(&self) -> usize {
+        self.flake_count as usize
+    }
+
+    /// Flake `id`: its prototype and fall path, made from the seed and the id.
+    pub fn flake(&self, id: u32) -> Flake {
+        make_flake(
+            self.desc.seed,
+            self.snow_prototypes,
+            &self.prototypes,
+            &self.fall,
+            id,
+        )
+    }
+
+    /// The flakes that may be in view at time `t` ([`crate::cull`]), in id order.
+    fn candidates(&self, t: f64) -> Vec<u32> {
+        // Per prototype, its half extent and coarsest voxel (metres).
+        let sizes: Vec<(f64, f64)> = (0..self.snow_prototypes)
+            .map(|p| {
+                let f = self.cache.frame(p);
+                let fine = f.fine_voxel() as f64 * 1e-3;
+                (
+                    f.half_extent as f64 * 1e-3,
+                    fine * (1u64 << (f.levels() - 1)) as f64,
+                )
+            })
+            .collect();
+        self.cells.candidates(
+            &self.fall,
+            &self.camera,
+            self.desc.camera.position.as_dvec3(),
+            self.desc.camera.far,
+            t,
+            |p, d| {
+                let (half, coarsest) = sizes[p];
+                crate::cull::bound_radius(&self.camera, half, coarsest, d)
+            },
+        )
+    }
+
+    /// Bytes the simulated flakes take between frames (their cells).
+    pub fn flake_bytes(&self) -> usize {
+        self.cells.bytes()
     }
 
     /// Prototype `p`'s triangles, built by the first caller.
@@ -506,18 +562,20 @@ impl Scene {
         let start = Instant::now();
         // Step 1: positions and orientations; keep what the camera can see.
         let forced = self.desc.texture.level;
-        // In parallel over the flakes; the order stays the flakes' own.
-        let placed: Vec<(u32, Vec3, LevelPick)> = self
-            .flakes
+        // Only the flakes that may be in view (crate::cull), in parallel; the order
+        // stays the flakes' own.
+        let candidates = self.candidates(t);
+        let placed: Vec<(u32, u32, Vec3, LevelPick)> = candidates
             .par_iter()
-            .enumerate()
-            .with_min_len(4096)
-            .filter_map(|(id, flake)| {
+            .with_min_len(1024)
+            .filter_map(|&id| {
+                let flake = self.flake(id);
                 let rel = self.relative_position(&flake.path, t);
                 self.visible_level(flake.prototype, rel, forced)
-                    .map(|pick| (id as u32, rel, pick))
+                    .map(|pick| (id, flake.prototype, rel, pick))
             })
             .collect();
+        drop(candidates);
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
@@ -534,7 +592,7 @@ impl Scene {
         };
         let mut needed: Vec<(u32, u32)> = placed
             .iter()
-            .flat_map(|(id, _, pick)| levels_of(self.flakes[*id as usize].prototype, pick))
+            .flat_map(|(_, p, _, pick)| levels_of(*p, pick))
             .chain(
                 placed_objects
                     .iter()
@@ -550,8 +608,8 @@ impl Scene {
             // took an instance's task while building must not wait on its own build.
             let mut widened: Vec<u32> = placed
                 .iter()
-                .filter(|(_, _, pick)| pick.blow_up > 1.0)
-                .map(|(id, _, _)| self.flakes[*id as usize].prototype)
+                .filter(|(_, _, _, pick)| pick.blow_up > 1.0)
+                .map(|(_, p, _, _)| *p)
                 .chain(
                     placed_objects
                         .iter()
@@ -581,14 +639,14 @@ impl Scene {
         let made: Vec<(Instance, Option<Instance>)> = placed
             .par_iter()
             .with_min_len(1024)
-            .map(|&(id, rel, pick)| {
-                let flake = &self.flakes[id as usize];
+            .map(|&(id, p, rel, pick)| {
+                let flake = self.flake(id);
                 let rotation: Quat = self.fall.rotation(&flake.path, t);
-                self.make_instances((id, flake.prototype), rel, rotation, pick, fade)
+                self.make_instances((id, p), rel, rotation, pick, fade)
             })
             .collect();
         let mut instances: Vec<Instance> = Vec::with_capacity(placed.len());
-        let first_object = self.flakes.len() as u32;
+        let first_object = self.flake_count;
         let objects = placed_objects.iter().map(|&(j, rel, rotation, pick)| {
             let id = (first_object + j as u32, self.objects[j].prototype);
             self.make_instances(id, rel, rotation, pick, |inst| inst)
@@ -810,6 +868,29 @@ impl Scene {
             twin: None,
         }
     }
+}
+
+/// Flake `id` of a scene: its prototype (one of the first `snow_prototypes`) and its
+/// fall path, from the seed and the id alone.
+fn make_flake(
+    seed: u64,
+    snow_prototypes: u32,
+    prototypes: &[Prototype],
+    fall: &FallModel,
+    id: u32,
+) -> Flake {
+    let prototype = flake_prototype(seed, snow_prototypes, id);
+    let proto = &prototypes[prototype as usize];
+    let speed = terminal_velocity(proto.kind, proto.size_mm);
+    Flake {
+        prototype,
+        path: fall.path(id, speed),
+    }
+}
+
+/// The prototype of flake `id` (one of the first `snow_prototypes`).
+fn flake_prototype(seed: u64, snow_prototypes: u32, id: u32) -> u32 {
+    rng(seed, Stream::Fall, &[id as u64, 0xF1A]).random_range(0..snow_prototypes)
 }
 
 /// A prototype from an OBJ file: its triangles scaled so the largest dimension of
@@ -1052,11 +1133,63 @@ mod tests {
     #[test]
     fn a_count_fixes_the_number_of_flakes() {
         let desc = crate::config::parse("[snow]\ncount = 123", Path::new("t.toml")).expect("valid");
-        assert_eq!(Scene::new(&desc).expect("scene").flakes.len(), 123);
+        assert_eq!(Scene::new(&desc).expect("scene").flake_count(), 123);
         let desc = crate::config::parse("[snow]\ndensity = 2", Path::new("t.toml")).expect("valid");
         let scene = Scene::new(&desc).expect("scene");
         let expected = 2.0 * scene.fall.region().volume();
-        assert!((scene.flakes.len() as f32 - expected).abs() <= 1.0);
+        assert!((scene.flake_count() as f32 - expected).abs() <= 1.0);
+    }
+
+    /// The cells spare flakes but never one in view: at early and late times, with
+    /// wind, gusts, sway and widened far flakes, every flake that the exact test
+    /// places is a candidate, and the candidates are well under all flakes.
+    #[test]
+    fn the_cells_keep_every_flake_in_view() {
+        for (extra, spares) in [
+            ("", true),
+            ("[fall]\nwind = [2.5, 0.3, -1.0]\ngust = 0.8\ngust_period = 2\nsway = 0.05", true),
+            // Gusts so strong that a flake may be metres off the shared path: every
+            // cell is a candidate.
+            ("[fall]\nwind = [2.5, 0.3, -1.0]\ngust = 3\ngust_period = 2\nsway = 0.3", false),
+            ("[camera]\nposition = [0, 1, 0]\ntarget = [1, 0.2, 0.3]\nfov_deg = 70\nfar = 30\n[output]\nwidth = 64\nheight = 20\n[snow]\ndensity = 3\n[fall]\ngust = 1", true),
+        ] {
+            let text = format!("[snow]\ndensity = 400\nsize_mm = [2, 9]\n{extra}");
+            let text = if extra.contains("[snow]") {
+                extra.to_string()
+            } else {
+                text
+            };
+            let desc = crate::config::parse(&text, Path::new("t.toml")).expect("valid");
+            let scene = Scene::new(&desc).expect("scene");
+            let n = scene.flake_count() as u32;
+            for t in [0.0, 0.7, 13.3, 977.1, 1.0e6] {
+                let candidates = scene.candidates(t);
+                assert!(candidates.windows(2).all(|w| w[0] < w[1]));
+                let seen: Vec<u32> = (0..n)
+                    .filter(|&id| {
+                        let f = scene.flake(id);
+                        let rel = scene.relative_position(&f.path, t);
+                        scene.visible_level(f.prototype, rel, None).is_some()
+                    })
+                    .collect();
+                let missing = seen
+                    .iter()
+                    .filter(|id| candidates.binary_search(id).is_err())
+                    .count();
+                assert_eq!(missing, 0, "{extra:?} t {t}: {missing} of {} flakes in view missed", seen.len());
+                eprintln!(
+                    "{extra:?} t {t}: {} in view, {} candidates, {n} simulated",
+                    seen.len(),
+                    candidates.len()
+                );
+                assert!(
+                    !spares || candidates.len() < n as usize * 3 / 4,
+                    "{extra:?} t {t}: {} candidates of {n} ({} in view)",
+                    candidates.len(),
+                    seen.len()
+                );
+            }
+        }
     }
 
     #[test]

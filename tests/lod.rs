@@ -98,7 +98,7 @@ fn a_texture_level_draws_every_flake_at_it_and_an_objects_own_level_wins() {
             + "\n[[object]]\nposition = [0.0, 0.0, 0.3]\nlevel = 4\n[[object]]\nposition = [0.01, 0.0, 0.4]\n";
         let scene = scene_of(&text);
         let frame = prepare(&scene, 0);
-        let snow = scene.flakes.len() as u32;
+        let snow = scene.flake_count() as u32;
         assert!(frame.instances.len() > 100, "{}", frame.instances.len());
         for inst in &frame.instances {
             let expected = if inst.flake == snow { 4 } else { 2 };

@@ -54,7 +54,7 @@ fn small_frames_show_flakes_and_every_pixel_is_finite() {
 #[test]
 fn no_flakes_at_all_gives_the_sky() {
     let scene = Scene::new(&small_with(&[("snow", "density = 0")])).unwrap();
-    assert!(scene.flakes.is_empty());
+    assert_eq!(scene.flake_count(), 0);
     let film = render_one(&scene, 0);
     assert_finite(&film);
     // Top row is the sky's top colour, bottom row its bottom colour.
@@ -191,7 +191,7 @@ fn a_one_pixel_image_of_many_flakes_renders() {
     // (it once took minutes).
     let desc = common::scene("[output]\nwidth = 1\nheight = 1\nframes = 1\n");
     let scene = Scene::new(&desc).unwrap();
-    assert!(scene.flakes.len() > 100_000);
+    assert!(scene.flake_count() > 100_000);
     let film = render_one(&scene, 0);
     assert_finite(&film);
 }

@@ -1186,7 +1186,7 @@ fn lod_tables(
     let tracked = if base.objects.is_empty() {
         None
     } else {
-        Some(Scene::new(base)?.flakes.len() as u32)
+        Some(Scene::new(base)?.flake_count() as u32)
     };
     tables.tracked = tracked.is_some();
     let levels = base.texture.resolution.trailing_zeros() + 1;
