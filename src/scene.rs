@@ -630,38 +630,45 @@ impl Scene {
 
         // Step 3: instances and their bounds, then the BVH.
         let start = Instant::now();
-        // Each flake's instance (or blended pair) in parallel, in the flakes' order;
-        // a pair's twin links are set once they have their places.
+        // Each flake's instance (or blended pair) in parallel, in the flakes' order,
+        // straight into the frame's list; a pair's twin links are set once they have
+        // their places (the finer twin is marked by TWIN_NEXT until then).
         let fade = |mut inst: Instance| {
             inst.density_scale *= self.fade(inst.distance);
             inst
         };
-        let made: Vec<(Instance, Option<Instance>)> = placed
+        let pair = |(first, second): (Instance, Option<Instance>)| {
+            let mut first = first;
+            if second.is_some() {
+                first.twin = Some(TWIN_NEXT);
+            }
+            std::iter::once(first).chain(second)
+        };
+        let mut instances: Vec<Instance> = placed
             .par_iter()
             .with_min_len(1024)
-            .map(|&(id, p, rel, pick)| {
+            .flat_map_iter(|&(id, p, rel, pick)| {
                 let flake = self.flake(id);
                 let rotation: Quat = self.fall.rotation(&flake.path, t);
-                self.make_instances((id, p), rel, rotation, pick, fade)
+                pair(self.make_instances((id, p), rel, rotation, pick, fade))
             })
             .collect();
-        let mut instances: Vec<Instance> = Vec::with_capacity(placed.len());
+        drop(placed);
         let first_object = self.flake_count;
-        let objects = placed_objects.iter().map(|&(j, rel, rotation, pick)| {
+        for &(j, rel, rotation, pick) in &placed_objects {
             let id = (first_object + j as u32, self.objects[j].prototype);
-            self.make_instances(id, rel, rotation, pick, |inst| inst)
-        });
-        for (first, second) in made.into_iter().chain(objects) {
-            match second {
-                None => instances.push(first),
-                Some(mut second) => {
-                    let i = instances.len() as u32;
-                    let mut first = first;
-                    first.twin = Some(i + 1);
-                    second.twin = Some(i);
-                    instances.push(first);
-                    instances.push(second);
-                }
+            instances.extend(pair(
+                self.make_instances(id, rel, rotation, pick, |inst| inst),
+            ));
+        }
+        let mut i = 0;
+        while i < instances.len() {
+            if instances[i].twin == Some(TWIN_NEXT) {
+                instances[i].twin = Some(i as u32 + 1);
+                instances[i + 1].twin = Some(i as u32);
+                i += 2;
+            } else {
+                i += 1;
             }
         }
         let frame = self.assemble(index, instances, bvh);
@@ -887,6 +894,9 @@ fn make_flake(
         path: fall.path(id, speed),
     }
 }
+
+/// While a frame's instances are made: "my twin is the next instance".
+const TWIN_NEXT: u32 = u32::MAX;
 
 /// The prototype of flake `id` (one of the first `snow_prototypes`).
 fn flake_prototype(seed: u64, snow_prototypes: u32, id: u32) -> u32 {
