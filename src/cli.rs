@@ -13,7 +13,7 @@ use clap::{Parser, Subcommand};
 
 use crate::config;
 use crate::error::{Error, Result};
-use crate::frames::{parse_frames, parse_levels};
+use crate::frames::{parse_frame_list, parse_levels};
 use crate::inspect::{check_options, parse_orientations, InspectOptions};
 use crate::progress::{Mode, Progress};
 use crate::render::{render_sequence, Event, SequenceOptions};
@@ -66,7 +66,22 @@ pub enum Command {
     /// every Nth frame, each tile labelled with its frame number.
     #[command(after_help = AFTER_HELP)]
     Preview(crate::preview::PreviewArgs),
+    /// Report what a render's output folder holds: the scene, the frames expected,
+    /// done (verified), missing, corrupt or untrusted, and claimed. Exit 0 when the
+    /// shot is complete, 3 when it is not.
+    #[command(after_help = STATUS_AFTER_HELP)]
+    Status(crate::status::StatusArgs),
 }
+
+/// What `status --help` prints after its flags.
+const STATUS_AFTER_HELP: &str = "\
+Exit codes:
+  0  the shot is complete: every frame file is in place and verified
+  3  the shot is not complete (frames missing, corrupt, untrusted)
+  1  a failure while reading
+  2  bad input (not a render's output folder)
+
+Every flag: docs/guide.md; the JSON schema: docs/farm.md.";
 
 #[derive(Debug, clap::Args)]
 pub struct SelectArgs {
@@ -141,12 +156,35 @@ pub struct InspectArgs {
 pub struct RenderArgs {
     /// The scene config (TOML); every key is documented in docs/config.md.
     pub config: PathBuf,
-    /// Frames to render by number (from `output.first_frame`, default 0), as a Rust
-    /// range: `A..B` renders A up to but not including B; `A..` runs to the end of
-    /// the shot, `..B` starts at its first frame, `K` renders frame K alone. Default:
-    /// the whole shot.
-    #[arg(long, value_name = "A..B")]
+    /// Frames to render by number (from `output.first_frame`, default 0): `A..B`
+    /// renders A up to but not including B; `A..` runs to the end of the shot, `..B`
+    /// starts at its first frame, `K` renders frame K alone; `A..B:S` every S-th frame
+    /// from A; and comma-separated lists of these (`1,5,9`, `0..10,20..30`).
+    /// Default: the whole shot.
+    #[arg(long, value_name = "LIST")]
     pub frames: Option<String>,
+    /// The order frames are rendered in: `ascending`, or `binary` (the first, the
+    /// last, the middle, then the quarters, ...: a shot stopped part way already
+    /// shows its whole length).
+    #[arg(long, value_name = "ORDER")]
+    pub order: Option<String>,
+    /// Render only this worker's share of the frames: `I/N` takes the frames at
+    /// positions I, I+N, I+2N, ... of the list (in render order; 0 <= I < N). `auto`
+    /// takes I and N from a Slurm job array (SLURM_ARRAY_TASK_*) or a Kubernetes
+    /// Indexed Job (JOB_COMPLETION_INDEX, with N from `auto/N` or SNOWFALL_SHARDS).
+    #[arg(long, value_name = "I/N|auto", conflicts_with = "claim")]
+    pub shard: Option<String>,
+    /// Share the frames with any other workers rendering into the folder: each frame
+    /// is claimed (DIR/.claims/NNNN, made with O_EXCL) before it is rendered; frames
+    /// done or claimed by a live worker are passed over, and a claim whose lease ran
+    /// out is taken over. Skips the frames in place, as --resume does.
+    #[arg(long)]
+    pub claim: bool,
+    /// Seconds a claim lasts without its holder's heartbeat (every quarter of it)
+    /// before another worker takes it over, 1 to 86400; also how old another host's
+    /// temporary file must be to count as stale. Default: 120.
+    #[arg(long, value_name = "SECONDS")]
+    pub lease: Option<String>,
     /// The folder that receives the frames. Default: out/NAME, the scene's name.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -210,6 +248,25 @@ pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> R
     Ok(())
 }
 
+/// The order `render` takes its frames in (`--order`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    Ascending,
+    Binary,
+}
+
+/// Parses `--order` (`ascending` or `binary`; default ascending).
+pub fn parse_order(text: Option<&str>) -> Result<Order> {
+    match text.map(str::trim) {
+        None | Some("ascending") => Ok(Order::Ascending),
+        Some("binary") => Ok(Order::Binary),
+        Some(other) => Err(Error::input(format!(
+            "{other:?} is not an order; allowed: \"ascending\", or \"binary\" (the first frame, the last, the middle, then the quarters, ...)"
+        ))
+        .at("--order")),
+    }
+}
+
 /// Most worker threads `--threads` accepts (each thread has its own stack).
 pub const MAX_THREADS: usize = 256;
 
@@ -253,8 +310,9 @@ pub fn apply_render_flags(
     Ok(())
 }
 
-/// Runs the command line; returns the process exit code's error, if any.
-pub fn run(cli: Cli) -> Result<()> {
+/// Runs the command line; returns the process exit code (0, or 3 for `status` of a
+/// shot that is not complete), or the error that carries it.
+pub fn run(cli: Cli) -> Result<i32> {
     match cli.command {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
@@ -262,7 +320,15 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Select(args) => select(args),
         Command::Export(args) => crate::export::export(args),
         Command::Preview(args) => crate::preview::preview(args),
+        Command::Status(args) => {
+            return Ok(if crate::status::status(&args)? {
+                0
+            } else {
+                crate::status::INCOMPLETE
+            })
+        }
     }
+    .map(|()| 0)
 }
 
 /// Checks `--threads` and makes the pool.
@@ -370,17 +436,32 @@ fn render(args: RenderArgs) -> Result<()> {
     let mut desc = config::load_with_flags(&args.config, &args.set, &format)?;
     apply_render_flags(&mut desc, args.renderer.as_deref(), args.spp.as_deref())?;
     apply_memory_budget(&mut desc, args.memory_budget.as_deref())?;
-    let frames = match &args.frames {
-        Some(f) => parse_frames(f, desc.output.first_frame, desc.output.frames)?,
-        None => 0..desc.output.frames,
+    let mut frames: Vec<u32> = match &args.frames {
+        Some(f) => parse_frame_list(f, desc.output.first_frame, desc.output.frames)?,
+        None => (0..desc.output.frames).collect(),
     };
+    if parse_order(args.order.as_deref())? == Order::Binary {
+        frames = crate::frames::binary_order(&frames);
+    }
+    if let Some(text) = &args.shard {
+        let shard = crate::farm::resolve_shard(crate::farm::parse_shard(text)?, &|name| {
+            std::env::var(name).ok()
+        })?;
+        frames = shard.select(&frames);
+    }
+    let lease = args
+        .lease
+        .as_deref()
+        .map(crate::farm::parse_lease)
+        .transpose()?
+        .unwrap_or(crate::farm::DEFAULT_LEASE);
     let out_dir = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(&desc.name));
     crate::output::check_out_folder(&out_dir, "--out")?;
     let pool = thread_pool(args.threads)?;
-    let plan = crate::output::plan(&out_dir, &desc, args.resume, args.force)?;
+    let plan = crate::output::plan(&out_dir, &desc, args.resume || args.claim, args.force)?;
     let progress_mode = Mode::detect(args.quiet);
 
     // Step 2: build the scene and render, once per method the config names.
@@ -396,9 +477,14 @@ fn render(args: RenderArgs) -> Result<()> {
         }
         // Step 3: claim the folder and clear what a killed run left, then render.
         std::fs::create_dir_all(&out_dir).map_err(|e| Error::io(&out_dir, &e))?;
-        let stale = crate::output::remove_stale_temps(&out_dir, &desc.output)?;
-        plan.marker.write(&out_dir)?;
-        let resume = args.resume.then_some(&plan);
+        let stale = crate::output::remove_stale_temps(&out_dir, &desc.output, lease)?;
+        plan.put_marker()?;
+        let resume = (args.resume || args.claim).then_some(&plan);
+        let claims = if args.claim {
+            Some(crate::farm::Claims::new(&out_dir, lease)?)
+        } else {
+            None
+        };
         let mut written = Vec::new();
         for (i, (scene, setup)) in scenes.into_iter().enumerate() {
             let scene_start = Instant::now() - setup;
@@ -449,10 +535,12 @@ fn render(args: RenderArgs) -> Result<()> {
                     out_dir: &out_dir,
                     progress: &progress,
                     resume,
+                    claims: claims.as_ref(),
                 },
             );
             bar.finish();
             let mut summary = result?;
+            summary.claimed = args.claim;
             if i == 0 {
                 summary.stale_removed = stale;
             }
@@ -463,14 +551,11 @@ fn render(args: RenderArgs) -> Result<()> {
                 eprintln!("{}", summary.report(&label));
             }
         }
+        if let Some(c) = &claims {
+            c.tidy();
+        }
         // Step 4: the frames this run wrote are this scene's now.
-        let mut marker = plan.marker.clone();
-        for f in &written {
-            marker.untrusted.remove(f);
-        }
-        if marker != plan.marker {
-            marker.write(&out_dir)?;
-        }
+        crate::output::trust_written(&out_dir, plan.marker.hash, &written)?;
         // Step 5: with `output.preview`, the GIF and the sheet once the shot is whole.
         if desc.output.preview {
             let all = (0..desc.output.frames).all(|k| {

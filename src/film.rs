@@ -300,14 +300,79 @@ pub fn read_exr(bytes: &[u8]) -> Option<ExrChannels> {
     Some((size.0 as u32, size.1 as u32, channels))
 }
 
-/// Writes `bytes` to a temporary file beside `path`, syncs it, and renames it into place.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
+/// This machine's host name, as temporary files and frame claims carry it: the
+/// kernel's (`/proc/sys/kernel/hostname`), else `$HOSTNAME`, else `localhost`, with
+/// every character other than letters, digits, `.`, `-` and `_` made `_` (a `~`
+/// never appears in it).
+pub fn host_name() -> &'static str {
+    static HOST: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    HOST.get_or_init(|| {
+        let raw = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .ok()
+            .or_else(|| std::env::var("HOSTNAME").ok())
+            .unwrap_or_default();
+        let name: String = raw
+            .trim()
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        if name.is_empty() {
+            "localhost".into()
+        } else {
+            name
+        }
+    })
+}
+
+/// The temporary file [`write_atomically`] writes `path` through, unique to this
+/// writer: `.NAME~HOST~PID~N.partial` beside it (N counts this process's writes), so
+/// that any number of processes on any number of machines may write the same file at
+/// once and none ever removes or renames another's temporary.
+pub fn temp_path(path: &Path) -> std::path::PathBuf {
+    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let file_name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.partial"));
+    path.with_file_name(format!(
+        ".{file_name}~{}~{}~{n}.partial",
+        host_name(),
+        std::process::id()
+    ))
+}
+
+/// A temporary file name of [`temp_path`] taken apart: the file it stands for, and
+/// the host and process that write it (`None` for the `.NAME.partial` of earlier
+/// versions, which carries neither).
+pub fn parse_temp_name(name: &str) -> Option<(String, Option<(String, u32)>)> {
+    let inner = name.strip_prefix('.')?.strip_suffix(".partial")?;
+    let mut parts = inner.rsplitn(4, '~');
+    let (seq, pid, host, file) = (parts.next()?, parts.next(), parts.next(), parts.next());
+    match (pid, host, file) {
+        (Some(pid), Some(host), Some(file))
+            if seq.parse::<u64>().is_ok() && !host.is_empty() && !file.is_empty() =>
+        {
+            let pid = pid.parse::<u32>().ok()?;
+            Some((file.to_string(), Some((host.to_string(), pid))))
+        }
+        _ if !inner.contains('~') && !inner.is_empty() => Some((inner.to_string(), None)),
+        _ => None,
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path` ([`temp_path`]: its name is
+/// this writer's own), syncs it, and renames it into place. Two writers of the same
+/// bytes leave the same file; a reader never sees a half-written one.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let tmp = temp_path(path);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
@@ -353,5 +418,35 @@ mod tests {
         let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
         assert_eq!(leftovers.len(), 1, "no temporary file left behind");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn temporary_names_carry_their_writer() {
+        let t = temp_path(Path::new("out/frame_0003.png"));
+        let name = t.file_name().unwrap().to_str().unwrap();
+        let (file, writer) = parse_temp_name(name).unwrap();
+        assert_eq!(file, "frame_0003.png");
+        assert_eq!(writer, Some((host_name().to_string(), std::process::id())));
+        assert_ne!(temp_path(Path::new("a.png")), temp_path(Path::new("a.png")));
+        assert_eq!(
+            parse_temp_name(".frame_0003.png.partial"),
+            Some(("frame_0003.png".into(), None))
+        );
+        assert_eq!(
+            parse_temp_name(".snow.1001.exr~node-7.cluster~4242~0.partial"),
+            Some((
+                "snow.1001.exr".into(),
+                Some(("node-7.cluster".into(), 4242))
+            ))
+        );
+        for other in [
+            "frame_0003.png",
+            ".x~h~p~0.partial",
+            "..partial",
+            ".a~b.partial",
+        ] {
+            assert_eq!(parse_temp_name(other), None, "{other}");
+        }
+        assert!(!host_name().is_empty() && !host_name().contains('~'));
     }
 }

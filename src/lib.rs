@@ -48,6 +48,7 @@ pub mod config;
 pub mod error;
 pub(crate) mod export;
 pub(crate) mod fall;
+pub mod farm;
 pub mod film;
 pub mod flake;
 pub mod frames;
@@ -65,6 +66,7 @@ pub mod progress;
 pub mod render;
 pub mod scene;
 pub mod splat;
+pub mod status;
 pub mod study;
 pub mod texture;
 

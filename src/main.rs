@@ -2,8 +2,12 @@ use clap::Parser;
 
 fn main() {
     let cli = snowfall::cli::Cli::parse();
-    if let Err(e) = snowfall::cli::run(cli) {
-        eprintln!("error: {e}");
-        std::process::exit(e.exit_code());
+    match snowfall::cli::run(cli) {
+        Ok(0) => {}
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(e.exit_code());
+        }
     }
 }

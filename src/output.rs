@@ -28,7 +28,7 @@
 //! or names of `output.pattern`) and no marker. `--force`
 //! renders anyway; it deletes nothing.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use crate::config::{Background, FrameFormat, ObjectShape, OutputDesc, SceneDesc};
@@ -53,8 +53,10 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 
 /// The hash of everything in `desc` that changes the frames or their names (with
 /// `--renderer` and `--spp` already applied): the description without its name and
-/// its texture memory budget (neither changes an image), each mesh file by its bytes
-/// instead of its path.
+/// its texture memory budget (neither changes an image), each mesh file by the bytes
+/// of every file it reads (the OBJ and the MTL libraries it names) instead of its
+/// path, and the program's version (with the git commit when built from a checkout),
+/// so that frames of another build are never trusted.
 pub fn scene_hash(desc: &SceneDesc) -> u64 {
     let mut d = desc.clone();
     d.name.clear();
@@ -65,11 +67,20 @@ pub fn scene_hash(desc: &SceneDesc) -> u64 {
     d.output.frames = 0;
     for o in &mut d.objects {
         if let ObjectShape::Obj { path, .. } = &mut o.shape {
-            let bytes = std::fs::read(&*path).unwrap_or_default();
-            *path = PathBuf::from(format!("{:016x}", fnv1a(&bytes)));
+            let hashes: Vec<String> = crate::flake::obj::files_read(path)
+                .iter()
+                .map(|f| format!("{:016x}", fnv1a(&std::fs::read(f).unwrap_or_default())))
+                .collect();
+            *path = PathBuf::from(hashes.join("+"));
         }
     }
-    fnv1a(format!("{d:?} {}", name_pattern(desc)).as_bytes())
+    fnv1a(format!("{d:?} {} {}", name_pattern(desc), program_version()).as_bytes())
+}
+
+/// This program's version as `--version` prints it: the package version, and the git
+/// commit when built from a checkout.
+pub fn program_version() -> &'static str {
+    env!("SNOWFALL_VERSION")
 }
 
 /// The file-name pattern of `desc`'s frames, for the marker: `output.pattern` as
@@ -145,6 +156,104 @@ pub struct Marker {
     /// The shot's frames per second (`snowfall preview` plays it at this rate; 24
     /// when a marker of an earlier version has none).
     pub fps: f32,
+    /// What `snowfall status` needs to list and verify the frames without the
+    /// scene file; `None` in a marker of an earlier version.
+    pub shot: Option<Shot>,
+}
+
+/// The shot a marker describes: the program that wrote it, the frames expected and
+/// what a complete frame file is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shot {
+    /// [`program_version`] of the writer (part of the hash).
+    pub version: String,
+    /// Frames in the shot (the largest `output.frames` of the runs into the folder).
+    pub frames: u32,
+    pub first_frame: u32,
+    pub width: u32,
+    pub height: u32,
+    /// `png`, `png16` or `exr`.
+    pub format: String,
+    /// `sky` or `transparent`.
+    pub background: String,
+    /// The EXR channels beyond RGBA, by name.
+    pub channels: Vec<String>,
+    /// The texture methods rendered (a frame file each when several).
+    pub methods: Vec<String>,
+}
+
+fn name_of<T: PartialEq + Copy>(list: &[(&'static str, T)], v: T) -> String {
+    list.iter()
+        .find(|(_, x)| *x == v)
+        .map_or_else(String::new, |(n, _)| n.to_string())
+}
+
+fn value_of<T: Copy>(list: &[(&'static str, T)], name: &str) -> Option<T> {
+    list.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+}
+
+impl Shot {
+    /// The shot of `desc`.
+    pub fn of(desc: &SceneDesc) -> Shot {
+        let o = &desc.output;
+        Shot {
+            version: program_version().to_string(),
+            frames: o.frames,
+            first_frame: o.first_frame,
+            width: o.width,
+            height: o.height,
+            format: name_of(crate::config::FORMATS, o.format),
+            background: name_of(crate::config::BACKGROUNDS, o.background),
+            channels: o
+                .channels
+                .iter()
+                .map(|&c| name_of(crate::config::CHANNELS, c))
+                .collect(),
+            methods: desc
+                .texture
+                .methods
+                .iter()
+                .map(|&m| crate::config::method_name(m).to_string())
+                .collect(),
+        }
+    }
+
+    /// The scene, as far as its frame files go: the default scene with this shot's
+    /// size, numbers, format, background, channels, methods and `pattern` (the
+    /// marker's); `None` if a value is not one this program knows.
+    pub fn scene(&self, pattern: &str) -> Option<SceneDesc> {
+        let mut d = crate::config::parse("", Path::new("marker")).ok()?;
+        let o = &mut d.output;
+        o.frames = self.frames;
+        o.first_frame = self.first_frame;
+        o.width = self.width;
+        o.height = self.height;
+        o.format = value_of(crate::config::FORMATS, &self.format)?;
+        o.background = value_of(crate::config::BACKGROUNDS, &self.background)?;
+        o.channels = self
+            .channels
+            .iter()
+            .map(|c| value_of(crate::config::CHANNELS, c))
+            .collect::<Option<_>>()?;
+        let methods: Vec<crate::config::Method> = self
+            .methods
+            .iter()
+            .map(|m| value_of(crate::config::METHODS, m))
+            .collect::<Option<_>>()?;
+        d.texture.method = *methods.first()?;
+        d.texture.methods = methods;
+        let raw = pattern.replace("_<method>", "");
+        let default = raw
+            .strip_prefix("frame_")
+            .and_then(|r| r.split_once('.'))
+            .is_some_and(|(n, _)| !n.is_empty() && n.chars().all(|c| c == 'N'));
+        d.output.pattern = if default {
+            None
+        } else {
+            Some(crate::config::FramePattern::parse(&raw).ok()?)
+        };
+        Some(d)
+    }
 }
 
 impl Marker {
@@ -156,20 +265,36 @@ impl Marker {
             pattern: name_pattern(desc),
             untrusted: BTreeSet::new(),
             fps: desc.output.fps,
+            shot: Some(Shot::of(desc)),
         }
     }
 
     /// The marker file's text.
     pub fn to_text(&self) -> String {
         let untrusted: Vec<&str> = self.untrusted.iter().map(|s| s.as_str()).collect();
-        format!(
+        let mut text = format!(
             "{MARKER_HEADER}\nname = {}\nhash = {:016x}\npattern = {}\nuntrusted = {}\nfps = {}\n",
             self.name,
             self.hash,
             self.pattern,
             untrusted.join(" "),
             self.fps
-        )
+        );
+        if let Some(s) = &self.shot {
+            text += &format!(
+                "version = {}\nframes = {}\nfirst_frame = {}\nsize = {}x{}\nformat = {}\nbackground = {}\nchannels = {}\nmethods = {}\n",
+                s.version,
+                s.frames,
+                s.first_frame,
+                s.width,
+                s.height,
+                s.format,
+                s.background,
+                s.channels.join(" "),
+                s.methods.join(" ")
+            );
+        }
+        text
     }
 
     /// Parses a marker file's text; `None` if it is not one.
@@ -180,6 +305,7 @@ impl Marker {
         }
         let (mut name, mut hash, mut pattern, mut untrusted) = (None, None, None, None);
         let mut fps = 24.0;
+        let mut shot: BTreeMap<&str, &str> = BTreeMap::new();
         for line in lines {
             let (key, value) = line
                 .split_once(" = ")
@@ -192,22 +318,104 @@ impl Marker {
                     untrusted = Some(value.split_whitespace().map(String::from).collect())
                 }
                 "fps" => fps = value.parse::<f32>().ok().filter(|f| *f > 0.0)?,
+                "version" | "frames" | "first_frame" | "size" | "format" | "background"
+                | "channels" | "methods" => {
+                    shot.insert(key, value);
+                }
                 _ => return None,
             }
         }
+        let words = |v: &str| v.split_whitespace().map(String::from).collect::<Vec<_>>();
+        let shot = (|| {
+            let (w, h) = shot.get("size")?.split_once('x')?;
+            Some(Shot {
+                version: shot.get("version")?.to_string(),
+                frames: shot.get("frames")?.parse().ok()?,
+                first_frame: shot.get("first_frame")?.parse().ok()?,
+                width: w.parse().ok()?,
+                height: h.parse().ok()?,
+                format: shot.get("format")?.to_string(),
+                background: shot.get("background")?.to_string(),
+                channels: words(shot.get("channels")?),
+                methods: words(shot.get("methods")?),
+            })
+        })();
         Some(Marker {
             name: name?,
             hash: hash?,
             pattern: pattern?,
             untrusted: untrusted?,
             fps,
+            shot,
         })
     }
 
-    /// Writes the marker into `dir` atomically.
+    /// Writes the marker into `dir` atomically, replacing the one there.
     pub fn write(&self, dir: &Path) -> Result<()> {
         write_atomically(&dir.join(MARKER), self.to_text().as_bytes())
     }
+
+    /// Makes the marker in `dir` unless one is there, exactly once among any number
+    /// of writers: its text goes to a temporary file of this writer's own, which is
+    /// hard-linked to the marker's name (the link fails if the name exists). Where a
+    /// filesystem has no hard links, an O_EXCL create and write stands in. Returns
+    /// whether this writer made it.
+    pub fn create_once(&self, dir: &Path) -> Result<bool> {
+        use std::io::Write;
+        let path = dir.join(MARKER);
+        let tmp = crate::film::temp_path(&path);
+        let text = self.to_text();
+        let written = (|| {
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()
+        })();
+        let linked = written.and_then(|_| std::fs::hard_link(&tmp, &path));
+        let _ = std::fs::remove_file(&tmp);
+        match linked {
+            Ok(()) => Ok(true),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+            Err(_) => {
+                // No hard links here: O_EXCL instead (a reader retries while the text
+                // is not yet complete, see `read_folder`).
+                match std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(&path)
+                {
+                    Ok(mut f) => {
+                        f.write_all(text.as_bytes())
+                            .and_then(|_| f.sync_all())
+                            .map_err(|e| Error::io(&path, &e))?;
+                        Ok(true)
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+                    Err(e) => Err(Error::io(&path, &e)),
+                }
+            }
+        }
+    }
+}
+
+/// Reads the marker of `dir`: `Ok(None)` if there is none, `Err(())` if the file is
+/// not a marker. A marker that does not parse is read again for up to a second, in
+/// case another writer is still writing it (only where there are no hard links).
+pub fn read_marker(dir: &Path) -> Result<Option<std::result::Result<Marker, ()>>> {
+    let path = dir.join(MARKER);
+    for attempt in 0..20 {
+        match std::fs::read(&path) {
+            Ok(bytes) => match Marker::parse(&String::from_utf8_lossy(&bytes)) {
+                Some(m) => return Ok(Some(Ok(m))),
+                None if attempt < 19 && !bytes.ends_with(b"\n") => {
+                    std::thread::sleep(std::time::Duration::from_millis(50));
+                }
+                None => return Ok(Some(Err(()))),
+            },
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(Error::io(&path, &e)),
+        }
+    }
+    Ok(Some(Err(())))
 }
 
 /// What a folder holds before a run, as far as safe output cares.
@@ -259,13 +467,10 @@ pub fn read_folder(dir: &Path, output: &OutputDesc) -> Result<FolderState> {
             state.frames.insert(rel);
         }
     }
-    match std::fs::read(dir.join(MARKER)) {
-        Ok(bytes) => match Marker::parse(&String::from_utf8_lossy(&bytes)) {
-            Some(m) => state.marker = Some(m),
-            None => state.bad_marker = true,
-        },
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-        Err(e) => return Err(Error::io(&dir.join(MARKER), &e)),
+    match read_marker(dir)? {
+        Some(Ok(m)) => state.marker = Some(m),
+        Some(Err(())) => state.bad_marker = true,
+        None => {}
     }
     Ok(state)
 }
@@ -279,6 +484,10 @@ pub struct OutputPlan {
     /// Whether frames already in the folder may be skipped when verified (`--resume`
     /// and the folder's marker is this scene's).
     pub trust_existing: bool,
+    /// Whether the marker in the folder is replaced (`--force` took the folder over,
+    /// or the marker there says less: an earlier version's, a shorter shot) rather
+    /// than made once if missing ([`OutputPlan::put_marker`]).
+    pub rewrite_marker: bool,
 }
 
 impl OutputPlan {
@@ -286,6 +495,48 @@ impl OutputPlan {
     pub fn trusts(&self, file: &str) -> bool {
         self.trust_existing && !self.marker.untrusted.contains(file)
     }
+
+    /// Puts this run's marker in the folder before the first frame: replaced when
+    /// [`OutputPlan::rewrite_marker`], else made exactly once if missing
+    /// ([`Marker::create_once`]); a marker another writer made meanwhile must be this
+    /// scene's (input error naming `--out` if not).
+    pub fn put_marker(&self) -> Result<()> {
+        if self.rewrite_marker {
+            return self.marker.write(&self.dir);
+        }
+        if self.marker.create_once(&self.dir)? {
+            return Ok(());
+        }
+        let why = match read_marker(&self.dir)? {
+            Some(Ok(m)) if m.hash == self.marker.hash => return Ok(()),
+            Some(Ok(m)) => format!(
+                "was taken by another scene while this run started ('{}', scene hash {:016x}; this scene '{}' is {:016x})",
+                m.name, m.hash, self.marker.name, self.marker.hash
+            ),
+            _ => format!("has a {MARKER} file that is not a scene marker"),
+        };
+        Err(Error::input(format!(
+            "{} {why}; allowed: one scene per folder",
+            self.dir.display()
+        ))
+        .at("--out"))
+    }
+}
+
+/// Marks the frame files `written` (by this run) as this scene's: removes them from
+/// the `untrusted` list of the marker in `dir` if it is the scene `hash`'s, read
+/// afresh (other writers may have changed it since this run began).
+pub fn trust_written(dir: &Path, hash: u64, written: &[String]) -> Result<()> {
+    let Some(Ok(mut m)) = read_marker(dir)? else {
+        return Ok(());
+    };
+    if m.hash != hash || !written.iter().any(|f| m.untrusted.contains(f)) {
+        return Ok(());
+    }
+    for f in written {
+        m.untrusted.remove(f);
+    }
+    m.write(dir)
 }
 
 /// Checks that a run of `desc` may write into `dir`: refuses (input error naming
@@ -320,34 +571,67 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
                 dir: dir.to_path_buf(),
                 marker,
                 trust_existing: false,
+                rewrite_marker: true,
             })
         }
         None => {
+            let mut rewrite_marker = false;
             if let Some(m) = state.marker {
-                marker.untrusted = m.untrusted;
+                marker.untrusted = m.untrusted.clone();
+                if let (Some(ours), Some(theirs)) = (&mut marker.shot, &m.shot) {
+                    ours.frames = ours.frames.max(theirs.frames);
+                }
+                rewrite_marker = m != marker;
             }
             Ok(OutputPlan {
                 dir: dir.to_path_buf(),
                 marker,
                 trust_existing: resume,
+                rewrite_marker,
             })
         }
     }
 }
 
-/// Whether `name` is one of this program's temporary files: `.frame_*.png.partial`,
-/// `.frame_*.exr.partial`, or the marker's `..snowfall-scene.partial` (see
-/// [`write_atomically`]).
+/// Whether `name` is one of this program's temporary files of a frame
+/// (`.frame_*.png~HOST~PID~N.partial`, `.frame_*.exr~...`) or of the marker
+/// (`..snowfall-scene~...`), or the `.NAME.partial` an earlier version wrote (see
+/// [`crate::film::temp_path`]).
 pub fn is_own_temp(name: &str) -> bool {
-    (name.starts_with(".frame_")
-        && (name.ends_with(".png.partial") || name.ends_with(".exr.partial")))
-        || name == format!(".{MARKER}.partial")
+    crate::film::parse_temp_name(name).is_some_and(|(file, _)| {
+        (file.starts_with("frame_") && (file.ends_with(".png") || file.ends_with(".exr")))
+            || file == MARKER
+    })
 }
 
-/// Removes the temporary files a killed run of `output` left in `dir` and in its
-/// pattern's folder ([`is_own_temp`], or `.NAME.partial` for a NAME that looks like
-/// one of the pattern's frames); returns how many.
-pub fn remove_stale_temps(dir: &Path, output: &OutputDesc) -> Result<usize> {
+/// Whether a temporary file of `writer` (host and process; `None` for an earlier
+/// version's, which names neither), last written `age` ago, is stale: its writer is
+/// a process of this host that no longer runs, or it is older than `lease`, or an
+/// earlier version wrote it. This process's own are never stale, nor those of a
+/// process of this host that runs and wrote them within the lease.
+pub fn temp_is_stale(
+    writer: Option<&(String, u32)>,
+    age: std::time::Duration,
+    lease: std::time::Duration,
+) -> bool {
+    match writer {
+        None => true,
+        Some((host, pid)) if host == crate::film::host_name() => {
+            *pid != std::process::id() && (!crate::farm::process_runs(*pid) || age > lease)
+        }
+        Some(_) => age > lease,
+    }
+}
+
+/// Removes the stale temporary files ([`temp_is_stale`]) of runs of `output` in
+/// `dir` and in its pattern's folder ([`is_own_temp`], or the temporary of a NAME that
+/// looks like one of the pattern's frames); returns how many. A live writer's are
+/// left alone, and one another worker removed first is not counted.
+pub fn remove_stale_temps(
+    dir: &Path,
+    output: &OutputDesc,
+    lease: std::time::Duration,
+) -> Result<usize> {
     let (folder, _, _) = frame_files(output);
     let mut removed = 0;
     let mut folders = vec![dir.to_path_buf()];
@@ -356,14 +640,25 @@ pub fn remove_stale_temps(dir: &Path, output: &OutputDesc) -> Result<usize> {
     }
     for d in folders {
         for name in names_in(&d)? {
-            let of_pattern = name
-                .strip_prefix('.')
-                .and_then(|n| n.strip_suffix(".partial"))
-                .is_some_and(|n| looks_like_frame(output, n));
-            if is_own_temp(&name) || of_pattern {
-                let path = d.join(&name);
-                std::fs::remove_file(&path).map_err(|e| Error::io(&path, &e))?;
-                removed += 1;
+            let Some((file, writer)) = crate::film::parse_temp_name(&name) else {
+                continue;
+            };
+            if !(is_own_temp(&name) || looks_like_frame(output, &file)) {
+                continue;
+            }
+            let path = d.join(&name);
+            let age = std::fs::metadata(&path)
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|m| std::time::SystemTime::now().duration_since(m).ok())
+                .unwrap_or_default();
+            if !temp_is_stale(writer.as_ref(), age, lease) {
+                continue;
+            }
+            match std::fs::remove_file(&path) {
+                Ok(()) => removed += 1,
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(Error::io(&path, &e)),
             }
         }
     }
@@ -534,8 +829,24 @@ mod tests {
             pattern: "frame_NNNN.png".into(),
             untrusted: BTreeSet::new(),
             fps: 12.5,
+            shot: None,
         };
         assert_eq!(Marker::parse(&m.to_text()), Some(m.clone()));
+        let d = crate::config::parse(
+            "[output]\nformat = \"exr\"\nchannels = [\"depth\"]\nbackground = \"transparent\"\nfirst_frame = 1001\npattern = \"f/snow.####.exr\"\n[texture]\nmethod = [\"basic\", \"improved\"]",
+            Path::new("a.toml"),
+        )
+        .unwrap();
+        m.shot = Some(Shot::of(&d));
+        assert_eq!(Marker::parse(&m.to_text()), Some(m.clone()));
+        let back = m.shot.as_ref().unwrap().scene(&name_pattern(&d)).unwrap();
+        for k in [0, 5] {
+            assert_eq!(
+                scene_frame_file_name(&back, k),
+                scene_frame_file_name(&d, k)
+            );
+        }
+        assert_eq!(back.output, d.output);
         m.untrusted.insert("frame_0003.png".into());
         m.untrusted.insert("frame_0004.png".into());
         assert_eq!(Marker::parse(&m.to_text()), Some(m));
@@ -544,6 +855,9 @@ mod tests {
 
     #[test]
     fn only_our_own_temporary_names_count_as_stale() {
+        assert!(is_own_temp(".frame_0003.png~node-1~77~0.partial"));
+        assert!(is_own_temp("..snowfall-scene~node-1~77~3.partial"));
+        assert!(!is_own_temp(".notes.txt~node-1~77~0.partial"));
         assert!(is_own_temp(".frame_0003.png.partial"));
         assert!(is_own_temp(".frame_0003_basic.png.partial"));
         assert!(is_own_temp("..snowfall-scene.partial"));
@@ -555,5 +869,32 @@ mod tests {
         ] {
             assert!(!is_own_temp(other), "{other}");
         }
+        use std::time::Duration;
+        let (young, old, lease) = (
+            Duration::from_secs(1),
+            Duration::from_secs(600),
+            Duration::from_secs(120),
+        );
+        let here = crate::film::host_name().to_string();
+        let me = (here.clone(), std::process::id());
+        let gone = (here, u32::MAX - 1);
+        let away = ("elsewhere".to_string(), 77);
+        assert!(
+            !temp_is_stale(Some(&me), old, lease),
+            "never this process's own"
+        );
+        assert!(
+            temp_is_stale(Some(&gone), young, lease),
+            "a dead process of this host"
+        );
+        assert!(
+            !temp_is_stale(Some(&away), young, lease),
+            "another host, within the lease"
+        );
+        assert!(
+            temp_is_stale(Some(&away), old, lease),
+            "another host, past the lease"
+        );
+        assert!(temp_is_stale(None, young, lease), "an earlier version's");
     }
 }

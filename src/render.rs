@@ -6,7 +6,6 @@
 //! thread count or on which frames are rendered together), write the PNG, and keep
 //! per-phase times.
 
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -58,6 +57,11 @@ pub struct RunSummary {
     pub stale_removed: usize,
     /// The file names this run wrote.
     pub written: Vec<String>,
+    /// `--claim`: frames another worker held when this one came to them (and that
+    /// this one did not render after all).
+    pub others: Vec<u32>,
+    /// Whether this run claimed its frames (`--claim`).
+    pub claimed: bool,
 }
 
 /// What the frames of `output` need beyond the colour.
@@ -320,13 +324,33 @@ pub enum Event<'a> {
 
 /// Options of a sequence render.
 pub struct SequenceOptions<'a> {
-    pub frames: Range<u32>,
+    /// The frames (indices, 0 = the shot's first) in the order they are rendered.
+    pub frames: Vec<u32>,
     pub out_dir: &'a Path,
     /// Called as the render goes ([`Event`]).
     pub progress: &'a (dyn Fn(Event) + Sync),
     /// `--resume`: frames already on disk that this plan trusts and that verify as
     /// complete ([`crate::output::frame_is_complete`]) are skipped.
     pub resume: Option<&'a crate::output::OutputPlan>,
+    /// `--claim`: each frame is rendered only once this worker claims it
+    /// ([`crate::farm::Claims`]); frames done (verified as `resume` verifies) or
+    /// claimed by another worker are passed over, and the run ends once every frame
+    /// of `frames` is in place, taking over the claims whose lease runs out.
+    pub claims: Option<&'a crate::farm::Claims>,
+}
+
+/// The claim name of frame file `file` of frame index `k`: its number, with the
+/// method when the scene renders several (`0007`, `0007_basic`).
+pub fn claim_name(scene: &Scene, k: u32) -> String {
+    let number = scene.desc.output.first_frame as u64 + k as u64;
+    if scene.desc.texture.methods.len() > 1 {
+        format!(
+            "{number:04}_{}",
+            crate::config::method_name(scene.desc.texture.method)
+        )
+    } else {
+        format!("{number:04}")
+    }
 }
 
 /// Renders `frames` of `scene` into `out_dir` (created if missing).
@@ -344,23 +368,74 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
     };
     let mut bvh = FlakeBvh::new();
     let total = opts.frames.len() as u64;
-    for (done, k) in opts.frames.clone().enumerate() {
-        let file = crate::output::scene_frame_file_name(&scene.desc, k);
+    let file_of = |k: u32| crate::output::scene_frame_file_name(&scene.desc, k);
+    // Whether frame `k` is in place and trusted (as `--resume` verifies).
+    let verified = |file: &str, path: &Path| {
+        opts.resume.is_some_and(|plan| plan.trusts(file))
+            && path.exists()
+            && crate::output::frame_is_complete(path, &scene.desc.output)
+    };
+    // Claim mode: the frames left to look at, in order; with claims, a frame another
+    // worker holds is looked at again once the others are done.
+    let mut pending: std::collections::VecDeque<u32> = opts.frames.iter().copied().collect();
+    let mut done = 0u64;
+    while let Some(k) = pending.pop_front() {
+        let file = file_of(k);
         let path = opts.out_dir.join(&file);
-        let frame_done = |took: Duration, kept: bool| {
-            (opts.progress)(Event::Frame {
-                number: scene.desc.output.first_frame + k,
-                done: done as u64 + 1,
-                total,
-                seconds: took.as_secs_f64(),
-                path: &path,
-                kept,
-            })
-        };
+        let number = scene.desc.output.first_frame + k;
         if let Some(folder) = path.parent() {
             std::fs::create_dir_all(folder).map_err(|e| Error::io(folder, &e))?;
         }
-        if let Some(plan) = opts.resume {
+        let mut claim = None;
+        if let Some(claims) = opts.claims {
+            let t = Instant::now();
+            let in_place = verified(&file, &path);
+            summary.verifying += t.elapsed();
+            if in_place {
+                if path.exists() && !summary.others.contains(&k) {
+                    summary.skipped.push(k);
+                }
+                done += 1;
+                (opts.progress)(Event::Frame {
+                    number,
+                    done,
+                    total,
+                    seconds: t.elapsed().as_secs_f64(),
+                    path: &path,
+                    kept: true,
+                });
+                continue;
+            }
+            match claims.try_claim(&claim_name(scene, k))? {
+                Some(c) => claim = Some(c),
+                None => {
+                    // Another worker renders it: look again after the others, waiting
+                    // a little when nothing else is left.
+                    if !summary.others.contains(&k) {
+                        summary.others.push(k);
+                    }
+                    if pending.iter().all(|&j| summary.others.contains(&j)) {
+                        std::thread::sleep(claims.poll());
+                    }
+                    pending.push_back(k);
+                    continue;
+                }
+            }
+            // Claimed: if another worker put the frame in place meanwhile, keep it.
+            if verified(&file, &path) {
+                drop(claim);
+                done += 1;
+                (opts.progress)(Event::Frame {
+                    number,
+                    done,
+                    total,
+                    seconds: 0.0,
+                    path: &path,
+                    kept: true,
+                });
+                continue;
+            }
+        } else if let Some(plan) = opts.resume {
             // Step: a verified frame is kept; one that fails the check is redone.
             let t = Instant::now();
             let exists = path.exists();
@@ -370,7 +445,15 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             summary.verifying += t.elapsed();
             if complete {
                 summary.skipped.push(k);
-                frame_done(t.elapsed(), true);
+                done += 1;
+                (opts.progress)(Event::Frame {
+                    number,
+                    done,
+                    total,
+                    seconds: t.elapsed().as_secs_f64(),
+                    path: &path,
+                    kept: true,
+                });
                 continue;
             }
             if exists {
@@ -386,6 +469,8 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         summary.rendering += t.elapsed();
         let t = Instant::now();
         film.write_frame(&path, &encoding)?;
+        // The frame is in place: the claim goes.
+        drop(claim);
         summary.writing += t.elapsed();
         summary.frames.push(k);
         summary.written.push(file);
@@ -394,8 +479,18 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             * integrator.samples_per_pixel() as u64;
         summary.in_view.push(frame.flakes_in_view());
         bvh = frame.bvh;
-        frame_done(frame_start.elapsed(), false);
+        done += 1;
+        (opts.progress)(Event::Frame {
+            number,
+            done,
+            total,
+            seconds: frame_start.elapsed().as_secs_f64(),
+            path: &path,
+            kept: false,
+        });
     }
+    summary.others.retain(|k| !summary.frames.contains(k));
+    summary.frames.sort_unstable();
     summary.textures = scene.cache.records();
     summary.voxelizations = scene.cache.voxelization_records();
     summary.calibration = scene.cache.calibration_time();
@@ -450,6 +545,12 @@ impl RunSummary {
                 self.skipped.len(),
                 self.rerendered.len(),
                 self.verifying.as_secs_f64() * 1e3
+            );
+        }
+        if self.claimed {
+            s += &format!(
+                "claims: {} frame(s) of the list were another worker's\n",
+                self.others.len()
             );
         }
         if self.stale_removed > 0 {

@@ -120,6 +120,29 @@ pub fn load_obj(path: &Path) -> Result<ObjModel> {
     parse_obj(&text, path, &mut mtl)
 }
 
+/// Every file a model at `path` reads: the model itself, then the material libraries
+/// its `mtllib` statements name (relative to its folder), each once, in first-seen
+/// order. The scene hash covers their bytes, so editing an MTL changes the scene.
+pub fn files_read(path: &Path) -> Vec<PathBuf> {
+    let mut files = vec![path.to_path_buf()];
+    let Ok(text) = read_text(path) else {
+        return files;
+    };
+    let folder = path.parent().map_or_else(PathBuf::new, Path::to_path_buf);
+    for (_, statement) in logical_lines(&text) {
+        let mut tokens = statement.split_whitespace();
+        if tokens.next() == Some("mtllib") {
+            for name in tokens {
+                let file = folder.join(name);
+                if !files.contains(&file) {
+                    files.push(file);
+                }
+            }
+        }
+    }
+    files
+}
+
 /// A whole file as UTF-8 text, or a message saying why not.
 fn read_text(path: &Path) -> std::result::Result<String, String> {
     let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
@@ -1230,6 +1253,10 @@ f 1 2 \\
         assert_eq!(model.material, vec![Some(0); 12]);
         assert_eq!(model.materials[0].back, Vec3::new(0.3, 0.5, 0.2));
         assert_eq!(validate_mesh(&model.mesh), Ok(()));
+        assert_eq!(
+            files_read(&dir.join("cube.obj")),
+            vec![dir.join("cube.obj"), dir.join("leaf.mtl")]
+        );
 
         // A missing library, a missing model, and a model that is not UTF-8.
         std::fs::write(dir.join("bad.obj"), format!("mtllib none.mtl\n{CUBE}")).unwrap();
