@@ -81,7 +81,7 @@ Exit codes:
   1  a failure while reading
   2  bad input (not a render's output folder)
 
-Every flag: docs/guide.md; the JSON schema: docs/farm.md.";
+Every flag, and the JSON schema: docs/guide.md, section \"Rendering on a farm\".";
 
 #[derive(Debug, clap::Args)]
 pub struct SelectArgs {
@@ -172,12 +172,12 @@ pub struct RenderArgs {
     /// positions I, I+N, I+2N, ... of the list (in render order; 0 <= I < N). `auto`
     /// takes I and N from a Slurm job array (SLURM_ARRAY_TASK_*) or a Kubernetes
     /// Indexed Job (JOB_COMPLETION_INDEX, with N from `auto/N` or SNOWFALL_SHARDS).
-    #[arg(long, value_name = "I/N|auto", conflicts_with = "claim")]
+    #[arg(long, value_name = "I/N|auto")]
     pub shard: Option<String>,
     /// Share the frames with any other workers rendering into the folder: each frame
     /// is claimed (DIR/.claims/NNNN, made with O_EXCL) before it is rendered; frames
     /// done or claimed by a live worker are passed over, and a claim whose lease ran
-    /// out is taken over. Skips the frames in place, as --resume does.
+    /// out is taken over. Skips the frames in place, as --resume does. Not with --shard.
     #[arg(long)]
     pub claim: bool,
     /// Seconds a claim lasts without its holder's heartbeat (every quarter of it)
@@ -442,6 +442,12 @@ fn render(args: RenderArgs) -> Result<()> {
     };
     if parse_order(args.order.as_deref())? == Order::Binary {
         frames = crate::frames::binary_order(&frames);
+    }
+    if args.claim && args.shard.is_some() {
+        return Err(Error::input(
+            "cannot be used with --shard: claims share the frames among whichever workers run; allowed: --claim, or --shard I/N|auto",
+        )
+        .at("--claim"));
     }
     if let Some(text) = &args.shard {
         let shard = crate::farm::resolve_shard(crate::farm::parse_shard(text)?, &|name| {

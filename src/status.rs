@@ -17,7 +17,7 @@ pub const INCOMPLETE: i32 = 3;
 pub struct StatusArgs {
     /// The output folder of a render (the one holding .snowfall-scene).
     pub dir: PathBuf,
-    /// Print the status as one JSON object (schema in docs/farm.md) instead of text.
+    /// Print the status as one JSON object (schema in docs/guide.md, "Rendering on a farm") instead of text.
     #[arg(long)]
     pub json: bool,
 }
@@ -286,7 +286,7 @@ impl Status {
         s
     }
 
-    /// The report as one JSON object (docs/farm.md gives the schema).
+    /// The report as one JSON object (docs/guide.md, "Rendering on a farm", gives the schema).
     pub fn json(&self) -> String {
         let files: Vec<String> = self
             .files

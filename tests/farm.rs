@@ -1,0 +1,819 @@
+//! Rendering on a farm (issue 14), through the binary as a farm runs it: several
+//! `snowfall render` processes started at the same instant into one `--out` folder
+//! (frame chunks, shards, claims), a claim holder killed or stopped while it holds a
+//! frame, stale temporary files of dead workers, frame lists and the binary order,
+//! `--shard auto` from Slurm's and Kubernetes' variables, `snowfall status`, and an
+//! MTL edit that changes the scene. Every folder is checked against a single-process
+//! render of the same scene: the same frame files, byte for byte, each once, no
+//! temporary file, no claim, and the marker that a single process writes.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_snowfall"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    common::temp_dir("snowfall-farm", name)
+}
+
+/// The test scene: `common::SMALL` with `frames` frames of `width` x `height`.
+fn scene_text(frames: u32, width: u32, height: u32) -> String {
+    common::edit(
+        common::SMALL,
+        &[(
+            "output",
+            &format!("frames = {frames}\nwidth = {width}\nheight = {height}"),
+        )],
+    )
+}
+
+/// Writes `text` as `dir/name` and returns its path.
+fn write_config(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// `render CONFIG --out OUT EXTRA...` with `env` set, started (stdout and stderr piped).
+fn spawn(config: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Child {
+    bin()
+        .arg("render")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        // The test may itself run under a scheduler: only `env` counts.
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("SLURM_ARRAY_TASK_MIN")
+        .env_remove("SLURM_ARRAY_TASK_MAX")
+        .env_remove("SLURM_ARRAY_TASK_STEP")
+        .env_remove("SLURM_ARRAY_TASK_COUNT")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .env_remove("SNOWFALL_SHARDS")
+        .envs(env.iter().copied())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Runs `render` to its end.
+fn run(config: &Path, out: &Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
+    spawn(config, out, extra, env).wait_with_output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Starts every command of `runs` at once (one after the other, before any is
+/// waited for) and waits for all; each must exit 0. Returns their stderr.
+fn all_at_once(config: &Path, out: &Path, runs: &[Vec<String>]) -> Vec<String> {
+    let children: Vec<Child> = runs
+        .iter()
+        .map(|extra| {
+            let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+            spawn(config, out, &extra, &[])
+        })
+        .collect();
+    let outputs: Vec<Output> = children
+        .into_iter()
+        .map(|c| c.wait_with_output().unwrap())
+        .collect();
+    for (extra, o) in runs.iter().zip(&outputs) {
+        assert!(
+            o.status.success(),
+            "render {extra:?} exited {:?}: {}",
+            o.status.code(),
+            stderr(o)
+        );
+    }
+    outputs.iter().map(stderr).collect()
+}
+
+/// Every file under `dir` (relative paths, `/`-separated), with its bytes.
+fn tree(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let rel = p
+                    .strip_prefix(dir)
+                    .unwrap()
+                    .to_string_lossy()
+                    .replace('\\', "/");
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// The frame numbers a run rendered (not those it kept), from its progress lines
+/// (`frame N (i/n) S s -> PATH`; a kept frame's line says `complete, kept`).
+fn rendered(stderr: &str) -> Vec<u32> {
+    stderr
+        .lines()
+        .filter(|l| l.starts_with("frame ") && l.contains(" s -> ") && !l.contains("kept"))
+        .map(|l| l.split_whitespace().nth(1).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The frame numbers a run passed over as complete.
+fn kept(stderr: &str) -> Vec<u32> {
+    stderr
+        .lines()
+        .filter(|l| l.starts_with("frame ") && l.contains("complete, kept"))
+        .map(|l| l.split_whitespace().nth(1).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// Asserts that `out` holds exactly what the single-process render `reference`
+/// holds: the same files (frames and marker), byte for byte, so no temporary file
+/// and no claim either.
+fn assert_same_as(out: &Path, reference: &Path) {
+    let (got, want) = (tree(out), tree(reference));
+    let names = |t: &BTreeMap<String, Vec<u8>>| t.keys().cloned().collect::<Vec<_>>();
+    assert_eq!(names(&got), names(&want), "the files of {}", out.display());
+    for (name, bytes) in &want {
+        assert!(
+            got[name] == *bytes,
+            "{name} differs from the single-process render"
+        );
+    }
+    // The marker was made once: one name for it, with no link left of a temporary.
+    use std::os::unix::fs::MetadataExt;
+    let marker = std::fs::metadata(out.join(".snowfall-scene")).unwrap();
+    assert_eq!(marker.nlink(), 1);
+}
+
+/// A single-process render of `config` into `dir/reference`.
+fn reference(config: &Path, dir: &Path) -> PathBuf {
+    let out = dir.join("reference");
+    let o = run(config, &out, &[], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+/// Environment variables a run is given.
+type Env<'a> = &'a [(&'a str, &'a str)];
+
+fn strings(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+#[test]
+fn frame_chunks_started_at_once_share_one_folder() {
+    // The issue's report: three `--frames` chunks started at the same moment into one
+    // folder; two of them failed on the marker, 3 trials of 3. Here, 5 trials.
+    let dir = temp("chunks");
+    let config = write_config(&dir, "s.toml", &scene_text(12, 96, 72));
+    let reference = reference(&config, &dir);
+    for trial in 0..5 {
+        let out = dir.join(format!("out{trial}"));
+        let logs = all_at_once(
+            &config,
+            &out,
+            &[
+                strings(&["--frames", "0..4"]),
+                strings(&["--frames", "4..8"]),
+                strings(&["--frames", "8..12"]),
+            ],
+        );
+        assert_same_as(&out, &reference);
+        let mut all: Vec<u32> = logs.iter().flat_map(|l| rendered(l)).collect();
+        all.sort_unstable();
+        assert_eq!(all, (0..12).collect::<Vec<_>>(), "each frame rendered once");
+    }
+}
+
+#[test]
+fn eight_shards_started_at_once_render_each_frame_once() {
+    let dir = temp("shards");
+    let config = write_config(&dir, "s.toml", &scene_text(20, 96, 72));
+    let reference = reference(&config, &dir);
+    for count in [3u32, 8] {
+        let out = dir.join(format!("out{count}"));
+        let runs: Vec<Vec<String>> = (0..count)
+            .map(|i| vec!["--shard".into(), format!("{i}/{count}")])
+            .collect();
+        let logs = all_at_once(&config, &out, &runs);
+        assert_same_as(&out, &reference);
+        for (i, log) in logs.iter().enumerate() {
+            let want: Vec<u32> = (0..20).filter(|k| k % count == i as u32).collect();
+            assert_eq!(rendered(log), want, "shard {i}/{count}");
+        }
+    }
+}
+
+#[test]
+fn claims_started_at_once_render_each_frame_once() {
+    let dir = temp("claims");
+    let config = write_config(&dir, "s.toml", &scene_text(24, 96, 72));
+    let reference = reference(&config, &dir);
+    for (trial, workers) in [4usize, 8, 6].into_iter().enumerate() {
+        let out = dir.join(format!("out{trial}"));
+        let runs = vec![strings(&["--claim", "--threads", "1"]); workers];
+        let logs = all_at_once(&config, &out, &runs);
+        // No claim is left (the folder of claims goes with the last one out), no
+        // temporary file: exactly the single-process render's files.
+        assert_same_as(&out, &reference);
+        let mut all: Vec<u32> = logs.iter().flat_map(|l| rendered(l)).collect();
+        all.sort_unstable();
+        assert_eq!(
+            all,
+            (0..24).collect::<Vec<_>>(),
+            "{workers} workers: no lease ran out, so each frame is rendered by exactly one"
+        );
+        for log in &logs {
+            assert!(log.contains("claims: "), "{log}");
+        }
+    }
+}
+
+/// Waits until `child` has rendered a frame and holds the claim of the next one;
+/// returns that claim's name. The child's stderr is read from `log`.
+fn wait_for_a_held_claim(out: &Path, log: &Path, child: &mut Child) -> String {
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the worker ended early"
+        );
+        let text = std::fs::read_to_string(log).unwrap_or_default();
+        let claims: Vec<String> = std::fs::read_dir(out.join(".claims"))
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| !n.starts_with('.'))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let holder_text = claims
+            .first()
+            .and_then(|c| std::fs::read_to_string(out.join(".claims").join(c)).ok())
+            .unwrap_or_default();
+        if !rendered(&text).is_empty() && claims.len() == 1 && holder_text.contains("token = ") {
+            return claims[0].clone();
+        }
+        assert!(Instant::now() < deadline, "no claim held: {text}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A worker whose stderr goes to `log` (so it can be read while it runs).
+fn spawn_logged(config: &Path, out: &Path, extra: &[&str], log: &Path) -> Child {
+    bin()
+        .arg("render")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap()
+}
+
+/// A scene whose frames take a while on one thread, so that a worker can be caught
+/// in the middle of one.
+fn slow_scene(dir: &Path) -> PathBuf {
+    write_config(dir, "slow.toml", &scene_text(6, 480, 360))
+}
+
+#[test]
+fn a_killed_claim_holder_s_frame_is_taken_over() {
+    let dir = temp("killed");
+    let config = slow_scene(&dir);
+    let reference = reference(&config, &dir);
+    let out = dir.join("out");
+    let log = dir.join("w1.log");
+    let mut w1 = spawn_logged(&config, &out, &["--claim", "--threads", "1"], &log);
+    let held = wait_for_a_held_claim(&out, &log, &mut w1);
+    // kill -9 in the middle of a frame: its claim stays behind, naming a process of
+    // this host that no longer runs, and is taken over at once (not after the lease
+    // of 120 s).
+    w1.kill().unwrap();
+    w1.wait().unwrap();
+    let first = rendered(&std::fs::read_to_string(&log).unwrap());
+    assert!(dir.join("out/.claims").join(&held).exists());
+    let t = Instant::now();
+    let o = run(&config, &out, &["--claim", "--threads", "1"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.elapsed() < Duration::from_secs(60), "{:?}", t.elapsed());
+    let second = rendered(&stderr(&o));
+    let held: u32 = held.parse().unwrap();
+    assert!(second.contains(&held), "{held} in {second:?}");
+    let mut all = [first.clone(), second].concat();
+    all.sort_unstable();
+    assert_eq!(all, (0..6).collect::<Vec<_>>(), "first run: {first:?}");
+    // What the killed worker was writing, if anything, was cleaned up as stale.
+    assert_same_as(&out, &reference);
+}
+
+/// Sends `signal` (`STOP`, `CONT`) to process `pid`.
+fn signal(pid: u32, signal: &str) {
+    let ok = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill -{signal} {pid}");
+}
+
+#[test]
+fn a_stopped_claim_holder_loses_its_claim_when_the_lease_runs_out() {
+    // A holder that still runs but no longer works (a stopped process; a machine that
+    // fell off the network looks the same from elsewhere) stops touching its claim;
+    // after the lease another worker takes the frame over.
+    let dir = temp("stopped");
+    let config = slow_scene(&dir);
+    let reference = reference(&config, &dir);
+    let out = dir.join("out");
+    let log = dir.join("w1.log");
+    let lease = 2.0;
+    let args = ["--claim", "--threads", "1", "--lease", "2"];
+    let mut w1 = spawn_logged(&config, &out, &args, &log);
+    let held = wait_for_a_held_claim(&out, &log, &mut w1);
+    signal(w1.id(), "STOP");
+    let first = rendered(&std::fs::read_to_string(&log).unwrap());
+    let t = Instant::now();
+    let o = run(&config, &out, &args, &[]);
+    let took = t.elapsed().as_secs_f64();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let second = rendered(&stderr(&o));
+    let held: u32 = held.parse().unwrap();
+    assert!(second.contains(&held), "{held} in {second:?}");
+    assert!(
+        took >= lease * 0.5,
+        "the claim was taken over after {took:.2} s, before its lease of {lease} s ran out"
+    );
+    assert!(
+        !first.iter().any(|k| second.contains(k)),
+        "{first:?} {second:?}"
+    );
+    // The stopped worker is a live process: the second run left its temporary file,
+    // if it was writing one, alone. Now it dies, and the next run cleans up.
+    w1.kill().unwrap();
+    w1.wait().unwrap();
+    let o = run(&config, &out, &["--resume"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(rendered(&stderr(&o)), Vec::<u32>::new());
+    assert_same_as(&out, &reference);
+}
+
+#[test]
+fn stale_temporaries_of_dead_workers_go_and_live_ones_stay() {
+    let dir = temp("stale");
+    let config = write_config(&dir, "s.toml", &scene_text(4, 64, 48));
+    let out = dir.join("out");
+    let o = run(&config, &out, &[], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let host = snowfall::film::host_name();
+    let mut live = Command::new("sleep").arg("60").spawn().unwrap();
+    let mut dead = Command::new("true").spawn().unwrap();
+    dead.wait().unwrap();
+    let (live_pid, dead_pid) = (live.id(), dead.id());
+    let old = std::time::SystemTime::now() - Duration::from_secs(3600);
+    let files = [
+        (
+            format!(".frame_0001.png~{host}~{live_pid}~0.partial"),
+            false,
+            true,
+        ),
+        (
+            format!(".frame_0002.png~{host}~{dead_pid}~0.partial"),
+            false,
+            false,
+        ),
+        (
+            format!(".frame_0002.png~{host}~{live_pid}~1.partial"),
+            true,
+            false,
+        ),
+        (
+            ".frame_0003.png~node-9~41~0.partial".to_string(),
+            false,
+            true,
+        ),
+        (
+            ".frame_0003.png~node-9~42~0.partial".to_string(),
+            true,
+            false,
+        ),
+        (".frame_0000.png.partial".to_string(), false, false),
+        (
+            format!("..snowfall-scene~{host}~{dead_pid}~3.partial"),
+            false,
+            false,
+        ),
+    ];
+    for (name, aged, _) in &files {
+        let path = out.join(name);
+        std::fs::write(&path, b"half a frame").unwrap();
+        if *aged {
+            std::fs::File::options()
+                .write(true)
+                .open(&path)
+                .unwrap()
+                .set_modified(old)
+                .unwrap();
+        }
+    }
+    let o = run(&config, &out, &["--resume"], &[]);
+    live.kill().unwrap();
+    live.wait().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("removed 5 stale temporary file(s)"),
+        "{}",
+        stderr(&o)
+    );
+    for (name, _, stays) in &files {
+        assert_eq!(out.join(name).exists(), *stays, "{name}");
+    }
+}
+
+#[test]
+fn frame_lists_and_the_binary_order() {
+    let dir = temp("lists");
+    let text = common::edit(&scene_text(12, 64, 48), &[("output", "first_frame = 1001")]);
+    let config = write_config(&dir, "s.toml", &text);
+    let frames_of = |out: &Path| -> Vec<String> {
+        tree(out)
+            .into_keys()
+            .filter(|n| n.starts_with("frame_"))
+            .collect()
+    };
+    let out = dir.join("list");
+    let o = run(
+        &config,
+        &out,
+        &["--frames", "1001..1007:2,1006,1010.."],
+        &[],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        rendered(&stderr(&o)),
+        vec![1001, 1003, 1005, 1006, 1010, 1011, 1012]
+    );
+    assert_eq!(
+        frames_of(&out),
+        [1001, 1003, 1005, 1006, 1010, 1011, 1012]
+            .map(|k| format!("frame_{k:04}.png"))
+            .to_vec()
+    );
+    let out = dir.join("binary");
+    let o = run(&config, &out, &["--order", "binary"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        rendered(&stderr(&o)),
+        vec![1001, 1012, 1006, 1003, 1009, 1002, 1004, 1007, 1010, 1005, 1008, 1011]
+    );
+    // Shards take their share of the list in render order.
+    let out = dir.join("binary-shard");
+    let o = run(&config, &out, &["--order", "binary", "--shard", "1/3"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(rendered(&stderr(&o)), vec![1012, 1009, 1007, 1008]);
+    // The frames are those of a whole render, byte for byte.
+    let whole = reference(&config, &dir);
+    for (name, bytes) in tree(&dir.join("binary")) {
+        assert!(tree(&whole)[&name] == bytes, "{name}");
+    }
+}
+
+#[test]
+fn shard_auto_reads_slurm_and_kubernetes() {
+    let dir = temp("auto");
+    let config = write_config(&dir, "s.toml", &scene_text(10, 64, 48));
+    let cases: [(Env, &str, Vec<u32>); 4] = [
+        (
+            &[
+                ("SLURM_ARRAY_TASK_ID", "1"),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_MAX", "3"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ],
+            "auto",
+            vec![1, 5, 9],
+        ),
+        (
+            // sbatch --array=10-20:5 runs tasks 10, 15, 20: 15 is the second of 3.
+            &[
+                ("SLURM_ARRAY_TASK_ID", "15"),
+                ("SLURM_ARRAY_TASK_MIN", "10"),
+                ("SLURM_ARRAY_TASK_MAX", "20"),
+                ("SLURM_ARRAY_TASK_STEP", "5"),
+            ],
+            "auto",
+            vec![1, 4, 7],
+        ),
+        (
+            &[("JOB_COMPLETION_INDEX", "0"), ("SNOWFALL_SHARDS", "4")],
+            "auto",
+            vec![0, 4, 8],
+        ),
+        (&[("JOB_COMPLETION_INDEX", "2")], "auto/3", vec![2, 5, 8]),
+    ];
+    for (i, (env, flag, want)) in cases.into_iter().enumerate() {
+        let out = dir.join(format!("out{i}"));
+        let o = run(&config, &out, &["--shard", flag], env);
+        assert!(o.status.success(), "{env:?}: {}", stderr(&o));
+        assert_eq!(rendered(&stderr(&o)), want, "{env:?}");
+    }
+}
+
+#[test]
+fn bad_farm_flags_are_one_line_naming_the_flag_or_variable() {
+    let dir = temp("bad");
+    let config = write_config(&dir, "s.toml", &scene_text(10, 64, 48));
+    let cases: Vec<(Vec<&str>, Env, &str)> = vec![
+        (vec!["--frames", "0..10:0"], &[], "--frames: "),
+        (vec!["--frames", "3,,4"], &[], "--frames: "),
+        (vec!["--frames", "5..20"], &[], "--frames: "),
+        (vec!["--order", "sideways"], &[], "--order: "),
+        (vec!["--shard", "4/4"], &[], "--shard: "),
+        (vec!["--shard", "1"], &[], "--shard: "),
+        (
+            vec!["--shard", "auto"],
+            &[],
+            "--shard auto: neither SLURM_ARRAY_TASK_ID",
+        ),
+        (
+            vec!["--shard", "auto"],
+            &[
+                ("SLURM_ARRAY_TASK_ID", "7"),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_MAX", "3"),
+            ],
+            "SLURM_ARRAY_TASK_ID=7",
+        ),
+        (
+            vec!["--shard", "auto"],
+            &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_MAX", "3")],
+            "SLURM_ARRAY_TASK_MIN",
+        ),
+        (
+            vec!["--shard", "auto"],
+            &[("JOB_COMPLETION_INDEX", "1")],
+            "SNOWFALL_SHARDS",
+        ),
+        (
+            vec!["--shard", "auto"],
+            &[("JOB_COMPLETION_INDEX", "x"), ("SNOWFALL_SHARDS", "4")],
+            "JOB_COMPLETION_INDEX",
+        ),
+        (
+            vec!["--shard", "auto/2"],
+            &[("JOB_COMPLETION_INDEX", "1"), ("SNOWFALL_SHARDS", "4")],
+            "SNOWFALL_SHARDS=4",
+        ),
+        (vec!["--lease", "0"], &[], "--lease: "),
+        (vec!["--claim", "--lease", "soon"], &[], "--lease: "),
+        (vec!["--claim", "--shard", "0/2"], &[], "--claim: "),
+    ];
+    for (i, (args, env, says)) in cases.into_iter().enumerate() {
+        let out = dir.join(format!("out{i}"));
+        let o = run(&config, &out, &args, env);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?} {env:?}: {e}");
+        assert_eq!(e.lines().count(), 1, "{args:?} {env:?}: one line: {e}");
+        assert!(
+            e.starts_with("error: ") && e.contains(says),
+            "{args:?}: {e}"
+        );
+        assert!(!out.exists(), "{args:?}: nothing written");
+    }
+}
+
+/// `snowfall status DIR --json`: its exit code and its JSON.
+fn status_json(dir: &Path) -> (i32, serde_json::Value) {
+    let o = bin().arg("status").arg(dir).arg("--json").output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("{e}: {text} {}", String::from_utf8_lossy(&o.stderr)));
+    (o.status.code().unwrap(), v)
+}
+
+/// Checks the JSON of `status` against its schema (docs/guide.md, "Rendering on a
+/// farm"): every key, of its type, and the counts consistent with the files.
+fn check_schema(v: &serde_json::Value) {
+    use serde_json::Value;
+    let o = v.as_object().unwrap();
+    let mut keys: Vec<&str> = o.keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "claims",
+            "complete",
+            "counts",
+            "dir",
+            "expected",
+            "files",
+            "first_frame",
+            "frames",
+            "hash",
+            "pattern",
+            "same_version",
+            "scene",
+            "schema",
+            "version"
+        ]
+    );
+    assert_eq!(v["schema"], "snowfall-status-1");
+    for k in ["dir", "scene", "hash", "version", "pattern"] {
+        assert!(v[k].is_string(), "{k}");
+    }
+    assert_eq!(v["hash"].as_str().unwrap().len(), 16);
+    for k in ["first_frame", "frames", "expected"] {
+        assert!(v[k].is_u64(), "{k}");
+    }
+    assert!(v["complete"].is_boolean() && v["same_version"].is_boolean());
+    let files = v["files"].as_array().unwrap();
+    assert_eq!(files.len() as u64, v["expected"].as_u64().unwrap());
+    let counts = v["counts"].as_object().unwrap();
+    for state in ["done", "missing", "corrupt", "untrusted"] {
+        let n = files.iter().filter(|f| f["state"] == state).count() as u64;
+        assert_eq!(counts[state].as_u64(), Some(n), "{state}");
+    }
+    assert_eq!(counts.len(), 5);
+    for f in files {
+        let f = f.as_object().unwrap();
+        assert_eq!(f.len(), 4);
+        assert!(f["number"].is_u64() && f["file"].is_string());
+        assert!(f["method"].is_null() || f["method"].is_string());
+        assert!(["done", "missing", "corrupt", "untrusted"].contains(&f["state"].as_str().unwrap()));
+    }
+    let claims = v["claims"].as_array().unwrap();
+    assert_eq!(counts["claimed"].as_u64(), Some(claims.len() as u64));
+    for c in claims {
+        let c = c.as_object().unwrap();
+        assert_eq!(c.len(), 7);
+        assert!(c["name"].is_string() && c["idle_s"].is_number() && c["expired"].is_boolean());
+        for k in ["host", "pid", "since", "lease_s"] {
+            assert!(
+                c[k].is_null() || matches!(c[k], Value::String(_) | Value::Number(_)),
+                "{k}"
+            );
+        }
+    }
+    assert_eq!(
+        v["complete"].as_bool().unwrap(),
+        counts["done"] == v["expected"]
+    );
+}
+
+#[test]
+fn status_reports_complete_partial_corrupt_and_claimed_folders() {
+    let dir = temp("status");
+    let config = write_config(&dir, "s.toml", &scene_text(6, 64, 48));
+    let out = dir.join("out");
+    let o = run(&config, &out, &["--frames", "0..4"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Partial: frames 4 and 5 missing; exit 3.
+    let (code, v) = status_json(&out);
+    check_schema(&v);
+    assert_eq!(code, 3);
+    assert_eq!(v["counts"]["done"], 4);
+    assert_eq!(v["counts"]["missing"], 2);
+    assert_eq!(v["scene"], "small");
+    assert_eq!(
+        (v["frames"].as_u64(), v["expected"].as_u64()),
+        (Some(6), Some(6))
+    );
+    let text = bin().arg("status").arg(&out).output().unwrap();
+    assert_eq!(text.status.code(), Some(3));
+    let text = String::from_utf8_lossy(&text.stdout).into_owned();
+    assert!(text.contains("missing: 2 (4..6)"), "{text}");
+    assert!(text.contains("complete: no"), "{text}");
+    // Complete: exit 0.
+    let o = run(&config, &out, &["--resume"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (code, v) = status_json(&out);
+    check_schema(&v);
+    assert_eq!((code, v["complete"].as_bool()), (0, Some(true)));
+    assert_eq!(v["counts"]["done"], 6);
+    // Corrupt: a truncated frame; and a claim of another host.
+    let f = out.join("frame_0002.png");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    std::fs::create_dir_all(out.join(".claims")).unwrap();
+    std::fs::write(
+        out.join(".claims/0005"),
+        "host = node-3\npid = 41235\nstarted = 1765958400.125\nlease = 120\ntoken = node-3~41235~1~0\n",
+    )
+    .unwrap();
+    let (code, v) = status_json(&out);
+    check_schema(&v);
+    assert_eq!(code, 3);
+    assert_eq!(v["counts"]["corrupt"], 1);
+    assert_eq!(v["files"][2]["state"], "corrupt");
+    assert_eq!(v["claims"][0]["host"], "node-3");
+    assert_eq!(v["claims"][0]["pid"], 41235);
+    assert_eq!(v["claims"][0]["name"], "0005");
+    // Frames of another build are not trusted.
+    std::fs::write(&f, &bytes).unwrap();
+    std::fs::remove_dir_all(out.join(".claims")).unwrap();
+    let marker = std::fs::read_to_string(out.join(".snowfall-scene")).unwrap();
+    let other: String = marker
+        .lines()
+        .map(|l| {
+            if l.starts_with("version = ") {
+                "version = 0.0.1 (commit 000000000000)".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n";
+    std::fs::write(out.join(".snowfall-scene"), other).unwrap();
+    let (code, v) = status_json(&out);
+    check_schema(&v);
+    assert_eq!(code, 3);
+    assert_eq!(v["same_version"], false);
+    assert_eq!(v["counts"]["untrusted"], 6);
+    // Not a render's folder: one line, exit 2.
+    let o = bin().arg("status").arg(&dir).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert_eq!(e.lines().count(), 1, "{e}");
+    assert!(e.contains(".snowfall-scene"), "{e}");
+}
+
+#[test]
+fn an_mtl_edit_invalidates_the_frames() {
+    let dir = temp("mtl");
+    std::fs::write(dir.join("m.mtl"), "newmtl blue\nKd 0.1 0.2 0.9\n").unwrap();
+    std::fs::write(
+        dir.join("plate.obj"),
+        "mtllib m.mtl\nusemtl blue\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n",
+    )
+    .unwrap();
+    let text = scene_text(3, 64, 48)
+        + "\n[[object]]\nshape = \"obj\"\npath = \"plate.obj\"\nposition = [0.0, 0.0, 0.2]\nsize_mm = 30\n";
+    let config = write_config(&dir, "s.toml", &text);
+    let out = dir.join("out");
+    let o = run(&config, &out, &[], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = tree(&out);
+    // The same MTL: --resume keeps every frame.
+    let o = run(&config, &out, &["--resume"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(kept(&stderr(&o)), vec![0, 1, 2]);
+    // Another colour: the folder is another scene's now; --resume refuses it.
+    std::fs::write(dir.join("m.mtl"), "newmtl blue\nKd 0.9 0.2 0.1\n").unwrap();
+    let o = run(&config, &out, &["--resume"], &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--out"), "{}", stderr(&o));
+    let o = run(&config, &out, &["--resume", "--force"], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(rendered(&stderr(&o)), vec![0, 1, 2]);
+    let after = tree(&out);
+    assert!(
+        after["frame_0000.png"] != before["frame_0000.png"],
+        "the new colour shows"
+    );
+}
+
+#[test]
+fn the_marker_is_made_exactly_once_among_many_writers() {
+    let dir = temp("marker");
+    let desc = common::scene(&scene_text(4, 64, 48));
+    let marker = snowfall::output::Marker::of(&desc);
+    for _ in 0..20 {
+        let _ = std::fs::remove_file(dir.join(".snowfall-scene"));
+        let barrier = std::sync::Barrier::new(8);
+        let made: usize = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..8)
+                .map(|_| {
+                    s.spawn(|| {
+                        barrier.wait();
+                        marker.create_once(&dir).unwrap() as usize
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).sum()
+        });
+        assert_eq!(made, 1);
+        assert_eq!(
+            std::fs::read_to_string(dir.join(".snowfall-scene")).unwrap(),
+            marker.to_text()
+        );
+        assert_eq!(tree(&dir).len(), 1, "no temporary left");
+    }
+}
