@@ -291,13 +291,28 @@ while read -r task state code _; do
   fi
 done <"$T/claims.tasks"
 check_frames "$T/claims"
-RENDERED=$(cat "$T"/work/logs/snowfall-"${JOB}"_*.log | grep '^frame .* s -> ' | grep -vc 'complete, kept')
-# Each frame rendered once (the one cut short printed no line).
-[ "$RENDERED" = "$FRAMES" ] || fail "claims: $RENDERED frames rendered for $FRAMES"
-say "claims: passed in $(elapsed "$t0" "$t1") s (each of the $FRAMES frames rendered once, by one task; one more cut short)"
+# The frames rendered, by their progress lines (a kept frame's says so).
+cat "$T"/work/logs/snowfall-"${JOB}"_*.log | grep '^frame .* s -> ' | grep -v 'complete, kept' |
+  awk '{ print $2 }' | sort -n >"$T/claims.rendered"
+TWICE=$(uniq -d "$T/claims.rendered" | tr '\n' ' ')
+[ -z "$TWICE" ] || fail "claims: frame(s) $TWICE rendered twice, with no lease run out"
+RENDERED=$(wc -l <"$T/claims.rendered")
+# Each frame rendered once: the frame cut short printed no line and was rendered by
+# the task that took its claim over. (Should the cancel land after the frame was in
+# place but before its line, the frame has no line at all: one fewer.)
+[ "$RENDERED" = "$FRAMES" ] || [ "$RENDERED" = $((FRAMES - 1)) ] ||
+  fail "claims: $RENDERED frames rendered for $FRAMES"
+say "claims: passed in $(elapsed "$t0" "$t1") s (no frame rendered twice: $RENDERED progress lines for $FRAMES frames; one more cut short)"
 
-# Optional: the speed-up of 1, 2 and 4 array tasks of one thread each.
+# Optional: the speed-up of arrays of 1, 2 and 4 tasks of one thread each against
+# one process of one thread, timed again now (the machine's load changes), each from
+# sbatch to the array's end. The node runs as many tasks at once as it has CPUs.
 if [ -n "${SNOWFALL_SLURM_BENCH:-}" ]; then
+  t0=$(date +%s.%N)
+  "$SNOWFALL" render "$CONFIG" --out "$T/bench-one" --threads 1 --quiet "${SET[@]}"
+  t1=$(date +%s.%N)
+  ONE=$(elapsed "$t0" "$t1")
+  say "bench: one process, 1 thread: $ONE s for $FRAMES frames"
   for n in 1 2 4; do
     t0=$(date +%s.%N)
     JOB=$(submit "bench$n" shard "0-$((n - 1))")
@@ -305,7 +320,8 @@ if [ -n "${SNOWFALL_SLURM_BENCH:-}" ]; then
     wait_array "$JOB" 900
     t1=$(date +%s.%N)
     check_frames "$T/bench$n"
-    say "bench: $n task(s): $(elapsed "$t0" "$t1") s from sbatch to the last frame"
+    TOOK=$(elapsed "$t0" "$t1")
+    say "bench: $n task(s) of 1 thread: $TOOK s from sbatch to the last frame, speed-up $(awk -v a="$ONE" -v b="$TOOK" 'BEGIN { printf "%.2f", a / b }') (at most $CPUS at once on this node)"
   done
 fi
 
