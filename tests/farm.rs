@@ -817,3 +817,409 @@ fn the_marker_is_made_exactly_once_among_many_writers() {
         assert_eq!(tree(&dir).len(), 1, "no temporary left");
     }
 }
+
+/// A strict reader of the YAML that farm/k8s/render-job.yaml is written in: block
+/// mappings and sequences by indentation (spaces), `- key: value` items, flow
+/// sequences of scalars, plain and double-quoted scalars, comments, and documents
+/// split by `---`. Anything else (tabs, anchors, tags, block scalars, flow mappings,
+/// a duplicate key, an indentation it cannot place) is an error, so the test fails
+/// on a manifest it does not understand instead of reading it wrongly.
+mod yaml {
+    #[derive(Debug, Clone, PartialEq)]
+    pub enum Value {
+        Map(Vec<(String, Value)>),
+        Seq(Vec<Value>),
+        /// A scalar, and whether it was quoted (`"4"` is a string, `4` a number).
+        Scalar(String, bool),
+    }
+
+    impl Value {
+        pub fn get(&self, key: &str) -> &Value {
+            match self {
+                Value::Map(m) => m
+                    .iter()
+                    .find(|(k, _)| k == key)
+                    .map(|(_, v)| v)
+                    .unwrap_or_else(|| panic!("no key {key} in {self:?}")),
+                _ => panic!("{key}: not a mapping: {self:?}"),
+            }
+        }
+        pub fn path(&self, keys: &str) -> &Value {
+            keys.split('.').fold(self, |v, k| v.get(k))
+        }
+        pub fn str(&self) -> &str {
+            match self {
+                Value::Scalar(s, _) => s,
+                _ => panic!("not a scalar: {self:?}"),
+            }
+        }
+        /// A number: an unquoted whole scalar.
+        pub fn int(&self) -> u64 {
+            match self {
+                Value::Scalar(s, false) => {
+                    s.parse().unwrap_or_else(|_| panic!("{s}: not a number"))
+                }
+                _ => panic!("not an unquoted number: {self:?}"),
+            }
+        }
+        pub fn seq(&self) -> &[Value] {
+            match self {
+                Value::Seq(v) => v,
+                _ => panic!("not a sequence: {self:?}"),
+            }
+        }
+    }
+
+    /// The documents of `text`.
+    pub fn parse(text: &str) -> Result<Vec<Value>, String> {
+        let mut docs = Vec::new();
+        let mut lines: Vec<(usize, String)> = Vec::new();
+        for (n, raw) in text.lines().enumerate() {
+            if raw.contains('\t') {
+                return Err(format!("line {}: a tab", n + 1));
+            }
+            if raw.trim_end() == "---" {
+                docs.push(std::mem::take(&mut lines));
+                continue;
+            }
+            let line = strip_comment(raw);
+            if line.trim().is_empty() {
+                continue;
+            }
+            let indent = line.len() - line.trim_start().len();
+            lines.push((indent, line.trim().to_string()));
+        }
+        docs.push(lines);
+        docs.into_iter()
+            .filter(|d| !d.is_empty())
+            .map(|mut d| {
+                let mut i = 0;
+                let v = block(&mut d, &mut i, 0)?;
+                if i != d.len() {
+                    return Err(format!("cannot place {:?}", d[i]));
+                }
+                Ok(v)
+            })
+            .collect()
+    }
+
+    /// `line` without its comment (a `#` at its start or after a space, outside quotes).
+    fn strip_comment(line: &str) -> &str {
+        let mut quoted = false;
+        let mut prev = ' ';
+        for (i, c) in line.char_indices() {
+            match c {
+                '"' => quoted = !quoted,
+                '#' if !quoted && prev == ' ' => return &line[..i],
+                _ => {}
+            }
+            prev = c;
+        }
+        line
+    }
+
+    /// The block at `indent` starting at line `i`.
+    fn block(lines: &mut [(usize, String)], i: &mut usize, indent: usize) -> Result<Value, String> {
+        let (first, text) = lines[*i].clone();
+        if first != indent {
+            return Err(format!("{text:?}: indented {first}, expected {indent}"));
+        }
+        if text == "-" || text.starts_with("- ") {
+            let mut items = Vec::new();
+            while *i < lines.len() && lines[*i].0 == indent && lines[*i].1.starts_with('-') {
+                let rest = lines[*i].1[1..].trim().to_string();
+                if rest.is_empty() {
+                    *i += 1;
+                    items.push(block(
+                        lines,
+                        i,
+                        lines.get(*i).map_or(0, |l| l.0).max(indent + 1),
+                    )?);
+                } else if key_value(&rest).is_some() {
+                    // `- key: value`: a mapping whose keys stand two columns in.
+                    lines[*i] = (indent + 2, rest);
+                    items.push(block(lines, i, indent + 2)?);
+                } else {
+                    items.push(scalar(&rest)?);
+                    *i += 1;
+                }
+            }
+            return Ok(Value::Seq(items));
+        }
+        let mut map: Vec<(String, Value)> = Vec::new();
+        while *i < lines.len() && lines[*i].0 == indent {
+            let text = lines[*i].1.clone();
+            let Some((key, rest)) = key_value(&text) else {
+                return Err(format!("{text:?}: not `key: value`"));
+            };
+            if map.iter().any(|(k, _)| *k == key) {
+                return Err(format!("duplicate key {key}"));
+            }
+            *i += 1;
+            let value = if !rest.is_empty() {
+                scalar(&rest)?
+            } else {
+                match lines.get(*i) {
+                    Some((n, _)) if *n > indent => {
+                        let n = *n;
+                        block(lines, i, n)?
+                    }
+                    Some((n, t)) if *n == indent && t.starts_with('-') => block(lines, i, indent)?,
+                    _ => return Err(format!("{key}: no value")),
+                }
+            };
+            map.push((key, value));
+        }
+        if *i < lines.len() && lines[*i].0 > indent {
+            return Err(format!("{:?}: indented too far", lines[*i].1));
+        }
+        Ok(Value::Map(map))
+    }
+
+    /// `key: value` (the value possibly empty), with a plain key.
+    fn key_value(text: &str) -> Option<(String, String)> {
+        let (key, rest) = if let Some(k) = text.strip_suffix(':') {
+            (k, "")
+        } else {
+            text.split_once(": ")?
+        };
+        let plain = |c: char| c.is_ascii_alphanumeric() || "_-./".contains(c);
+        (!key.is_empty() && key.chars().all(plain))
+            .then(|| (key.to_string(), rest.trim().to_string()))
+    }
+
+    fn scalar(text: &str) -> Result<Value, String> {
+        if let Some(inner) = text.strip_prefix('[') {
+            let inner = inner
+                .strip_suffix(']')
+                .ok_or_else(|| format!("{text:?}: an unclosed flow sequence"))?;
+            let mut items = Vec::new();
+            let mut rest = inner.trim();
+            while !rest.is_empty() {
+                let (item, after) = if rest.starts_with('"') {
+                    let end =
+                        closing_quote(rest).ok_or_else(|| format!("{text:?}: unclosed quote"))?;
+                    (&rest[..=end], rest[end + 1..].trim_start())
+                } else {
+                    match rest.find(',') {
+                        Some(c) => (rest[..c].trim(), &rest[c..]),
+                        None => (rest.trim(), ""),
+                    }
+                };
+                items.push(scalar(item)?);
+                rest = match after.strip_prefix(',') {
+                    Some(a) => a.trim_start(),
+                    None if after.is_empty() => "",
+                    None => return Err(format!("{text:?}: expected a comma")),
+                };
+            }
+            return Ok(Value::Seq(items));
+        }
+        if text.starts_with('"') {
+            let end = closing_quote(text).ok_or_else(|| format!("{text:?}: unclosed quote"))?;
+            if end != text.len() - 1 {
+                return Err(format!("{text:?}: text after the quote"));
+            }
+            let inner = &text[1..end];
+            if inner.contains('\\') {
+                return Err(format!("{text:?}: escapes are not read here"));
+            }
+            return Ok(Value::Scalar(inner.to_string(), true));
+        }
+        if text.starts_with(['&', '*', '!', '|', '>', '{', '\'', '%', '@', '`'])
+            || text.contains(": ")
+        {
+            return Err(format!("{text:?}: not a plain scalar this reader takes"));
+        }
+        Ok(Value::Scalar(text.to_string(), false))
+    }
+
+    fn closing_quote(text: &str) -> Option<usize> {
+        text[1..].find('"').map(|i| i + 1)
+    }
+
+    #[test]
+    fn the_reader_is_strict() {
+        let v = parse("a:\n  b: 1\n  c: [\"x\", y]\nd:\n- e: \"2\"\n  f: g\n- h\n").unwrap();
+        assert_eq!(v.len(), 1);
+        assert_eq!(v[0].path("a.b").int(), 1);
+        assert_eq!(v[0].path("a.c").seq()[1].str(), "y");
+        assert_eq!(
+            v[0].get("d").seq()[0].get("e"),
+            &Value::Scalar("2".into(), true)
+        );
+        assert_eq!(v[0].get("d").seq()[1].str(), "h");
+        for bad in [
+            "a: 1\na: 2\n",
+            "a:\n\tb: 1\n",
+            "a: &x 1\n",
+            "a: |\n  t\n",
+            "a: {b: 1}\n",
+            "a:\n    b: 1\n  c: 2\n",
+            "a: [1, 2\n",
+        ] {
+            assert!(parse(bad).is_err(), "{bad:?}");
+        }
+    }
+}
+
+/// The `snowfall render` command line of farm/slurm/render.sbatch in shard mode (what
+/// the Slurm self-test submits), its words after `render`: `$CONFIG`, `--out`, `$OUT`,
+/// and the flags.
+fn sbatch_shard_command() -> Vec<String> {
+    let script = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("farm/slurm/render.sbatch"),
+    )
+    .unwrap();
+    let lines: Vec<&str> = script
+        .lines()
+        .filter(|l| l.trim_start().starts_with("exec \"$SNOWFALL\" render "))
+        .filter(|l| l.contains("--shard"))
+        .collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "one shard-mode render line in render.sbatch"
+    );
+    lines[0]
+        .split_whitespace()
+        .skip(3)
+        .map(|w| w.trim_matches('"').to_string())
+        .filter(|w| w != "$@")
+        .collect()
+}
+
+#[test]
+fn the_kubernetes_job_runs_the_command_the_slurm_self_test_runs() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("farm/k8s/render-job.yaml"),
+    )
+    .unwrap();
+    let docs = yaml::parse(&text).unwrap();
+    let of_kind = |kind: &str| {
+        let found: Vec<&yaml::Value> = docs
+            .iter()
+            .filter(|d| d.get("kind").str() == kind)
+            .collect();
+        assert_eq!(found.len(), 1, "one {kind}");
+        found[0]
+    };
+    let job = of_kind("Job");
+    assert_eq!(job.get("apiVersion").str(), "batch/v1");
+    let spec = job.get("spec");
+    assert_eq!(spec.get("completionMode").str(), "Indexed");
+    let completions = spec.get("completions").int();
+    assert!(completions >= 1 && spec.get("parallelism").int() >= 1);
+    let pod = spec.path("template.spec");
+    assert!(["OnFailure", "Never"].contains(&pod.get("restartPolicy").str()));
+    let containers = pod.get("containers").seq();
+    assert_eq!(containers.len(), 1);
+    let c = &containers[0];
+    let command: Vec<String> = c
+        .get("command")
+        .seq()
+        .iter()
+        .map(|w| w.str().to_string())
+        .collect();
+    let env: Vec<(String, String)> = c
+        .get("env")
+        .seq()
+        .iter()
+        .map(|e| {
+            (
+                e.get("name").str().to_string(),
+                e.get("value").str().to_string(),
+            )
+        })
+        .collect();
+    // N is the Job's completions.
+    let shards = env
+        .iter()
+        .find(|(k, _)| k == "SNOWFALL_SHARDS")
+        .map(|(_, v)| v.clone());
+    assert_eq!(
+        shards,
+        Some(completions.to_string()),
+        "SNOWFALL_SHARDS = completions"
+    );
+    // The command is render.sbatch's: the same flags in the same order, CONFIG and
+    // OUT aside.
+    assert_eq!(&command[..2], ["snowfall", "render"]);
+    let sbatch = sbatch_shard_command();
+    assert_eq!(sbatch[..3], ["$CONFIG", "--out", "$OUT"]);
+    let words = &command[2..];
+    assert_eq!(words.len(), sbatch.len(), "{words:?} against {sbatch:?}");
+    for (w, s) in words.iter().zip(&sbatch) {
+        match s.as_str() {
+            "$CONFIG" | "$OUT" => {}
+            "$THREADS" => assert!(w.parse::<u32>().is_ok(), "--threads {w}"),
+            _ => assert_eq!(w, s),
+        }
+    }
+    assert!(
+        words.windows(2).any(|w| w == ["--shard", "auto"])
+            && words.contains(&"--resume".to_string())
+    );
+    // The output folder is on a volume of the ReadWriteMany claim that the manifest
+    // makes.
+    let out = &words[2];
+    let mounts = c.get("volumeMounts").seq();
+    let mount = mounts
+        .iter()
+        .find(|m| out.starts_with(&format!("{}/", m.get("mountPath").str())))
+        .expect("--out on a mounted volume");
+    let volume = pod
+        .get("volumes")
+        .seq()
+        .iter()
+        .find(|v| v.get("name").str() == mount.get("name").str())
+        .expect("the mounted volume");
+    let pvc = of_kind("PersistentVolumeClaim");
+    assert_eq!(
+        volume.path("persistentVolumeClaim.claimName").str(),
+        pvc.path("metadata.name").str()
+    );
+    assert!(pvc
+        .path("spec.accessModes")
+        .seq()
+        .iter()
+        .any(|m| m.str() == "ReadWriteMany"));
+    assert!(c
+        .path("resources.requests.cpu")
+        .str()
+        .parse::<u32>()
+        .is_ok());
+
+    // And it renders: each index of the Job run as the pod would (its command, its
+    // environment, JOB_COMPLETION_INDEX), all at once, on a small scene into one folder
+    // gives the single-process frames.
+    let dir = temp("k8s");
+    let config = write_config(&dir, "s.toml", &scene_text(10, 64, 48));
+    let reference = reference(&config, &dir);
+    let folder = dir.join("shot");
+    let children: Vec<Child> = (0..completions)
+        .map(|index| {
+            let mut words = words.to_vec();
+            words[0] = config.to_string_lossy().into_owned();
+            words[2] = folder.to_string_lossy().into_owned();
+            let mut vars: Vec<(&str, String)> =
+                env.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
+            vars.push(("JOB_COMPLETION_INDEX", index.to_string()));
+            bin()
+                .arg("render")
+                .args(&words)
+                .env_remove("SLURM_ARRAY_TASK_ID")
+                .envs(vars)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for child in children {
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_same_as(&folder, &reference);
+}
