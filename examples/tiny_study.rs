@@ -53,6 +53,7 @@ fn main() -> snowfall::Result<()> {
             out_dir: dir.join("out"),
             progress: false,
             fresh: true,
+            farm: None,
         },
     )?;
     println!("{}", outcome.summary());

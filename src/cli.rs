@@ -97,6 +97,22 @@ pub struct StudyArgs {
     pub config: PathBuf,
     #[command(flatten)]
     pub run: SweepFlags,
+    /// On a farm: measure only this worker's share of the points missing, those at
+    /// positions I, I+N, ... of the study's list, into DIR/points/ (`auto`: I and N
+    /// from a Slurm job array or a Kubernetes Indexed Job, as `render --shard`). A
+    /// later `snowfall study` without it merges them and writes the report.
+    #[arg(long, value_name = "I/N|auto")]
+    pub shard: Option<String>,
+    /// On a farm: measure whichever missing points no other worker has done or
+    /// claimed (DIR/.claims/NAME, made with O_EXCL), into DIR/points/. Not with
+    /// --shard.
+    #[arg(long)]
+    pub claim: bool,
+    /// Seconds a point's claim lasts without its holder's heartbeat before another
+    /// worker takes it over, 1 to 86400; also how old another host's temporary file
+    /// must be to count as stale. Default: 120.
+    #[arg(long, value_name = "SECONDS")]
+    pub lease: Option<String>,
 }
 
 /// The flags `study` and `select` share.
@@ -350,13 +366,47 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
 fn study(args: StudyArgs) -> Result<()> {
     // Step 1: the study file, its scene and every point's scene, checked.
     let study = config::study::load_study(&args.config)?;
+    let farm = study_farm(&args)?;
     // Step 2: run.
     sweep(
         &args.run,
+        farm,
         crate::study::default_out(&study),
         |o| crate::study::run(&study, o),
         |o| o.summary(),
     )
+}
+
+/// `study --shard`, `--claim` and `--lease`, checked.
+fn study_farm(args: &StudyArgs) -> Result<Option<crate::study::StudyFarm>> {
+    let lease = args
+        .lease
+        .as_deref()
+        .map(crate::farm::parse_lease)
+        .transpose()?
+        .unwrap_or(crate::farm::DEFAULT_LEASE);
+    let farm = match (&args.shard, args.claim) {
+        (Some(_), true) => {
+            return Err(Error::input(
+                "cannot be used with --shard: claims share the points among whichever workers run; allowed: --claim, or --shard I/N|auto",
+            )
+            .at("--claim"))
+        }
+        (Some(text), false) => Some(crate::study::StudyFarm::Shard(
+            crate::farm::resolve_shard(crate::farm::parse_shard(text)?, &|name| {
+                std::env::var(name).ok()
+            })?,
+        )),
+        (None, true) => Some(crate::study::StudyFarm::Claim(lease)),
+        (None, false) => None,
+    };
+    if farm.is_some() && args.run.fresh {
+        return Err(Error::input(
+            "cannot be used with --shard or --claim: the workers of a farm keep each other's points; allowed: a new --out folder for a fresh start",
+        )
+        .at("--fresh"));
+    }
+    Ok(farm)
 }
 
 fn select(args: SelectArgs) -> Result<()> {
@@ -365,6 +415,7 @@ fn select(args: SelectArgs) -> Result<()> {
     // Step 2: run every study, then choose.
     sweep(
         &args.run,
+        None,
         crate::study::select::default_out(&desc),
         |o| crate::study::select::run(&desc, o),
         |o| o.summary(),
@@ -375,6 +426,7 @@ fn select(args: SelectArgs) -> Result<()> {
 /// and prints its summary.
 fn sweep<T: Send>(
     flags: &SweepFlags,
+    farm: Option<crate::study::StudyFarm>,
     default_out: PathBuf,
     run: impl FnOnce(&crate::study::StudyOptions) -> Result<T> + Send,
     summary: impl Fn(&T) -> String,
@@ -386,6 +438,7 @@ fn sweep<T: Send>(
         out_dir,
         progress: !flags.quiet,
         fresh: flags.fresh,
+        farm,
     };
     let outcome = pool.install(|| run(&options))?;
     if !flags.quiet {

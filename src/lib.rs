@@ -80,5 +80,5 @@ pub use integrator::Integrator;
 pub use render::{render_frame, render_one, render_sequence, RunSummary, SequenceOptions};
 pub use scene::{mesh_prototype, Frame, Scene};
 pub use study::select::{run as run_select, SelectOutcome};
-pub use study::{run as run_study, StudyOptions, StudyOutcome};
+pub use study::{run as run_study, StudyFarm, StudyOptions, StudyOutcome};
 pub use texture::Texture;

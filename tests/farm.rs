@@ -1223,3 +1223,236 @@ fn the_kubernetes_job_runs_the_command_the_slurm_self_test_runs() {
     }
     assert_same_as(&folder, &reference);
 }
+
+/// A small study for the farm: ten points over three methods and the geometry
+/// renderer, with the LOD tables and the gamma fit that only the merge makes.
+const FARM_STUDY: &str = r#"
+[study]
+name = "farm"
+scene = "scene.toml"
+frames = "0..3"
+repeats = 1
+[reference]
+spp = 16
+[sweep]
+method = ["isotropic", "basic", "improved"]
+orientations = [6, 24]
+gamma = [1, 3]
+geometry_spp = [1, 4]
+[lod]
+blend = [0, 1]
+[gamma]
+range = [0.2, 5]
+"#;
+
+/// `snowfall study STUDY --out OUT EXTRA...`, started.
+fn spawn_study(study: &Path, out: &Path, extra: &[&str]) -> Child {
+    bin()
+        .arg("study")
+        .arg(study)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .env_remove("JOB_COMPLETION_INDEX")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Runs every `study` of `runs` at once; each must exit 0. Returns their stderr.
+fn studies_at_once(study: &Path, out: &Path, runs: &[Vec<&str>]) -> Vec<String> {
+    let children: Vec<Child> = runs.iter().map(|r| spawn_study(study, out, r)).collect();
+    children
+        .into_iter()
+        .zip(runs)
+        .map(|(c, r)| {
+            let o = c.wait_with_output().unwrap();
+            assert!(o.status.success(), "study {r:?}: {}", stderr(&o));
+            stderr(&o)
+        })
+        .collect()
+}
+
+/// The points a study run measured, from its progress lines (`point LABEL (i/n) S s`).
+fn points_measured(stderr: &str) -> Vec<String> {
+    stderr
+        .lines()
+        .filter(|l| l.starts_with("point "))
+        .map(|l| l["point ".len()..l.rfind(" (").unwrap()].to_string())
+        .collect()
+}
+
+/// `points.csv` of `out` without the columns that depend on time (the times, and
+/// the Pareto fronts they make) or on the thread count (the key), by label.
+fn untimed_points(out: &Path) -> BTreeMap<String, Vec<(String, String)>> {
+    let text = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let timed = [
+        "key",
+        "build_ms",
+        "prepare_ms",
+        "render_ms",
+        "frame_ms",
+        "front_time",
+        "front_bytes",
+    ];
+    lines
+        .map(|l| {
+            let fields: Vec<&str> = l.split(',').collect();
+            assert_eq!(fields.len(), header.len(), "{l}");
+            let row: Vec<(String, String)> = header
+                .iter()
+                .zip(&fields)
+                .filter(|(h, _)| !timed.contains(&h.as_str()))
+                .map(|(h, f)| (h.clone(), f.to_string()))
+                .collect();
+            (fields[1].to_string(), row)
+        })
+        .collect()
+}
+
+/// Checks the merged study folder `out` against the one-process study `reference`:
+/// the same points with the same errors, byte-identical images and heat maps, the
+/// report, and nothing of the farm left (no per-point file, no claim, no temporary).
+fn assert_same_study(out: &Path, reference: &Path) {
+    assert_eq!(untimed_points(out), untimed_points(reference));
+    for d in ["images", "heat"] {
+        let (got, want) = (tree(&out.join(d)), tree(&reference.join(d)));
+        assert_eq!(
+            got.keys().collect::<Vec<_>>(),
+            want.keys().collect::<Vec<_>>(),
+            "{d}"
+        );
+        for (name, bytes) in want {
+            assert!(got[&name] == bytes, "{d}/{name} differs");
+        }
+    }
+    for f in ["report.md", "lod.csv", "gamma.csv"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert!(
+        !out.join("points").exists(),
+        "the per-point files were merged"
+    );
+    assert!(!out.join(".claims").exists(), "no claim left");
+    assert!(
+        !tree(out).keys().any(|n| n.ends_with(".partial")),
+        "no temporary file left"
+    );
+}
+
+#[test]
+fn a_study_on_a_farm_is_the_study_of_one_process() {
+    let dir = temp("study");
+    std::fs::write(dir.join("scene.toml"), common::TINY_STUDY_SCENE).unwrap();
+    let study = write_config(&dir, "study.toml", FARM_STUDY);
+    let reference = dir.join("reference");
+    let o = spawn_study(&study, &reference, &[])
+        .wait_with_output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let all = points_measured(&stderr(&o));
+    assert_eq!(all.len(), 10);
+    // The merge runs with the workers' --threads: a point's key holds the thread
+    // count (its times depend on it), and one measured with another is measured again.
+    let merge_with = |out: &Path, extra: &[&str]| {
+        let o = spawn_study(&study, out, extra).wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let merge = |out: &Path| merge_with(out, &[]);
+
+    // Three shards at once: each measures its points (by position in the study's
+    // list), none of them the report; the merge measures nothing.
+    let out = dir.join("shards");
+    let logs = studies_at_once(
+        &study,
+        &out,
+        &[
+            vec!["--shard", "0/3"],
+            vec!["--shard", "1/3"],
+            vec!["--shard", "2/3"],
+        ],
+    );
+    for (i, log) in logs.iter().enumerate() {
+        let want: Vec<String> = all.iter().skip(i).step_by(3).cloned().collect();
+        assert_eq!(points_measured(log), want, "shard {i}/3");
+        assert!(log.contains("a farm worker's share"), "{log}");
+    }
+    assert!(!out.join("report.md").exists() && !out.join("points.csv").exists());
+    assert_eq!(std::fs::read_dir(out.join("points")).unwrap().count(), 10);
+    // A killed worker's temporary file is cleaned up by the merge.
+    let mut dead = Command::new("true").spawn().unwrap();
+    dead.wait().unwrap();
+    let host = snowfall::film::host_name();
+    std::fs::write(
+        out.join(format!(".points.csv~{host}~{}~0.partial", dead.id())),
+        "half a row",
+    )
+    .unwrap();
+    let log = merge(&out);
+    assert!(
+        log.contains("study: 10 point(s) (0 measured now, 10 kept"),
+        "{log}"
+    );
+    assert_same_study(&out, &reference);
+
+    // Four claim workers at once: each point measured once, by one of them.
+    let out = dir.join("claims");
+    let logs = studies_at_once(&study, &out, &vec![vec!["--claim", "--threads", "1"]; 4]);
+    let mut measured: Vec<String> = logs.iter().flat_map(|l| points_measured(l)).collect();
+    measured.sort();
+    let mut want = all.clone();
+    want.sort();
+    assert_eq!(measured, want, "each point measured by exactly one worker");
+    let log = merge(&out);
+    assert!(
+        log.contains("(10 measured now, 0 kept"),
+        "other threads, other keys: {log}"
+    );
+    let out = dir.join("claims-1");
+    studies_at_once(&study, &out, &vec![vec!["--claim", "--threads", "1"]; 4]);
+    let log = merge_with(&out, &["--threads", "1"]);
+    assert!(log.contains("(0 measured now, 10 kept"), "{log}");
+    assert_same_study(&out, &reference);
+
+    // One shard of three ran: the merge measures the other two shards' points.
+    let out = dir.join("partial");
+    studies_at_once(&study, &out, &[vec!["--shard", "1/3"]]);
+    let log = merge(&out);
+    let mut rest = points_measured(&log);
+    rest.sort();
+    let mut want: Vec<String> = all
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % 3 != 1)
+        .map(|(_, p)| p.clone())
+        .collect();
+    want.sort();
+    assert_eq!(rest, want);
+    assert_same_study(&out, &reference);
+
+    // Bad farm flags: one line naming the flag, exit 2, nothing written.
+    for (args, says) in [
+        (vec!["--shard", "0/2", "--claim"], "--claim: "),
+        (vec!["--shard", "0/2", "--fresh"], "--fresh: "),
+        (vec!["--shard", "2/2"], "--shard: "),
+        (vec!["--shard", "auto"], "--shard auto: "),
+        (vec!["--claim", "--lease", "0"], "--lease: "),
+    ] {
+        let bad = dir.join("bad");
+        let o = spawn_study(&study, &bad, &args).wait_with_output().unwrap();
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.lines().count(), 1, "{args:?}: {e}");
+        assert!(
+            e.starts_with("error: ") && e.contains(says),
+            "{args:?}: {e}"
+        );
+        assert!(!bad.exists(), "{args:?}");
+    }
+}

@@ -12,6 +12,13 @@
 //! keeps every row whose key (a hash of the point's whole scene, the frames, repeats
 //! and reference) is still planned and whose images are on disk, and renders the rest.
 //! A point's images (`images/`, `heat/`) are named from its label ([`image_names`]).
+//!
+//! On a farm (`--shard I/N` or `--claim`, [`StudyFarm`]) a worker measures only its
+//! share of the points still missing, each into `points/NAME.csv` (one row, written
+//! atomically) beside its images, and writes the references (the same bytes from
+//! every worker); it makes no LOD table, gamma fit, points.csv or report. A later
+//! plain run reads those rows as it reads points.csv, measures what is missing,
+//! merges everything into points.csv (removing `points/`) and writes the report.
 
 mod chart;
 mod place;
@@ -44,6 +51,56 @@ pub struct StudyOptions {
     pub progress: bool,
     /// Measure everything again, keeping nothing from a previous run.
     pub fresh: bool,
+    /// On a farm (`study --shard` or `--claim`): compute only this worker's share of
+    /// the points into `points/`, and leave the merge and the report to a later plain
+    /// run.
+    pub farm: Option<StudyFarm>,
+}
+
+/// A study worker's share of the points on a farm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StudyFarm {
+    /// `--shard I/N`: the points at positions I, I+N, ... of the study's list.
+    Shard(crate::farm::Shard),
+    /// `--claim`: whichever points no other worker has done or claimed
+    /// (`DIR/.claims/NAME`, made with O_EXCL), with this lease.
+    Claim(Duration),
+}
+
+/// The folder of a study's per-point results on a farm: `points/NAME.csv`, one row
+/// of `points.csv` each, written atomically by the worker that measured the point.
+pub const POINT_FILES: &str = "points";
+
+/// Removes the stale temporary files ([`crate::output::temp_is_stale`]) that killed
+/// writers left in the study's folder `out` and its `images/`, `heat/` and
+/// `points/`: those whose name carries a host and process (this program's own
+/// temporary names). Returns how many.
+fn remove_stale_study_temps(out: &Path, lease: Duration) -> usize {
+    let mut removed = 0;
+    for sub in ["", "images", "heat", POINT_FILES] {
+        let dir = out.join(sub);
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some((_, Some(writer))) = crate::film::parse_temp_name(&name) else {
+                continue;
+            };
+            let age = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|m| std::time::SystemTime::now().duration_since(m).ok())
+                .unwrap_or_default();
+            if crate::output::temp_is_stale(Some(&writer), age, lease)
+                && std::fs::remove_file(e.path()).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 /// What one point measured (one CSV row).
@@ -563,6 +620,9 @@ pub struct StudyOutcome {
     pub results: Vec<PointResult>,
     /// Points measured now (the others came from a previous run).
     pub measured: usize,
+    /// On a farm: how many of the study's points no worker had put in place when
+    /// this one ended (`None` for a plain run, which leaves none).
+    pub farm_missing: Option<usize>,
     pub references: Vec<ReferenceRecord>,
     /// One line per reference: spp, time, its standard error and its bound.
     pub reference_summary: Vec<String>,
@@ -613,11 +673,28 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let names = image_names(&labels);
     let out = &opts.out_dir;
     let csv_path = out.join("points.csv");
+    // A farm worker's point, as `points/NAME.csv`.
+    let point_file = |i: usize| out.join(POINT_FILES).join(format!("{}.csv", names[i]));
     let previous = if opts.fresh {
         Vec::new()
     } else {
-        report::read_csv(&csv_path)
+        // points.csv first: a row measured again by a plain run wins over a farm
+        // worker's older one of the same key.
+        let mut rows = report::read_csv(&csv_path);
+        for (i, key) in keys.iter().enumerate() {
+            rows.extend(
+                report::read_csv(&point_file(i))
+                    .into_iter()
+                    .filter(|r| r.key == *key),
+            );
+        }
+        rows
     };
+    let lease = match opts.farm {
+        Some(StudyFarm::Claim(lease)) => lease,
+        _ => crate::farm::DEFAULT_LEASE,
+    };
+    remove_stale_study_temps(out, lease);
     let exposure = descs.first().map_or(1.0, |d| d.output.exposure);
 
     let nframes = study.frames.len() as u64;
@@ -669,6 +746,25 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             && (!study.reference_auto || recorded_spp(descs[i].light.shadows).is_some())
     };
     let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
+    // On a farm, this worker's share of what is left: by position in the study's
+    // list of points (the same for every worker, whatever is done), or all of it to
+    // claim point by point.
+    let todo: Vec<usize> = match opts.farm {
+        Some(StudyFarm::Shard(shard)) => todo
+            .into_iter()
+            .filter(|&i| i as u64 % shard.count as u64 == shard.index as u64)
+            .collect(),
+        _ => todo,
+    };
+    // Whether another worker put point `i` in place (its row and its images).
+    let done_elsewhere = |i: usize| {
+        report::read_csv(&point_file(i))
+            .iter()
+            .any(|r| r.key == keys[i])
+            && ["images", "heat"]
+                .iter()
+                .all(|d| out.join(d).join(format!("{}.png", names[i])).is_file())
+    };
     let levels = base
         .as_ref()
         .map_or(0, |b| b.texture.resolution.trailing_zeros() as u64 + 1);
@@ -706,8 +802,12 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             report::read_gamma(&out.join("gamma.csv"), &gamma_key),
         )
     };
-    let lod_todo = study.lod_blend.is_some() && base.is_some() && lod_cached.is_none();
-    let gamma_todo = study.gamma_range.is_some() && base.is_some() && gamma_cached.is_none();
+    // A farm worker measures points only; the plain run that merges them makes the
+    // tables, the fit and the report.
+    let farm = opts.farm.is_some();
+    let lod_todo = !farm && study.lod_blend.is_some() && base.is_some() && lod_cached.is_none();
+    let gamma_todo =
+        !farm && study.gamma_range.is_some() && base.is_some() && gamma_cached.is_none();
     let need_references = !todo.is_empty() || lod_todo || gamma_todo;
     let total = if need_references {
         shadow_modes.len() as u64 * nframes
@@ -744,7 +844,10 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             check(&d)?;
         }
     }
-    for sub in ["", "images", "heat"] {
+    for sub in ["", "images", "heat"]
+        .into_iter()
+        .chain(farm.then_some(POINT_FILES))
+    {
         let d = out.join(sub);
         std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, &e))?;
     }
@@ -848,7 +951,37 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         })
         .collect();
     let mut measured = 0;
-    for &i in &todo {
+    let claims = match opts.farm {
+        Some(StudyFarm::Claim(lease)) => Some(crate::farm::Claims::new(out, lease)?),
+        _ => None,
+    };
+    // With claims, a point another worker holds is looked at again after the others
+    // (and taken over if its holder's lease runs out), until it is in place.
+    let mut pending: std::collections::VecDeque<usize> = todo.iter().copied().collect();
+    let mut held_elsewhere: Vec<usize> = Vec::new();
+    while let Some(i) = pending.pop_front() {
+        let mut claim = None;
+        if let Some(claims) = &claims {
+            if done_elsewhere(i) {
+                continue;
+            }
+            match claims.try_claim(&names[i])? {
+                Some(c) => claim = Some(c),
+                None => {
+                    if !held_elsewhere.contains(&i) {
+                        held_elsewhere.push(i);
+                    }
+                    if pending.iter().all(|j| held_elsewhere.contains(j)) {
+                        std::thread::sleep(claims.poll());
+                    }
+                    pending.push_back(i);
+                    continue;
+                }
+            }
+            if done_elsewhere(i) {
+                continue;
+            }
+        }
         let desc = &descs[i];
         let label = labels[i].clone();
         bar.set_message(label.clone());
@@ -925,10 +1058,40 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 point_start.elapsed().as_secs_f64()
             ),
         );
-        let done: Vec<PointResult> = results.iter().flatten().cloned().collect();
-        report::write_csv(&csv_path, &done, nframes >= 2)?;
+        if farm {
+            // A worker's points go to files of their own; points.csv is the merge's.
+            if let Some(r) = &results[i] {
+                report::write_csv(&point_file(i), std::slice::from_ref(r), nframes >= 2)?;
+            }
+            drop(claim);
+        } else {
+            let done: Vec<PointResult> = results.iter().flatten().cloned().collect();
+            report::write_csv(&csv_path, &done, nframes >= 2)?;
+        }
     }
     phases.push(("points", start.elapsed()));
+    if farm {
+        if let Some(c) = &claims {
+            c.tidy();
+        }
+        bar.finish_and_clear();
+        let missing = (0..points.len())
+            .filter(|&i| results[i].is_none() && !done_elsewhere(i))
+            .count();
+        return Ok(StudyOutcome {
+            results: results.into_iter().flatten().collect(),
+            measured,
+            farm_missing: Some(missing),
+            reference_summary: Vec::new(),
+            references: Vec::new(),
+            lod: None,
+            gamma: None,
+            lod_key,
+            gamma_key,
+            out_dir: out.clone(),
+            phases,
+        });
+    }
 
     // Step 3b, `reference.spp = "auto"`: while a reference's RMS standard error is
     // above its bound (a share of the smallest rmse_flake compared with it), its spp
@@ -1013,6 +1176,11 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     }
     let results: Vec<PointResult> = results.into_iter().flatten().collect();
     report::write_csv(&csv_path, &results, nframes >= 2)?;
+    // The farm workers' rows are in points.csv now.
+    for i in 0..points.len() {
+        let _ = std::fs::remove_file(point_file(i));
+    }
+    let _ = std::fs::remove_dir(out.join(POINT_FILES));
     let reference_records: Vec<ReferenceRecord> = if need_references {
         references.iter().map(|(&s, r)| r.record(s)).collect()
     } else {
@@ -1067,6 +1235,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let outcome = StudyOutcome {
         results,
         measured,
+        farm_missing: None,
         reference_summary,
         references: reference_records,
         lod,
@@ -1343,6 +1512,14 @@ pub fn default_out(study: &StudyDesc) -> PathBuf {
 impl StudyOutcome {
     /// The short summary printed at the end.
     pub fn summary(&self) -> String {
+        if let Some(missing) = self.farm_missing {
+            return format!(
+                "study, a farm worker's share: {} point(s) measured now into {}; {missing} point(s) of the study not yet in place\n\
+                 merge: `snowfall study STUDY` with the same --out (no --shard, no --claim) measures what is missing, and writes points.csv and the report",
+                self.measured,
+                self.out_dir.join(POINT_FILES).display()
+            );
+        }
         let mut s = format!(
             "study: {} point(s) ({} measured now, {} kept from a previous run) into {}\n",
             self.results.len(),

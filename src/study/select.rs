@@ -154,6 +154,7 @@ pub fn run(desc: &SelectDesc, opts: &StudyOptions) -> Result<SelectOutcome> {
                 out_dir: opts.out_dir.join(&name),
                 progress: opts.progress,
                 fresh: opts.fresh,
+                farm: None,
             },
         )?;
         measured += outcome.measured;
