@@ -312,7 +312,13 @@ if [ -n "${SNOWFALL_SLURM_BENCH:-}" ]; then
   "$SNOWFALL" render "$CONFIG" --out "$T/bench-one" --threads 1 --quiet "${SET[@]}"
   t1=$(date +%s.%N)
   ONE=$(elapsed "$t0" "$t1")
-  say "bench: one process, 1 thread: $ONE s for $FRAMES frames"
+  say "bench: one process, 1 thread: $ONE s for $FRAMES frames (load average $(cut -d' ' -f1-3 /proc/loadavg))"
+  # What the machine gives one process on all its CPUs now, for comparison.
+  t0=$(date +%s.%N)
+  "$SNOWFALL" render "$CONFIG" --out "$T/bench-threads" --threads "$CPUS" --quiet "${SET[@]}"
+  t1=$(date +%s.%N)
+  TOOK=$(elapsed "$t0" "$t1")
+  say "bench: one process, $CPUS threads: $TOOK s, speed-up $(awk -v a="$ONE" -v b="$TOOK" 'BEGIN { printf "%.2f", a / b }')"
   for n in 1 2 4; do
     t0=$(date +%s.%N)
     JOB=$(submit "bench$n" shard "0-$((n - 1))")
@@ -321,7 +327,7 @@ if [ -n "${SNOWFALL_SLURM_BENCH:-}" ]; then
     t1=$(date +%s.%N)
     check_frames "$T/bench$n"
     TOOK=$(elapsed "$t0" "$t1")
-    say "bench: $n task(s) of 1 thread: $TOOK s from sbatch to the last frame, speed-up $(awk -v a="$ONE" -v b="$TOOK" 'BEGIN { printf "%.2f", a / b }') (at most $CPUS at once on this node)"
+    say "bench: $n task(s) of 1 thread: $TOOK s from sbatch to the last frame, speed-up $(awk -v a="$ONE" -v b="$TOOK" 'BEGIN { printf "%.2f", a / b }') (at most $CPUS at once on this node; load average $(cut -d' ' -f1-3 /proc/loadavg))"
   done
 fi
 
