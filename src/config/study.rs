@@ -787,14 +787,20 @@ mod tests {
     use super::*;
 
     fn study(text: &str) -> Result<StudyDesc> {
-        let dir = std::env::temp_dir().join(format!("snowfall-study-cfg-{}", std::process::id()));
+        // A folder of its own per call: tests run in parallel, and a shared study file
+        // (once named by the text's length) or scene file could be read while another
+        // call rewrote it.
+        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir =
+            std::env::temp_dir().join(format!("snowfall-study-cfg-{}-{n}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         std::fs::write(
             dir.join("scene.toml"),
             "[output]\nwidth = 32\nheight = 18\n",
         )
         .unwrap();
-        let path = dir.join(format!("s{}.toml", text.len()));
+        let path = dir.join("s.toml");
         std::fs::write(&path, text).unwrap();
         load_study(&path)
     }
