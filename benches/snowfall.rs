@@ -2,7 +2,8 @@
 //! method and orientation count (bytes printed beside), the per-frame BVH over 100,000
 //! flake bounds (rebuild, and obvhs' refit for comparison), one quickstart frame at 1
 //! and 2 threads, one quickstart frame by each method, and one quickstart frame at
-//! three widths of the level blend.
+//! three widths of the level blend, and the phases of a heavy-snow frame with 100,000
+//! flakes in view (placing and BVH, splat binning, rendering).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -197,6 +198,48 @@ fn quickstart_frame(c: &mut Criterion) {
     g.finish();
 }
 
+/// The phases of one frame of `configs/blizzard.toml` at 640 x 360 with about
+/// 100,000 flakes in view (density 14.6, a tenth of the blizzard's): placing the
+/// flakes (cells, fall paths, levels, instances, BVH), binning the splats, and
+/// rendering (on the binned frame).
+fn heavy_snow(c: &mut Criterion) {
+    let mut desc = config::load(Path::new("configs/blizzard.toml")).expect("blizzard config");
+    desc.output.width = 640;
+    desc.output.height = 360;
+    desc.snow.density = 14.6;
+    let scene = Scene::new(&desc).unwrap();
+    let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+    let integrator = Integrator::for_scene(&desc);
+    let mut g = c.benchmark_group("heavy_snow_100k");
+    g.sample_size(10);
+    g.bench_function("prepare", |b| {
+        let mut bvh = Some(FlakeBvh::new());
+        b.iter(|| {
+            let f = scene.prepare(
+                1,
+                bvh.take().unwrap_or_default(),
+                &mut PrepareTimes::default(),
+            );
+            bvh = Some(f.bvh);
+        })
+    });
+    g.bench_function("bin_splats", |b| {
+        b.iter_batched(
+            || scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default()),
+            |f| {
+                snowfall::integrator::volume::splats(&scene, &f);
+                f
+            },
+            criterion::BatchSize::PerIteration,
+        )
+    });
+    snowfall::integrator::volume::splats(&scene, &frame);
+    g.bench_function("render_2_threads", |b| {
+        b.iter(|| render_frame(&scene, &frame, integrator))
+    });
+    g.finish();
+}
+
 /// Refit against rebuild, judged by what the frame pays: the quickstart's frame-0
 /// flakes moved on by `frames` frames, their BVH refitted from frame 0 or rebuilt,
 /// then every primary ray of the frame traversed.
@@ -309,6 +352,7 @@ criterion_group!(
     lod_blend,
     bvh,
     bvh_refit_or_rebuild,
-    quickstart_frame
+    quickstart_frame,
+    heavy_snow
 );
 criterion_main!(benches);
