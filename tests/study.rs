@@ -632,3 +632,55 @@ fn the_standard_error_estimate_bounds_the_spread_of_independent_references() {
     assert!(estimate > 0.0);
     assert!((0.3..1.15).contains(&ratio), "{ratio}");
 }
+
+/// The speed-accuracy knobs of heavy snow are study axes: splatting and the
+/// early-termination threshold each get their points, their CSV columns, and splatting
+/// gives the error that tracing the same flakes gives.
+#[test]
+fn splat_and_min_transmittance_are_study_axes() {
+    let dir = temp("splat-axes");
+    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(
+        &path,
+        "[study]\nscene = \"scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"isotropic\"\nsplat = [true, false]\nmin_transmittance = [0, 0.3]\ngeometry_spp = 1\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = study(&[
+        path.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (header, rows) = read_points(&out);
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
+    };
+    let (splat, min_t, rmse) = (col("splat"), col("min_transmittance"), col("rmse_flake"));
+    let texture: Vec<&Vec<String>> = rows.iter().filter(|r| r[splat] != "-").collect();
+    assert_eq!(texture.len(), 4, "{rows:?}");
+    let error = |s: &str, m: &str| -> f64 {
+        let row = texture
+            .iter()
+            .find(|r| r[splat] == s && r[min_t] == m)
+            .unwrap_or_else(|| panic!("no point splat {s} min_transmittance {m}: {texture:?}"));
+        row[rmse].parse().unwrap()
+    };
+    for m in ["0", "0.3"] {
+        let (a, b) = (error("true", m), error("false", m));
+        assert!(a.is_finite() && b.is_finite());
+        assert!(
+            (a - b).abs() <= 0.02 * b + 1e-4,
+            "min_transmittance {m}: splatted {a}, traced {b}"
+        );
+    }
+}

@@ -148,6 +148,18 @@ pub const AXES: &[Axis] = &[
         applies: Applies::Both,
         meaning: "flake-on-flake shadows",
     },
+    Axis {
+        name: "splat",
+        key: "render.splat",
+        applies: Applies::Volume,
+        meaning: "splatting of widened flakes",
+    },
+    Axis {
+        name: "min_transmittance",
+        key: "render.min_transmittance",
+        applies: Applies::Volume,
+        meaning: "the early-termination threshold",
+    },
 ];
 
 /// An error a study plots against time and bytes (its Pareto fronts).

@@ -96,6 +96,8 @@ pub fn axis_values(_study: &StudyDesc, point: &Point, desc: &SceneDesc) -> Vec<S
                 "gamma" => desc.shading.gamma.to_string(),
                 "step" => t.step.to_string(),
                 "shadows" => desc.light.shadows.to_string(),
+                "splat" => desc.render.splat.to_string(),
+                "min_transmittance" => desc.render.min_transmittance.to_string(),
                 _ => "-".to_string(),
             }
         })
