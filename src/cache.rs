@@ -300,12 +300,16 @@ impl TextureCache {
                 let fine = fine
                     .or_else(cached)
                     .unwrap_or_else(|| Arc::new(self.build(p, 0)));
-                Arc::new(calibrate::targets(
-                    &fine,
-                    self.shading.gamma,
-                    &self.shading,
-                    self.texture.calibration == CalibrationMode::Shadow,
-                ))
+                Arc::new(if self.texture.calibration == CalibrationMode::Emission {
+                    calibrate::emission_targets(&fine, &self.shading, self.texture.step)
+                } else {
+                    calibrate::targets(
+                        &fine,
+                        self.shading.gamma,
+                        &self.shading,
+                        self.texture.calibration == CalibrationMode::Shadow,
+                    )
+                })
             })
             .clone()
     }

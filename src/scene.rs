@@ -175,6 +175,9 @@ pub struct Instance {
     /// this coarse level's samples that matches the finest level's self-shadowing
     /// ([`crate::texture::calibrate`]); 1 otherwise.
     pub light_calibration: f32,
+    /// `texture.calibration = "emission"`: the factor on the ambient light this
+    /// coarse level's samples send, matching the finest level's; 1 otherwise.
+    pub ambient_calibration: f32,
     /// What a density lookup toward the light needs ([`Texture::facing`]), made by
     /// the first lookup that needs it.
     pub light_weights: std::sync::OnceLock<Vec<(u32, f32)>>,
@@ -746,11 +749,15 @@ impl Scene {
         // calibrated level does.
         let view = (rotation.inverse() * rel).normalize_or_zero();
         let to_light = rotation.inverse() * self.to_light;
-        let (calibration, light_calibration) = built
+        let (calibration, light_calibration, ambient_calibration) = built
             .as_ref()
             .and_then(|l| l.calibration.as_ref())
-            .map_or((1.0, 1.0), |c| {
-                (c.factor(view), c.light_factor(-view, to_light))
+            .map_or((1.0, 1.0, 1.0), |c| {
+                (
+                    c.factor(view),
+                    c.light_factor(-view, to_light),
+                    c.ambient_factor(-view),
+                )
             });
         let fine_per_voxel = (1u64 << level) as f32;
         let gamma = self.desc.shading.gamma;
@@ -795,6 +802,7 @@ impl Scene {
             self_light,
             to_light,
             light_calibration,
+            ambient_calibration,
             light_weights: std::sync::OnceLock::new(),
             sky,
             distance: rel.length(),

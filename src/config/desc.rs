@@ -438,6 +438,11 @@ pub enum Calibration {
     /// per pair of eye and light directions, to match the finest level's
     /// self-shadowing.
     Shadow,
+    /// Each coarse level's density scaled, per eye direction, to the finest level's
+    /// mean transmittance, and its direct and ambient emission scaled apart, per eye
+    /// (and light) direction, to the finest level's reflected light, all from the
+    /// renderer's own march (docs/method.md §10).
+    Emission,
 }
 
 /// How a texture stores its values (docs/method.md §17).

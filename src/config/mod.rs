@@ -87,6 +87,7 @@ pub const CALIBRATIONS: &[(&str, Calibration)] = &[
     ("none", Calibration::None),
     ("coverage", Calibration::Coverage),
     ("shadow", Calibration::Shadow),
+    ("emission", Calibration::Emission),
 ];
 
 /// How textures store their values by name (`texture.storage`).

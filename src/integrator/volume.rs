@@ -511,7 +511,7 @@ fn emitted(
     let ambient = match &inst.sky {
         Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, to_eye)),
         None => light.ambient,
-    };
+    } * inst.ambient_calibration;
     texture.shade(sample, inst.to_light, to_eye, lit, ambient, shading)
         * shading.albedo
         * inst.density_scale

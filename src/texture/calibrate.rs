@@ -38,6 +38,7 @@ use glam::{Vec2, Vec3};
 
 use rayon::prelude::*;
 
+use super::emission::{self, EmissionTable, Response};
 use super::profile::{cell_corner, depth_toward, hash01, occupied_cells};
 use super::{isotropic, Texture};
 use crate::config::ShadingDesc;
@@ -145,11 +146,18 @@ pub struct Calibration {
     pub factors: Vec<f32>,
     /// `R_0 / R_l` per pair of [`full_directions`] nodes, `e + FULL^2 l`; empty: 1.
     pub light: Vec<f32>,
+    /// `texture.calibration = "emission"`: the extinction and emission factors
+    /// ([`super::emission`]), which then replace `factors` and `light`.
+    pub emission: Option<EmissionTable>,
 }
 
 impl Calibration {
     /// The factor along the unit `dir` (flake space), bilinear between the nodes.
     pub fn factor(&self, dir: Vec3) -> f32 {
+        if let Some(t) = &self.emission {
+            // `dir` is the view, from the eye: the table is by direction to the eye.
+            return t.extinction(-dir);
+        }
         let q = (square_of(dir) + Vec2::ONE) * (0.5 * (SIDE - 1) as f32);
         let last = (SIDE - 1) as f32;
         let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
@@ -163,6 +171,9 @@ impl Calibration {
     /// The factor on the direct light reaching the level's samples, for the unit
     /// directions `to_eye` and `to_light` (flake space).
     pub fn light_factor(&self, to_eye: Vec3, to_light: Vec3) -> f32 {
+        if let Some(t) = &self.emission {
+            return t.direct(to_eye, to_light);
+        }
         if self.light.is_empty() {
             return 1.0;
         }
@@ -174,6 +185,12 @@ impl Calibration {
             }
         }
         out
+    }
+
+    /// The factor on the ambient light a level's samples send toward unit `to_eye`
+    /// (flake space): 1 but with `"emission"`.
+    pub fn ambient_factor(&self, to_eye: Vec3) -> f32 {
+        self.emission.as_ref().map_or(1.0, |t| t.ambient(to_eye))
     }
 }
 
@@ -435,11 +452,29 @@ pub struct Targets {
     pub absorbed: Vec<f64>,
     /// Its `R(e, l)` (empty: the self-shadow is not matched).
     pub self_light: Vec<f64>,
+    /// `"emission"`: its response ([`emission::response`]) and the marching step.
+    pub emission: Option<(Response, f32)>,
 }
 
 /// What the finest level absorbs along every direction of the table, and its mean
 /// self-transmittances, at `gamma`.
 pub fn targets(fine: &Texture, gamma: f32, shading: &ShadingDesc, shadow: bool) -> Targets {
+    Targets {
+        emission: None,
+        ..coverage_targets(fine, gamma, shading, shadow)
+    }
+}
+
+/// The targets of `"emission"`: the finest level's response marched at `step`.
+pub fn emission_targets(fine: &Texture, shading: &ShadingDesc, step: f32) -> Targets {
+    Targets {
+        absorbed: Vec::new(),
+        self_light: Vec::new(),
+        emission: Some((emission::response(fine, 1.0, shading, step, None), step)),
+    }
+}
+
+fn coverage_targets(fine: &Texture, gamma: f32, shading: &ShadingDesc, shadow: bool) -> Targets {
     let bounds = occupied_cells(fine).1;
     let absorbed = directions()
         .into_par_iter()
@@ -449,6 +484,7 @@ pub fn targets(fine: &Texture, gamma: f32, shading: &ShadingDesc, shadow: bool) 
         })
         .collect();
     Targets {
+        emission: None,
         absorbed,
         self_light: if shadow {
             self_shadow_means(fine, 1.0, gamma, shading, |_| 1.0)
@@ -466,6 +502,14 @@ pub fn calibrate(
     shading: &ShadingDesc,
     targets: &Targets,
 ) -> Calibration {
+    if let Some((fine, step)) = &targets.emission {
+        let response = emission::response(level, fine_per_voxel, shading, *step, Some(fine));
+        return Calibration {
+            factors: vec![1.0; SIDE * SIDE],
+            light: Vec::new(),
+            emission: Some(emission::table(fine, &response)),
+        };
+    }
     let gamma = shading.gamma;
     let bounds = occupied_cells(level).1;
     let factors: Vec<f32> = directions()
@@ -480,6 +524,7 @@ pub fn calibrate(
     let mut c = Calibration {
         factors,
         light: Vec::new(),
+        emission: None,
     };
     if !targets.self_light.is_empty() {
         let means = self_shadow_means(level, fine_per_voxel, gamma, shading, |e| c.factor(e));
@@ -523,6 +568,7 @@ mod tests {
         let c = Calibration {
             factors: vec![0.7; SIDE * SIDE],
             light: vec![1.3; FULL.pow(4)],
+            emission: None,
         };
         assert!((c.light_factor(Vec3::X, -Vec3::Z) - 1.3).abs() < 1e-6);
         for v in [Vec3::X, Vec3::Y, -Vec3::Z, Vec3::new(0.3, -0.5, 0.2)] {
@@ -531,6 +577,7 @@ mod tests {
         let ramp = Calibration {
             factors: (0..SIDE * SIDE).map(|n| n as f32).collect(),
             light: Vec::new(),
+            emission: None,
         };
         for (n, d) in full_directions().into_iter().enumerate() {
             let taps = full_taps(d);

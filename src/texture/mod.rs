@@ -32,6 +32,7 @@ pub mod basic;
 pub mod blob;
 pub mod calibrate;
 pub mod clip;
+pub mod emission;
 pub mod encode;
 pub mod improved;
 pub mod isotropic;
