@@ -138,8 +138,50 @@ fn calibrated_levels_keep_the_light_and_the_transmittance_of_the_finest() {
     }
 }
 
+#[test]
+fn emission_calibrated_levels_keep_the_light_and_the_transmittance_of_the_finest() {
+    // `texture.calibration = "emission"`, the edge-on view, levels 0, 2, 4, 6.
+    // Measured (largest departure, light / absorption):
+    //                 gamma 0.3                      gamma 3
+    //              none          emission         none            emission
+    //   isotropic  63.0 / 32.9    4.6 / 2.9       519.6 / 260.6   10.1 / 3.4
+    //   basic      36.8 / 24.2    3.2 / 1.5       384.0 / 204.6    5.8 / 2.6
+    //   improved   14.4 / 10.2    5.0 / 2.6       173.8 / 115.3    8.7 / 3.6
+    // The absorption is matched by the extinction factors; what is left of the light
+    // is the direct-light table's interpolation between its directions
+    // (docs/method.md §10).
+    let levels = [0, 2, 4, 6];
+    let rotation = ROTATIONS[2];
+    for (method, light_tolerance) in [("isotropic", 0.13), ("basic", 0.08), ("improved", 0.11)] {
+        for gamma in [0.3f32, 3.0] {
+            let (none_light, none_absorbed) =
+                worst(&measure(method, gamma, rotation, "none", &levels));
+            let (light, absorbed) = worst(&measure(method, gamma, rotation, "emission", &levels));
+            println!(
+                "{method:9} gamma {gamma:<4}: none {:5.1} % / {:5.1} %, emission {:5.1} % / {:5.1} %",
+                100.0 * none_light,
+                100.0 * none_absorbed,
+                100.0 * light,
+                100.0 * absorbed
+            );
+            assert!(
+                absorbed < 0.05,
+                "{method} gamma {gamma}: absorption {absorbed}"
+            );
+            assert!(
+                light < light_tolerance,
+                "{method} gamma {gamma}: light {light}"
+            );
+            assert!(
+                light < none_light && absorbed < none_absorbed,
+                "{method} gamma {gamma}: calibrated {light} / {absorbed}, plain {none_light} / {none_absorbed}"
+            );
+        }
+    }
+}
+
 /// The full table of docs/method.md §10 (three orientations, seven levels, four
-/// gammas, the three calibrations): `cargo test --release --test levels --
+/// gammas, the four calibrations): `cargo test --release --test levels --
 /// --ignored --nocapture` (about 5 minutes on 2 cores).
 #[test]
 #[ignore]
@@ -149,7 +191,7 @@ fn level_consistency_table() {
     println!("| --- | --- | --- | --- | --- |");
     // ONLY=basic (or shadow, ...) keeps the rows whose method or calibration it names.
     let only = std::env::var("ONLY").unwrap_or_default();
-    for calibration in ["none", "coverage", "shadow"] {
+    for calibration in ["none", "coverage", "shadow", "emission"] {
         for method in ["isotropic", "basic", "improved"] {
             if !only.is_empty() && !only.contains(calibration) && !only.contains(method) {
                 continue;
