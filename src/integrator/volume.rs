@@ -90,15 +90,7 @@ struct Active {
     cover: f32,
 }
 
-/// `(1 - exp(-x)) / x`, stable at 0.
-#[inline]
-pub fn one_minus_exp_over(x: f32) -> f32 {
-    if x < 1e-4 {
-        1.0 - 0.5 * x
-    } else {
-        -(-x).exp_m1() / x
-    }
-}
+pub use crate::math::one_minus_exp_over;
 
 /// Collects the flakes of `bvh` that `ray` crosses within `[0, t_max]`, but those of
 /// `exclude`, sorted by entry (then id).

@@ -159,6 +159,16 @@ pub fn basis(n: Vec3) -> (Vec3, Vec3) {
     )
 }
 
+/// `(1 - exp(-x)) / x`, stable at 0: a march step's share of its own emission.
+#[inline]
+pub fn one_minus_exp_over(x: f32) -> f32 {
+    if x < 1e-4 {
+        1.0 - 0.5 * x
+    } else {
+        -(-x).exp_m1() / x
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

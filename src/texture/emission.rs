@@ -335,7 +335,7 @@ pub fn eye_row(
         }
         let x = g * s.depth as f64;
         let w = transmittance
-            * crate::integrator::volume::one_minus_exp_over(x as f32) as f64
+            * crate::math::one_minus_exp_over(x as f32) as f64
             * c
             * s.fine as f64
             * area as f64;
