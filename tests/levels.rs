@@ -180,6 +180,37 @@ fn emission_calibrated_levels_keep_the_light_and_the_transmittance_of_the_finest
     }
 }
 
+/// The "emission" tables, built and drawn on one thread and on two, are the same bytes.
+#[test]
+fn emission_tables_are_the_same_bytes_on_one_and_two_threads() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let t = text("improved", 3.0, 3, ROTATIONS[0], true, "emission");
+            let scene = Scene::new(&common::scene(&t)).unwrap();
+            let film = render_one(&scene, 0);
+            let table = scene
+                .cache
+                .level(2, 3)
+                .calibration
+                .as_ref()
+                .and_then(|c| c.emission.clone())
+                .expect("a calibrated coarse level");
+            (film.pixels, table)
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(
+        one.1.direct.iter().any(|&f| f != 1.0),
+        "the table is not trivial"
+    );
+    assert_eq!(one.1, two.1);
+    assert_eq!(one.0, two.0);
+}
+
 /// The full table of docs/method.md §10 (three orientations, seven levels, four
 /// gammas, the four calibrations): `cargo test --release --test levels --
 /// --ignored --nocapture` (about 5 minutes on 2 cores).

@@ -22,9 +22,12 @@
 //! faces, and its absorption came out up to 5 % above the line integral (level 6, one
 //! edge-on view), which a continuous integral would not see.
 //!
-//! Directions: the eye and light directions are the nodes of a full-sphere octahedral
-//! square of [`SIDE`]` x `[`SIDE`] cells (cell centres), read bilinearly (clamped at
-//! the square's edges); the direct factors quadrilinearly over (eye, light).
+//! Directions: the extinction and ambient factors are tabulated at the cell centres of
+//! a full-sphere octahedral square of [`EYE_SIDE`]` x `[`EYE_SIDE`] eye directions, the
+//! direct factors at pairs of the cell centres of [`SIDE`]` x `[`SIDE`] squares of eye
+//! and light directions (each pair's extinction solved at its own eye direction); read
+//! bilinearly (clamped at the squares' edges), the direct factors quadrilinearly over
+//! (eye, light).
 //!
 //! Every node is computed independently (rayon over the eye nodes, sequential sums
 //! inside a node), so the tables are the same bytes whatever the thread count.
