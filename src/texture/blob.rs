@@ -15,9 +15,10 @@
 //! ([`SelfLightTable`]) so that a frame of a million widened flakes does not march
 //! any of them to find it.
 
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
+use super::octahedral;
 use super::profile::BlobRays;
 use super::Texture;
 
@@ -173,65 +174,14 @@ pub fn self_light(a: f32, b: f32, fine_per_voxel: f32, view: Vec3, to_light: Vec
 /// Nodes per side of the full-sphere octahedral square of [`SelfLightTable`].
 const SIDE: usize = 8;
 
-/// Full-sphere octahedral coordinates in `[-1, 1]^2` of a direction.
-fn square(v: Vec3) -> Vec2 {
-    let l1 = v.x.abs() + v.y.abs() + v.z.abs();
-    if l1.is_nan() || l1 <= 0.0 {
-        return Vec2::ZERO;
-    }
-    let (x, y) = (v.x / l1, v.y / l1);
-    let q = if v.z >= 0.0 {
-        Vec2::new(x, y)
-    } else {
-        Vec2::new((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
-    };
-    q.clamp(Vec2::splat(-1.0), Vec2::splat(1.0))
-}
-
-/// The direction of octahedral coordinates `q`.
-fn unsquare(q: Vec2) -> Vec3 {
-    let z = 1.0 - q.x.abs() - q.y.abs();
-    let (x, y) = if z >= 0.0 {
-        (q.x, q.y)
-    } else {
-        (
-            (1.0 - q.y.abs()) * q.x.signum(),
-            (1.0 - q.x.abs()) * q.y.signum(),
-        )
-    };
-    Vec3::new(x, y, z).normalize()
-}
-
-/// Node `n` of the square: the centre of cell `(n % SIDE, n / SIDE)`.
+/// Node `n` of the [`SIDE`] square.
 fn node(n: usize) -> Vec3 {
-    node_of(n, SIDE)
+    octahedral::node(n, SIDE)
 }
 
-/// Node `n` of a square of `side` nodes per side.
-fn node_of(n: usize, side: usize) -> Vec3 {
-    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / side as f32;
-    unsquare(Vec2::new(at(n % side), at(n / side)))
-}
-
-/// Bilinear taps `(node, weight)` of a direction (clamped at the square's edges).
+/// Bilinear taps of a direction on the [`SIDE`] square.
 fn taps(v: Vec3) -> [(usize, f32); 4] {
-    taps_of(v, SIDE)
-}
-
-/// [`taps`] on a square of `side` nodes per side.
-fn taps_of(v: Vec3, side: usize) -> [(usize, f32); 4] {
-    let q = (square(v) + Vec2::ONE) * (0.5 * side as f32) - Vec2::splat(0.5);
-    let last = (side - 1) as f32;
-    let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
-    let (i, j) = ((x as usize).min(side - 2), (y as usize).min(side - 2));
-    let (tx, ty) = (x - i as f32, y - j as f32);
-    let n = |i: usize, j: usize| i + side * j;
-    [
-        (n(i, j), (1.0 - tx) * (1.0 - ty)),
-        (n(i + 1, j), tx * (1.0 - ty)),
-        (n(i, j + 1), (1.0 - tx) * ty),
-        (n(i + 1, j + 1), tx * ty),
-    ]
+    octahedral::taps(SIDE, v)
 }
 
 /// [`self_light`] of one prototype's one-voxel level over pairs of view and light
@@ -340,7 +290,7 @@ impl WideningTable {
         let half = side / 2;
         for jn in half..side {
             for in_ in half..side {
-                let dir = node_of(in_ + side * jn, side);
+                let dir = octahedral::node(in_ + side * jn, side);
                 let grid = BlobRays::new(N as f32, dir, rays, super::profile::HALF);
                 let p: Vec<f32> = (0..rays * rays)
                     .map(|r| {
@@ -378,7 +328,7 @@ impl WideningTable {
         if k2 <= 1.0 || a.is_nan() || a <= 0.0 || !a.is_finite() {
             return thin;
         }
-        let taps = taps_of(view, WIDEN_SIDE);
+        let taps = octahedral::taps(WIDEN_SIDE, view);
         let g = |j: usize| -> f32 {
             taps.iter()
                 .map(|&(n, w)| w * self.absorbed[j + Y_COUNT * n])

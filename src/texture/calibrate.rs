@@ -78,58 +78,14 @@ pub const FULL: usize = 5;
 /// Points spread through a level's occupied cells for the self-shadow table.
 const POINTS: usize = 1000;
 
-/// Full-sphere octahedral coordinates in `[-1, 1]^2` of a direction.
-fn full_square(v: Vec3) -> Vec2 {
-    let l1 = v.x.abs() + v.y.abs() + v.z.abs();
-    if l1.is_nan() || l1 <= 0.0 {
-        return Vec2::ZERO;
-    }
-    let (x, y) = (v.x / l1, v.y / l1);
-    let q = if v.z >= 0.0 {
-        Vec2::new(x, y)
-    } else {
-        Vec2::new((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
-    };
-    q.clamp(Vec2::splat(-1.0), Vec2::splat(1.0))
-}
-
-/// The direction of full-sphere coordinates `q`.
-fn full_dir(q: Vec2) -> Vec3 {
-    let z = 1.0 - q.x.abs() - q.y.abs();
-    let (x, y) = if z >= 0.0 {
-        (q.x, q.y)
-    } else {
-        (
-            (1.0 - q.y.abs()) * q.x.signum(),
-            (1.0 - q.x.abs()) * q.y.signum(),
-        )
-    };
-    Vec3::new(x, y, z).normalize()
-}
-
 /// The full-sphere nodes: cell centres of an `FULL x FULL` square, row by row.
 pub fn full_directions() -> Vec<Vec3> {
-    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / FULL as f32;
-    (0..FULL * FULL)
-        .map(|n| full_dir(Vec2::new(at(n % FULL), at(n / FULL))))
-        .collect()
+    super::octahedral::nodes(FULL)
 }
 
-/// Bilinear taps `(node, weight)` of a direction on the full-sphere square (clamped
-/// at the square's edges).
+/// Bilinear taps `(node, weight)` of a direction on the full-sphere square.
 fn full_taps(v: Vec3) -> [(usize, f32); 4] {
-    let q = (full_square(v) + Vec2::ONE) * (0.5 * FULL as f32) - Vec2::splat(0.5);
-    let last = (FULL - 1) as f32;
-    let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
-    let (i, j) = ((x as usize).min(FULL - 2), (y as usize).min(FULL - 2));
-    let (tx, ty) = (x - i as f32, y - j as f32);
-    let n = |i: usize, j: usize| i + FULL * j;
-    [
-        (n(i, j), (1.0 - tx) * (1.0 - ty)),
-        (n(i + 1, j), tx * (1.0 - ty)),
-        (n(i, j + 1), (1.0 - tx) * ty),
-        (n(i + 1, j + 1), tx * ty),
-    ]
+    super::octahedral::taps(FULL, v)
 }
 
 /// Every node's direction, row by row (`j` slowest).

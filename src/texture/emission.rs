@@ -32,7 +32,9 @@
 //! Every node is computed independently (rayon over the eye nodes, sequential sums
 //! inside a node), so the tables are the same bytes whatever the thread count.
 
-use glam::{Vec2, Vec3};
+use glam::Vec3;
+
+use super::octahedral::{nodes, taps};
 use rayon::prelude::*;
 
 use super::calibrate::solve;
@@ -57,60 +59,6 @@ const PICKS: usize = 500;
 const SPACING: f32 = 2.0;
 /// At least this many rays per side of the projected occupied box.
 const MIN_RAYS: f32 = 24.0;
-
-/// Full-sphere octahedral coordinates in `[-1, 1]^2` of a direction.
-fn square(v: Vec3) -> Vec2 {
-    let l1 = v.x.abs() + v.y.abs() + v.z.abs();
-    if l1.is_nan() || l1 <= 0.0 {
-        return Vec2::ZERO;
-    }
-    let (x, y) = (v.x / l1, v.y / l1);
-    let q = if v.z >= 0.0 {
-        Vec2::new(x, y)
-    } else {
-        Vec2::new((1.0 - y.abs()) * x.signum(), (1.0 - x.abs()) * y.signum())
-    };
-    q.clamp(Vec2::splat(-1.0), Vec2::splat(1.0))
-}
-
-/// The direction of full-sphere coordinates `q`.
-fn direction(q: Vec2) -> Vec3 {
-    let z = 1.0 - q.x.abs() - q.y.abs();
-    let (x, y) = if z >= 0.0 {
-        (q.x, q.y)
-    } else {
-        (
-            (1.0 - q.y.abs()) * q.x.signum(),
-            (1.0 - q.x.abs()) * q.y.signum(),
-        )
-    };
-    Vec3::new(x, y, z).normalize()
-}
-
-/// The nodes of a `side x side` square: cell centres, row by row.
-pub fn nodes(side: usize) -> Vec<Vec3> {
-    let at = |k: usize| -1.0 + (2 * k + 1) as f32 / side as f32;
-    (0..side * side)
-        .map(|n| direction(Vec2::new(at(n % side), at(n / side))))
-        .collect()
-}
-
-/// Bilinear taps `(node, weight)` of a direction on a `side x side` square (clamped
-/// at the square's edges).
-pub fn taps(side: usize, v: Vec3) -> [(usize, f32); 4] {
-    let q = (square(v) + Vec2::ONE) * (0.5 * side as f32) - Vec2::splat(0.5);
-    let last = (side - 1) as f32;
-    let (x, y) = (q.x.clamp(0.0, last), q.y.clamp(0.0, last));
-    let (i, j) = ((x as usize).min(side - 2), (y as usize).min(side - 2));
-    let (tx, ty) = (x - i as f32, y - j as f32);
-    let n = |i: usize, j: usize| i + side * j;
-    [
-        (n(i, j), (1.0 - tx) * (1.0 - ty)),
-        (n(i + 1, j), tx * (1.0 - ty)),
-        (n(i, j + 1), (1.0 - tx) * ty),
-        (n(i + 1, j + 1), tx * ty),
-    ]
-}
 
 /// A level's emission calibration: per eye node of the [`EYE_SIDE`] square its
 /// extinction and ambient factors, per (eye, light) pair of the [`SIDE`] squares its

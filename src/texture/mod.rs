@@ -36,6 +36,7 @@ pub mod emission;
 pub mod encode;
 pub mod improved;
 pub mod isotropic;
+pub(crate) mod octahedral;
 pub mod profile;
 pub mod quant;
 pub mod sky;
