@@ -386,6 +386,17 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         if let Some(folder) = path.parent() {
             std::fs::create_dir_all(folder).map_err(|e| Error::io(folder, &e))?;
         }
+        // A frame found in place, reported as kept.
+        let kept = |done: u64, seconds: f64| {
+            (opts.progress)(Event::Frame {
+                number,
+                done,
+                total,
+                seconds,
+                path: &path,
+                kept: true,
+            })
+        };
         let mut claim = None;
         if let Some(claims) = opts.claims {
             let t = Instant::now();
@@ -396,14 +407,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
                     summary.skipped.push(k);
                 }
                 done += 1;
-                (opts.progress)(Event::Frame {
-                    number,
-                    done,
-                    total,
-                    seconds: t.elapsed().as_secs_f64(),
-                    path: &path,
-                    kept: true,
-                });
+                kept(done, t.elapsed().as_secs_f64());
                 continue;
             }
             match claims.try_claim(&claim_name(scene, k))? {
@@ -425,14 +429,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             if verified(&file, &path) {
                 drop(claim);
                 done += 1;
-                (opts.progress)(Event::Frame {
-                    number,
-                    done,
-                    total,
-                    seconds: 0.0,
-                    path: &path,
-                    kept: true,
-                });
+                kept(done, 0.0);
                 continue;
             }
         } else if let Some(plan) = opts.resume {
@@ -446,14 +443,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
             if complete {
                 summary.skipped.push(k);
                 done += 1;
-                (opts.progress)(Event::Frame {
-                    number,
-                    done,
-                    total,
-                    seconds: t.elapsed().as_secs_f64(),
-                    path: &path,
-                    kept: true,
-                });
+                kept(done, t.elapsed().as_secs_f64());
                 continue;
             }
             if exists {
