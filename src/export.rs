@@ -31,8 +31,9 @@
 //!   front colour, sRGB-encoded), `float front_red front_green front_blue back_red
 //!   back_green back_blue` (linear `Kd` of the two sides), `float specular
 //!   phong_exponent` (as in the MTL) and `uint flake` (the flake id).
-//! - `DIR/scene.json`: frame, time, units and axes, camera, light, sky, shading, and
-//!   the mesh file with its counts (see [`SceneJson`]).
+//! - `DIR/scene.json`: frame, time, units and axes, camera, light, sky, shading, the
+//!   mesh file with its counts, and the flakes drawn faded at the ends of the range
+//!   with their opacity (see [`SceneJson`]).
 //!
 //! Every file is made in memory first and written atomically
 //! ([`film::write_atomically`]); every input is checked before anything is written.
@@ -526,7 +527,16 @@ fn export_files(
     };
 
     // Step 3: scene.json.
-    let json = SceneJson::new(scene, frame, &mesh_name, format, counts);
+    let mut json = SceneJson::new(scene, frame, &mesh_name, format, counts);
+    // The geometry renderer's instances carry their fade as `density_scale`.
+    json.faded = instances
+        .iter()
+        .filter(|i| i.density_scale < 1.0)
+        .map(|i| FadedJson {
+            flake: i.flake,
+            opacity: i.density_scale,
+        })
+        .collect();
     let mut text = serde_json::to_string_pretty(&json).unwrap_or_default();
     text.push('\n');
     files.push(OutFile {
@@ -645,6 +655,20 @@ pub struct SceneJson {
     pub sky: SkyJson,
     pub shading: ShadingJson,
     pub mesh: MeshJson,
+    /// The flakes drawn faded at the ends of `[near, far]`, with their opacity:
+    /// the geometry renderer keeps each for a camera sample with that probability
+    /// (stochastic transparency, its shadow and sky rays alike), as a mask of that
+    /// opacity does. Every other flake is opaque.
+    pub faded: Vec<FadedJson>,
+}
+
+/// One faded flake of [`SceneJson::faded`].
+#[derive(Debug, Serialize)]
+pub struct FadedJson {
+    /// Its id, as in its `o flake_<id>` line or the PLY `flake` property.
+    pub flake: u32,
+    /// The share of camera samples that see it, in `(0, 1)`.
+    pub opacity: f32,
 }
 
 #[derive(Debug, Serialize)]
@@ -794,6 +818,7 @@ impl SceneJson {
                 size: "true size (no widening of sub-pixel flakes)",
                 object_names: "flake_<id>: id < the falling flakes' count is a falling flake, the rest are [[object]] entries in order",
             },
+            faded: Vec::new(),
         }
     }
 }

@@ -16,7 +16,7 @@ use crate::cache::BuildRecord;
 use crate::config::{Background, Channel, OutputDesc};
 use crate::error::{Error, Result};
 use crate::film::{Extras, Film};
-use crate::integrator::{Integrator, RaySample, Scratch};
+use crate::integrator::{Integrator, PixelSample, RaySample, Scratch};
 use crate::scene::{Frame, PrepareTimes, Scene};
 
 /// What a run did and how long each phase took.
@@ -201,7 +201,8 @@ fn render_pixels(
                 for (x, px) in row.iter_mut().enumerate() {
                     if spp == 1 {
                         let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
-                        let s = integrator.sample(scene, frame, &ray, extras.level, scratch);
+                        let at = PixelSample::new(seed, frame.index, (x as u32, y as u32), 0);
+                        let s = integrator.sample(scene, frame, &ray, at, extras.level, scratch);
                         *px = colour(&s);
                         if any_extra {
                             more_row[x] = PixelExtras {
@@ -222,9 +223,11 @@ fn render_pixels(
                     let mut sum = glam::Vec3::ZERO;
                     let mut moments = crate::metrics::Moments::default();
                     samples.clear();
-                    for &(u, v) in offsets.iter() {
+                    for (i, &(u, v)) in offsets.iter().enumerate() {
                         let ray = scene.camera.ray(x as f32 + u, y as f32 + v);
-                        let s = integrator.sample(scene, frame, &ray, extras.level, scratch);
+                        let at =
+                            PixelSample::new(seed, frame.index, (x as u32, y as u32), i as u32);
+                        let s = integrator.sample(scene, frame, &ray, at, extras.level, scratch);
                         let l = colour(&s);
                         sum += l;
                         if variance {

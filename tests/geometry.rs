@@ -256,3 +256,52 @@ fn a_default_scene_is_finite_everywhere() {
         "some flake is drawn"
     );
 }
+
+#[test]
+fn a_faded_flake_covers_its_fade_of_the_pixels_and_of_the_shadow() {
+    // Two plates, one 4 mm behind the other along the light, both faced to the
+    // camera; the front one is given fade f (as Scene::fade gives a snow flake near
+    // the ends of the range). Over 256 samples a pixel sees it with probability f:
+    // its light is f of the whole plate's, and the plate behind, where the front one
+    // shadowed it, gets back 1 - f of its light.
+    let dir = temp("fade");
+    let second = "[[object]]\nshape = \"obj\"\npath = \"plate.obj\"\nsize_mm = 8\n\
+                  position = [0.0, 0.0, 0.24]\n";
+    let text = plate_scene(&dir, Vec3::new(0.0, 0.0, 1.0), second, None)
+        .replace(
+            "renderer = \"geometry\"\n",
+            "renderer = \"geometry\"\nspp = 256\n",
+        )
+        .replace("[light]\n", "[light]\nshadows = true\n");
+    let desc = load(&dir, &text);
+    let scene = Scene::new(&desc).unwrap();
+    let integrator = snowfall::integrator::Integrator::for_scene(&desc);
+    let frame = scene.prepare_frame(0);
+    assert_eq!(frame.instances.len(), 2);
+    let front = frame
+        .instances
+        .iter()
+        .position(|i| i.distance < 0.22)
+        .unwrap();
+    let draw = |fade: f32| {
+        let mut f = scene.prepare_frame(0);
+        f.instances[front].density_scale = fade;
+        snowfall::render::render_frame(&scene, &f, integrator)
+    };
+    let whole = draw(1.0);
+    let gone = draw(0.0);
+    let light = |film: &Film| -> f64 { film.pixels.iter().map(|p| (p.x + p.y + p.z) as f64).sum() };
+    let (l1, l0) = (light(&whole), light(&gone));
+    assert!(
+        l0 > 0.0 && l1 > 0.0 && (l1 - l0).abs() > 0.05 * l1,
+        "{l1} {l0}"
+    );
+    for fade in [0.25f32, 0.5, 0.75] {
+        let l = light(&draw(fade));
+        let want = l0 + fade as f64 * (l1 - l0);
+        assert!(
+            (l - want).abs() < 0.02 * (l1 - l0).abs() + 1e-3 * l1,
+            "fade {fade}: light {l}, want {want} (whole {l1}, gone {l0})"
+        );
+    }
+}

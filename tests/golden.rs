@@ -36,7 +36,7 @@ const GOLDEN: &[Golden] = &[
     (
         "geometry",
         &[("render", "renderer = \"geometry\"\nspp = 4")],
-        0xa03359c15203faed,
+        0x2a854b4cb0bd4904,
     ),
     // The program's defaults, which `common::SMALL` pins to the earlier ones
     // (isotropic, lod_bias 0, gamma 2): improved, lod_bias -1, gamma 0.3.

@@ -155,19 +155,23 @@ def read_materials(path):
     return out
 
 
-def read_obj(obj_path):
-    """Vertices (world metres, as floats) and faces per material of an OBJ file
-    written by snowfall export. Faces without a material are snow."""
+def read_obj(obj_path, faded=()):
+    """Vertices (world metres, as floats) and faces per (material, flake) of an OBJ
+    file written by snowfall export: `flake` is the id of a flake in `faded`, None
+    for every other flake's faces. Faces without a material are snow."""
     verts, faces = [], {}
-    current = "snow"
+    current, flake = "snow", None
     with open(obj_path) as f:
         for line in f:
             if line.startswith("v "):
                 verts.append([float(x) for x in line.split()[1:4]])
+            elif line.startswith("o flake_"):
+                flake = int(line.split("_", 1)[1])
+                flake = flake if flake in faded else None
             elif line.startswith("usemtl"):
                 current = line.split()[1]
             elif line.startswith("f "):
-                faces.setdefault(current, []).append(line)
+                faces.setdefault((current, flake), []).append(line)
     return verts, faces
 
 
@@ -194,21 +198,43 @@ def to_mitsuba(p, centre):
     return [(p[i] - centre[i]) * MM for i in range(3)]
 
 
-def split_by_material(obj_path, out_dir):
-    """One OBJ file per material (the faces that use it, with every vertex, in the
-    frame of `mitsuba_frame`), so that Mitsuba can give each its own BSDF. Returns
-    the files and the frame's centre (world metres)."""
-    verts, faces = read_obj(obj_path)
+def split_by_material(obj_path, out_dir, faded=()):
+    """One OBJ file per (material, flake) of `read_obj` (the faces that use it, in the
+    frame of `mitsuba_frame`), so that Mitsuba can give each its own BSDF and leave a
+    faded flake out. Returns the files and the frame's centre (world metres)."""
+    verts, faces = read_obj(obj_path, faded)
     centre = mitsuba_frame(verts)
     lines = ["v %.17g %.17g %.17g\n" % tuple(to_mitsuba(v, centre)) for v in verts]
     files = {}
-    for name, fs in faces.items():
-        path = os.path.join(out_dir, f"mesh_{name}.obj")
+    for i, (key, fs) in enumerate(sorted(faces.items(), key=lambda kv: (kv[0][0], kv[0][1] or -1))):
+        path = os.path.join(out_dir, f"mesh_{i}_{key[0]}.obj")
         with open(path, "w") as f:
-            f.writelines(lines)
-            f.writelines(fs)
-        files[name] = path
+            if key[1] is None:
+                f.writelines(lines)
+                f.writelines(fs)
+            else:
+                # A faded flake's own vertices only, renumbered (its faces' indices
+                # are those of the whole file).
+                used = sorted({int(w.split("/")[0]) for l in fs for w in l.split()[1:]})
+                new = {v: k + 1 for k, v in enumerate(used)}
+                f.writelines(lines[v - 1] for v in used)
+                for l in fs:
+                    f.write("f " + " ".join(str(new[int(w.split("/")[0])]) for w in l.split()[1:]) + "\n")
+        files[key] = path
     return files, centre
+
+
+# Mitsuba renders in which each faded flake is present or not, averaged.
+PASSES = 16
+
+
+def present(flake, opacity, k):
+    """Whether faded `flake` of `opacity` is in pass `k` of PASSES: in a share
+    `opacity` of the passes (stratified, from an offset hashed from its id), so the
+    average over the passes sees it as snowfall's stochastic transparency does: for
+    camera, shadow and sky rays alike."""
+    u = ((flake * 2654435761) % 4294967296) / 4294967296.0
+    return ((k + u) / PASSES) % 1.0 < opacity
 
 
 def sampler_dict(sampler, spp, seed):
@@ -233,7 +259,16 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratifi
     albedo = sh["albedo"]
     cd = sh["c_diffuse"]
     materials = read_materials(os.path.join(mesh_dir, s["mesh"]["materials"]))
-    meshes, centre = split_by_material(os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir)
+    # The flakes snowfall fades at the ends of [near, far] (scene.json "faded"): a
+    # camera sample sees one with probability its opacity. Mitsuba's mask BSDF would
+    # not do (its direct integrator neither continues a camera ray through it nor lets
+    # a shadow ray pass), so the image is the mean of PASSES renders of spp / PASSES
+    # samples each, with each faded flake in a share of them equal to its opacity.
+    opacity = {f["flake"]: f["opacity"] for f in s.get("faded", [])}
+    meshes, centre = split_by_material(
+        os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir, set(opacity)
+    )
+    passes = PASSES if opacity and spp >= PASSES else 1
     scene = {
         "type": "scene",
         # BSDF samples estimate the constant environment with little noise (for a
@@ -263,7 +298,7 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratifi
                 "pixel_format": "rgba",
                 "rfilter": {"type": "box"},
             },
-            "sampler": sampler_dict(sampler, spp, seed),
+            "sampler": sampler_dict(sampler, spp // passes, seed),
         },
         "light": {
             "type": "directional",
@@ -276,26 +311,35 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratifi
             "type": "constant",
             "radiance": {"type": "rgb", "value": [light["ambient"]] * 3},
         }
-    for i, (name, path) in enumerate(sorted(meshes.items())):
-        front, back = materials.get(name, [[1.0] * 3, [1.0] * 3])
-        rho = lambda kd: [min(1.0, albedo[c] * cd * kd[c]) for c in range(3)]
-        scene[f"mesh_{i}"] = {
-            "type": "obj",
-            "filename": path,
-            "face_normals": True,
-            "bsdf": {
-                "type": "twosided",
-                "front": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(front)}},
-                "back": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(back)}},
-            },
-        }
-    img = np.array(mi.render(mi.load_dict(scene)), dtype=np.float64)
-    rgb, alpha = img[..., :3], img[..., 3:4]
-    if "sky" in scene:
-        # With an environment every ray counts as covered in the alpha channel:
-        # the flakes' coverage comes from the same scene without it.
-        del scene["sky"]
-        alpha = np.array(mi.render(mi.load_dict(scene)), dtype=np.float64)[..., 3:4]
+    rho = lambda kd: [min(1.0, albedo[c] * cd * kd[c]) for c in range(3)]
+    rgb, alpha = 0.0, 0.0
+    for k in range(passes):
+        shapes = dict(scene)
+        shapes["sensor"] = dict(scene["sensor"])
+        shapes["sensor"]["sampler"] = sampler_dict(sampler, spp // passes, seed * passes + k)
+        for i, ((name, flake), path) in enumerate(sorted(meshes.items(), key=lambda kv: str(kv[0]))):
+            if flake is not None and not present(flake, opacity[flake], k):
+                continue
+            front, back = materials.get(name, [[1.0] * 3, [1.0] * 3])
+            shapes[f"mesh_{i}"] = {
+                "type": "obj",
+                "filename": path,
+                "face_normals": True,
+                "bsdf": {
+                    "type": "twosided",
+                    "front": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(front)}},
+                    "back": {"type": "diffuse", "reflectance": {"type": "rgb", "value": rho(back)}},
+                },
+            }
+        img = np.array(mi.render(mi.load_dict(shapes)), dtype=np.float64)
+        a = img[..., 3:4]
+        if "sky" in shapes:
+            # With an environment every ray counts as covered in the alpha channel:
+            # the flakes' coverage comes from the same scene without it.
+            del shapes["sky"]
+            a = np.array(mi.render(mi.load_dict(shapes)), dtype=np.float64)[..., 3:4]
+        rgb = rgb + img[..., :3] / passes
+        alpha = alpha + a / passes
     h = cam["height"]
     v = (np.arange(h, dtype=np.float64) + 0.5) / h
     top, bottom = np.array(sky["top"]), np.array(sky["bottom"])

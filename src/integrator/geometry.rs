@@ -10,8 +10,17 @@
 //! space (mm), starting at the bound's entry point so that a flake far from the camera
 //! keeps its precision. The nearest triangle hit over all candidates wins (ties: the
 //! lower instance id). Flakes are drawn at their true size: the pixel-sized blow-up
-//! of far flakes and the fade at the ends of the range are texture-renderer devices
-//! and do not apply.
+//! of far flakes is a texture-renderer device and does not apply.
+//!
+//! # Fading at the ends of the range
+//! The texture renderer fades a flake in over `[near, 1.5 near]` and out over the
+//! last tenth of `[near, far]` by scaling its density (`Scene::fade`). Here a flake
+//! of fade `f < 1` is present for a camera sample with probability `f` (stochastic
+//! transparency, stratified over the pixel's samples, see [`present`]), so over a
+//! pixel's samples it covers `f` of what it would cover whole.
+//! The shadow and sky rays of a sample see the same flakes as its camera ray. For
+//! this renderer an instance's `density_scale` is its fade alone (no calibration,
+//! widening or blending applies), 1 for placed objects.
 //!
 //! # Shading (per unit projected area, as (20))
 //! At a hit the side facing the eye is seen: `N_s = N` (front, the material's front
@@ -49,9 +58,9 @@
 use glam::Vec3;
 use rand::Rng;
 
-use super::{level_colour, RaySample};
+use super::{level_colour, PixelSample, RaySample};
 use crate::math::{rng, Ray, Stream};
-use crate::scene::{Frame, Scene};
+use crate::scene::{Frame, Instance, Scene};
 use crate::texture::aniso::{add_side, AnisoSample};
 
 /// Per-thread buffers reused across rays.
@@ -78,6 +87,7 @@ pub fn sample(
     scene: &Scene,
     frame: &Frame,
     ray: &Ray,
+    at: PixelSample,
     level_view: bool,
     scratch: &mut Scratch,
 ) -> RaySample {
@@ -87,7 +97,7 @@ pub fn sample(
         let sky = &scene.desc.sky;
         sky.top.lerp(sky.bottom, scene.camera.screen_v(ray.dir))
     };
-    let Some(hit) = nearest_hit(scene, frame, ray, &mut scratch.candidates) else {
+    let Some(hit) = nearest_hit(scene, frame, ray, Some(at), &mut scratch.candidates) else {
         return RaySample {
             light: Vec3::ZERO,
             transmittance: 1.0,
@@ -100,7 +110,7 @@ pub fn sample(
     let light = if level_view {
         level_colour(inst.level)
     } else {
-        shade(scene, frame, ray, hit, &mut scratch.shadow)
+        shade(scene, frame, ray, hit, Some(at), &mut scratch.shadow)
     };
     // An opaque surface: nothing behind it is seen.
     RaySample {
@@ -115,7 +125,27 @@ pub fn sample(
 /// The index in `frame.instances` of the flake whose triangles `ray` meets first, if
 /// any (the study's level buckets: which flake a pixel shows).
 pub fn first_hit(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Option<u32> {
-    nearest_hit(scene, frame, ray, &mut scratch.candidates).map(|h| h.instance)
+    nearest_hit(scene, frame, ray, None, &mut scratch.candidates).map(|h| h.instance)
+}
+
+/// Whether `inst` is present for the camera sample `at` ([module notes](self)):
+/// always at fade 1 or without a sample (`None`: every flake, as
+/// [`first_hit`] asks); else for sample `i` of its pixel when `frac(u + i phi) < f`,
+/// `u` hashed from the pixel's key and the flake's id and `phi` the golden ratio, so
+/// that over a pixel's `n` samples it is present in `f n` of them to within a
+/// sample or two, in an order unrelated to the samples' strata.
+fn present(inst: &Instance, at: Option<PixelSample>) -> bool {
+    let fade = inst.density_scale;
+    let Some(at) = at else {
+        return true;
+    };
+    if fade >= 1.0 {
+        return true;
+    }
+    let h = crate::math::mix_seed(&[at.key, inst.flake as u64]);
+    let u = (h >> 40) as f64 * (1.0 / (1u64 << 24) as f64);
+    const GOLDEN: f64 = 0.618_033_988_749_894_8;
+    ((u + at.index as f64 * GOLDEN).fract() as f32) < fade
 }
 
 /// The nearest triangle hit over every flake whose bound the ray crosses.
@@ -123,17 +153,18 @@ fn nearest_hit(
     scene: &Scene,
     frame: &Frame,
     ray: &Ray,
+    at: Option<PixelSample>,
     candidates: &mut Vec<(f32, f32, u32)>,
 ) -> Option<SurfaceHit> {
-    // Step 1: the flake bounds the ray crosses, nearest entry first.
+    // Step 1: the flake bounds the ray crosses, nearest entry first, of the flakes
+    // present for this sample.
     candidates.clear();
     frame.bvh.candidates(ray, f32::INFINITY, |i| {
-        if let Some((t0, t1)) =
-            frame.instances[i as usize]
-                .bounds
-                .intersect(ray, 0.0, f32::INFINITY)
-        {
-            candidates.push((t0, t1, i));
+        let inst = &frame.instances[i as usize];
+        if let Some((t0, t1)) = inst.bounds.intersect(ray, 0.0, f32::INFINITY) {
+            if present(inst, at) {
+                candidates.push((t0, t1, i));
+            }
         }
     });
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
@@ -165,7 +196,14 @@ fn nearest_hit(
 }
 
 /// The radiance leaving the side of the hit triangle that faces the eye.
-fn shade(scene: &Scene, frame: &Frame, ray: &Ray, hit: SurfaceHit, shadow: &mut Vec<u32>) -> Vec3 {
+fn shade(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    hit: SurfaceHit,
+    at: Option<PixelSample>,
+    shadow: &mut Vec<u32>,
+) -> Vec3 {
     let shading = &scene.desc.shading;
     let light = &scene.desc.light;
     let inst = &frame.instances[hit.instance as usize];
@@ -185,13 +223,13 @@ fn shade(scene: &Scene, frame: &Frame, ray: &Ray, hit: SurfaceHit, shadow: &mut 
     let cos_beta = to_eye.dot(n_s);
     let cos_theta = to_light.dot(n_s);
     // Step 2: the light reaching the point, and the sky it sees.
-    let lit = if light.intensity > 0.0 && !in_shadow(scene, frame, ray, hit, shadow) {
+    let lit = if light.intensity > 0.0 && !in_shadow(scene, frame, ray, hit, at, shadow) {
         light.intensity
     } else {
         0.0
     };
     let ambient = if light.ambient_occlusion && light.ambient > 0.0 {
-        light.ambient * sky_visibility(scene, frame, ray, hit, n_s, shadow)
+        light.ambient * sky_visibility(scene, frame, ray, hit, n_s, at, shadow)
     } else {
         light.ambient
     };
@@ -221,6 +259,7 @@ fn sky_visibility(
     ray: &Ray,
     hit: SurfaceHit,
     n_s: Vec3,
+    at: Option<PixelSample>,
     shadow: &mut Vec<u32>,
 ) -> f32 {
     let inst = &frame.instances[hit.instance as usize];
@@ -259,7 +298,8 @@ fn sky_visibility(
         }
         if scene.desc.light.shadows {
             let dir = world_from_flake.transform_vector3(d).normalize();
-            if blocked_by_others(scene, frame, &Ray::new(world, dir), hit.instance, shadow) {
+            let sray = Ray::new(world, dir);
+            if blocked_by_others(scene, frame, &sray, hit.instance, at, shadow) {
                 continue;
             }
         }
@@ -275,6 +315,7 @@ fn in_shadow(
     frame: &Frame,
     ray: &Ray,
     hit: SurfaceHit,
+    at: Option<PixelSample>,
     shadow: &mut Vec<u32>,
 ) -> bool {
     let inst = &frame.instances[hit.instance as usize];
@@ -298,17 +339,19 @@ fn in_shadow(
         frame,
         &Ray::new(world, scene.to_light),
         hit.instance,
+        at,
         shadow,
     )
 }
 
 /// Whether `sray` (camera-relative world, unit direction) meets a triangle of a flake
-/// other than `instance`.
+/// other than `instance` that is present for the camera sample of `key`.
 fn blocked_by_others(
     scene: &Scene,
     frame: &Frame,
     sray: &Ray,
     instance: u32,
+    at: Option<PixelSample>,
     shadow: &mut Vec<u32>,
 ) -> bool {
     shadow.clear();
@@ -320,6 +363,9 @@ fn blocked_by_others(
     shadow.sort_unstable();
     shadow.iter().any(|&j| {
         let other = &frame.instances[j as usize];
+        if !present(other, at) {
+            return false;
+        }
         let Some((t0, t1)) = other.bounds.intersect(sray, 0.0, f32::INFINITY) else {
             return false;
         };

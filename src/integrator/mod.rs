@@ -18,6 +18,25 @@ pub struct Scratch {
     pub geometry: geometry::Scratch,
 }
 
+/// Which camera sample a ray is: the key of its pixel (from the seed, the frame and
+/// the pixel) and its index among the pixel's samples. The geometry renderer draws
+/// faded flakes stratified over a pixel's samples by it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelSample {
+    pub key: u64,
+    pub index: u32,
+}
+
+impl PixelSample {
+    /// Sample `index` of pixel `(x, y)` of frame `frame`.
+    pub fn new(seed: u64, frame: u32, (x, y): (u32, u32), index: u32) -> PixelSample {
+        PixelSample {
+            key: crate::math::mix_seed(&[seed, 0x5A4D_504C, frame as u64, x as u64, y as u64]),
+            index,
+        }
+    }
+}
+
 /// How a frame's pixels are computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Integrator {
@@ -52,18 +71,22 @@ impl Integrator {
 
     /// Linear radiance along `ray` (camera-relative, unit direction): its
     /// [`RaySample`] composited over the sky.
+    /// A faded flake is drawn as for the first sample of a pixel of key 0.
     pub fn radiance(&self, scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Vec3 {
-        self.sample(scene, frame, ray, false, scratch).composite()
+        let at = PixelSample { key: 0, index: 0 };
+        self.sample(scene, frame, ray, at, false, scratch)
+            .composite()
     }
 
-    /// What `ray` brings back, the flakes apart from the sky behind them; `track`
-    /// finds [`RaySample::level`] (else -1 for the volume march, which must then keep
-    /// no per-flake opacity).
+    /// What `ray`, camera sample `at`, brings back, the flakes apart from the sky
+    /// behind them; `track` finds [`RaySample::level`] (else -1 for the volume march,
+    /// which must then keep no per-flake opacity).
     pub fn sample(
         &self,
         scene: &Scene,
         frame: &Frame,
         ray: &Ray,
+        at: PixelSample,
         track: bool,
         scratch: &mut Scratch,
     ) -> RaySample {
@@ -77,7 +100,7 @@ impl Integrator {
                 volume::sample(scene, frame, ray, emit, track, &mut scratch.volume)
             }
             Integrator::Geometry { level, .. } => {
-                geometry::sample(scene, frame, ray, *level, &mut scratch.geometry)
+                geometry::sample(scene, frame, ray, at, *level, &mut scratch.geometry)
             }
         }
     }
