@@ -66,6 +66,8 @@ pub mod preview;
 pub mod progress;
 pub mod render;
 pub mod scene;
+#[doc(hidden)]
+pub mod shadow;
 pub mod splat;
 pub mod status;
 pub mod study;

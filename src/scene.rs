@@ -98,6 +98,11 @@ pub struct Scene {
     /// view and light directions ([`crate::texture::blob::SelfLightTable`]), built
     /// by the first frame that widens one of its flakes.
     widened: Vec<std::sync::OnceLock<crate::texture::blob::SelfLightTable>>,
+    /// Per (prototype, level), its absorbed area toward every direction for the
+    /// shadow grid ([`crate::shadow::AreaTable`]), built by the first frame that
+    /// needs it.
+    shadow_areas:
+        std::sync::Mutex<std::collections::HashMap<(u32, u32), Arc<crate::shadow::AreaTable>>>,
 }
 
 /// One prototype's triangles in flake space (mm), for the geometry reference
@@ -226,6 +231,9 @@ pub struct Frame {
     pub splat_ids: Vec<u32>,
     /// Their binned records, made by the volume integrator on first use.
     pub splats: std::sync::OnceLock<crate::splat::SplatSet>,
+    /// With `light.shadows` and `light.shadow_method = "grid"` (volume renderer):
+    /// the grid of optical depth toward the light over every instance.
+    pub shadow_grid: Option<crate::shadow::ShadowGrid>,
 }
 
 impl Frame {
@@ -240,6 +248,7 @@ impl Frame {
             shadow_bvh: None,
             splat_ids: Vec::new(),
             splats: std::sync::OnceLock::new(),
+            shadow_grid: None,
         }
     }
 
@@ -365,6 +374,7 @@ impl Scene {
             to_light: -desc.light.direction.normalize(),
             geometry,
             widened,
+            shadow_areas: Default::default(),
         })
     }
 
@@ -539,12 +549,16 @@ impl Scene {
                 })
                 .collect();
             bvh.build_subset(&bounds, &marched);
-            if self.desc.light.shadows && self.desc.shading.gamma > 0.0 {
+            // Shadow rays walk every flake, but with the shadow grid, which holds
+            // the splatted ones.
+            let grid = self.desc.light.shadow_method == crate::config::ShadowMethod::Grid;
+            if self.desc.light.shadows && self.desc.shading.gamma > 0.0 && !grid {
                 let mut all = FlakeBvh::new();
                 all.build(&bounds);
                 shadow_bvh = Some(all);
             }
         }
+        let shadow_grid = self.shadow_grid(&instances);
         Frame {
             index,
             instances,
@@ -552,7 +566,78 @@ impl Scene {
             shadow_bvh,
             splat_ids,
             splats: std::sync::OnceLock::new(),
+            shadow_grid,
         }
+    }
+
+    /// The frame's shadow grid (`src/shadow.rs`), when the scene asks for one: each
+    /// instance's absorbed area toward the light at its true size (its level's
+    /// [`crate::shadow::AreaTable`] at the instance's light direction, times its
+    /// density scale without the widening, in square metres) deposited at its centre.
+    fn shadow_grid(&self, instances: &[Instance]) -> Option<crate::shadow::ShadowGrid> {
+        let light = &self.desc.light;
+        let gamma = self.desc.shading.gamma;
+        if !(light.shadows
+            && light.shadow_method == crate::config::ShadowMethod::Grid
+            && gamma > 0.0
+            && self.desc.render.renderer == Renderer::Volume)
+        {
+            return None;
+        }
+        // Without a widened flake there is nothing for the grid to hold: every flake
+        // marches its shadow rays.
+        if !instances.iter().any(|i| i.blow_up > 1.0) {
+            return None;
+        }
+        // The tables this frame needs, each built once (in parallel over keys).
+        let mut keys: Vec<(u32, u32)> = instances.iter().map(|i| (i.prototype, i.level)).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        let missing: Vec<(u32, u32)> = {
+            let have = self.shadow_areas.lock().unwrap_or_else(|e| e.into_inner());
+            keys.iter()
+                .copied()
+                .filter(|k| !have.contains_key(k))
+                .collect()
+        };
+        let built: Vec<((u32, u32), Arc<crate::shadow::AreaTable>)> = missing
+            .par_iter()
+            .map(|&(p, level)| {
+                let texture = self.cache.level(p, level).texture;
+                let fine_per_voxel = (1u64 << level) as f32;
+                let table = crate::shadow::AreaTable::build(&texture, fine_per_voxel, gamma);
+                ((p, level), Arc::new(table))
+            })
+            .collect();
+        let tables = {
+            let mut have = self.shadow_areas.lock().unwrap_or_else(|e| e.into_inner());
+            have.extend(built);
+            keys.iter()
+                .map(|k| (*k, have[k].clone()))
+                .collect::<std::collections::HashMap<_, _>>()
+        };
+        let centres: Vec<Vec3> = instances.iter().map(|i| i.bounds.center()).collect();
+        let widened: Vec<bool> = instances.iter().map(|i| i.blow_up > 1.0).collect();
+        let areas: Vec<f32> = instances
+            .par_iter()
+            .map(|i| {
+                let fine_m = self.cache.frame(i.prototype).fine_voxel() * 1e-3;
+                let scale = i.density_scale / i.widening;
+                tables[&(i.prototype, i.level)].get(i.to_light) * scale * fine_m * fine_m
+            })
+            .collect();
+        // At true size: a widened flake's bound is blown up by its widening.
+        let diameter = instances
+            .iter()
+            .map(|i| (i.bounds.max - i.bounds.min).length() / i.blow_up.max(1.0))
+            .fold(0.0f32, f32::max);
+        Some(crate::shadow::ShadowGrid::build(
+            &centres,
+            &areas,
+            &widened,
+            self.to_light,
+            diameter,
+        ))
     }
 
     /// Everything frame `index` needs: flakes in view, their levels, the textures

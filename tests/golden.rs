@@ -31,7 +31,7 @@ const GOLDEN: &[Golden] = &[
     (
         "shadows",
         &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
-        0x96202499b4454ee9,
+        0x82443c318dfa8cfb,
     ),
     (
         "geometry",

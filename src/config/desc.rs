@@ -253,6 +253,16 @@ pub struct RenderDesc {
     pub min_transmittance: f32,
 }
 
+/// How the volume renderer finds the shadows flakes cast on one another.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShadowMethod {
+    /// A ray toward the light from each sample, marched through every flake it meets.
+    Rays,
+    /// The flakes within a short reach marched as `Rays`, the rest from a per-frame
+    /// grid of optical depth toward the light (`src/shadow.rs`).
+    Grid,
+}
+
 /// The two renderers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Renderer {
@@ -301,6 +311,8 @@ pub struct LightDesc {
     pub ambient: f32,
     /// Whether flakes shadow one another (self-shadowing inside a flake is always on).
     pub shadows: bool,
+    /// How the volume renderer finds those shadows (`src/shadow.rs`).
+    pub shadow_method: ShadowMethod,
     /// Whether the ambient term is multiplied by the sky's visibility (issue 11,
     /// item 8): the geometry renderer casts `occlusion_rays` cosine-distributed rays.
     pub ambient_occlusion: bool,

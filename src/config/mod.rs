@@ -76,6 +76,10 @@ pub const DEFAULT_GAMMA: f32 = 0.3;
 /// once it lets less than this fraction of the light behind through.
 pub const DEFAULT_MIN_TRANSMITTANCE: f32 = 1e-3;
 
+/// The volume renderer's shadow methods by name (`light.shadow_method`).
+pub const SHADOW_METHODS: &[(&str, ShadowMethod)] =
+    &[("rays", ShadowMethod::Rays), ("grid", ShadowMethod::Grid)];
+
 /// The basic type's density interpolations by name.
 pub const INTERPOLATIONS: &[(&str, Interpolation)] = &[
     ("normalised", Interpolation::Normalised),
@@ -487,6 +491,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         intensity: s.get("intensity", 1.0, &Float::closed(0.0, 1e6))?,
         ambient: s.get("ambient", 0.25, &Float::closed(0.0, 1e6))?,
         shadows: s.get("shadows", false, &Bool)?,
+        shadow_method: s.get("shadow_method", ShadowMethod::Grid, &Choice(SHADOW_METHODS))?,
         ambient_occlusion: s.get("ambient_occlusion", false, &Bool)?,
         occlusion_rays: s.get("occlusion_rays", 16, &Int::range(1, 4096))? as u32,
     };

@@ -92,6 +92,7 @@ pub const KEYS: &[KeyText] = &[
     key("light.intensity", "", "`I_0` of (17): light intensity"),
     key("light.ambient", "", "`I_a` of (17): ambient intensity"),
     key("light.shadows", "", "Whether flakes shadow one another (self-shadowing inside a flake is always on)"),
+    key("light.shadow_method", "", "How the volume renderer finds the shadows flakes cast on one another, with `shadows`: `\"rays\"` marches a ray toward the light from each sample through every flake it meets; `\"grid\"` deposits the widened (sub-pixel) flakes' absorbed area in a per-frame grid of optical depth toward the light, from which they take their whole shadow and the marched flakes the widened flakes' part, while marched flakes still march their rays through the other marched flakes (docs/method.md §12, Shadows from many flakes). The geometry renderer always casts exact shadow rays"),
     key("light.ambient_occlusion", "", "Whether the ambient term `I_a C_d Kd` is multiplied by the sky's visibility from the shaded side (a sky is hidden by the flake itself, and with `shadows` by the others); the geometry renderer casts `occlusion_rays` cosine-distributed rays per hit; the volume renderer reads a table of the flake's own transmittance toward 24 directions, built with each level (other flakes do not occlude there)"),
     key("light.occlusion_rays", "", "Cosine-distributed sky-visibility rays per hit of the geometry renderer, with `ambient_occlusion`"),
     key("shading.c_iso", "", "`C_i`: isotropic scattering coefficient of snow"),

@@ -199,6 +199,7 @@ fn full_file_sets_every_field() {
             intensity: 3.0,
             ambient: 0.5,
             shadows: true,
+            shadow_method: ShadowMethod::Grid,
             ambient_occlusion: false,
             occlusion_rays: 16,
         },

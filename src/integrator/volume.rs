@@ -644,11 +644,27 @@ fn shadow_transmittance(
         Some(twin) => [instance, twin],
         None => [instance, instance],
     };
+    // With the shadow grid (src/shadow.rs): the widened flakes from the grid, and
+    // for a widened sample the marched ones too; the rest marched as below.
+    let (t_max, mut depth) = match &frame.shadow_grid {
+        Some(grid) => {
+            let widened = frame.instances[instance as usize].blow_up > 1.0;
+            let (split, beyond) = grid.beyond(world, widened);
+            (split, beyond / gamma)
+        }
+        None => (f32::INFINITY, 0.0),
+    };
+    if gamma * depth > 30.0 {
+        return 0.0;
+    }
     let bvh = frame.shadow_bvh.as_ref().unwrap_or(&frame.bvh);
-    collect_hits(frame, bvh, &ray, f32::INFINITY, &exclude, shadow_hits);
-    let mut depth = 0.0;
+    collect_hits(frame, bvh, &ray, t_max, &exclude, shadow_hits);
     for h in shadow_hits.iter() {
         let other = &frame.instances[h.instance as usize];
+        if frame.shadow_grid.is_some() && other.blow_up > 1.0 {
+            // In the grid (without splats the camera's BVH still holds them).
+            continue;
+        }
         let d = h.grid.dir;
         let speed = d.length();
         let len = (h.t_out - h.t_in) * speed;
