@@ -52,7 +52,7 @@ impl Error {
             kind: ErrorKind::Io,
             file: Some(path.to_path_buf()),
             location: None,
-            message: err.to_string(),
+            message: os_message(err),
         }
     }
 
@@ -83,13 +83,85 @@ impl Error {
 
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (&self.file, &self.location) {
-            (Some(file), Some(loc)) => write!(f, "{}: {}: {}", file.display(), loc, self.message),
-            (Some(file), None) => write!(f, "{}: {}", file.display(), self.message),
-            (None, Some(loc)) => write!(f, "{}: {}", loc, self.message),
+        // A path or a location is the user's text: cut so that the line stays short.
+        let file = self.file.as_ref().map(|p| clip_path(p));
+        let loc = self.location.as_deref().map(clip_location);
+        match (file, loc) {
+            (Some(file), Some(loc)) => write!(f, "{file}: {loc}: {}", self.message),
+            (Some(file), None) => write!(f, "{file}: {}", self.message),
+            (None, Some(loc)) => write!(f, "{loc}: {}", self.message),
             (None, None) => write!(f, "{}", self.message),
         }
     }
 }
 
 impl std::error::Error for Error {}
+
+/// Most characters of a user's text that a message echoes: a longer key, value or
+/// flag is cut to this many, with `...` after it, so that one line stays readable
+/// whatever the input.
+pub const MAX_ECHO: usize = 80;
+
+/// A path for a message: whole up to 4 times [`MAX_ECHO`] characters (paths are
+/// longer than keys), else its start and its file name, each cut.
+pub fn clip_path(path: &Path) -> String {
+    let text = path.display().to_string();
+    if text.chars().count() <= 4 * MAX_ECHO {
+        return text;
+    }
+    let name = path
+        .file_name()
+        .map(|n| clip(&n.to_string_lossy()))
+        .unwrap_or_default();
+    format!("{}/{name}", clip(&text))
+}
+
+/// A location (key, flag, line) for a message, cut like any echo.
+fn clip_location(loc: &str) -> String {
+    if loc.chars().count() <= 2 * MAX_ECHO {
+        loc.to_string()
+    } else {
+        clip(loc)
+    }
+}
+
+/// `text` cut to [`MAX_ECHO`] characters (`...` after it when cut).
+pub fn clip(text: &str) -> String {
+    match text.char_indices().nth(MAX_ECHO) {
+        None => text.to_string(),
+        Some((end, _)) => format!("{}...", &text[..end]),
+    }
+}
+
+/// An OS error as a message: "permission denied", without the " (os error 13)".
+pub fn os_message(err: &std::io::Error) -> String {
+    use std::io::ErrorKind as K;
+    let known = match err.kind() {
+        K::NotFound => Some("no such file or folder"),
+        K::PermissionDenied => Some("permission denied"),
+        K::AlreadyExists => Some("already exists"),
+        K::NotADirectory => Some("a part of the path is not a folder"),
+        K::IsADirectory => Some("is a folder"),
+        K::InvalidFilename => Some("a name in the path is too long"),
+        K::ReadOnlyFilesystem => Some("the file system is read-only"),
+        K::StorageFull => Some("no space left on the device"),
+        K::QuotaExceeded => Some("the disk quota is exceeded"),
+        _ => None,
+    };
+    if let Some(m) = known {
+        return m.to_string();
+    }
+    if err.raw_os_error() == Some(40) {
+        return "a symbolic link loop".into();
+    }
+    let text = err.to_string();
+    let text = match text.find(" (os error") {
+        Some(i) => text[..i].to_string(),
+        None => text,
+    };
+    let mut chars = text.chars();
+    match chars.next() {
+        Some(c) => c.to_lowercase().chain(chars).collect(),
+        None => text,
+    }
+}

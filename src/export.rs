@@ -61,13 +61,13 @@ pub struct ExportArgs {
     pub config: PathBuf,
     /// The frame to export by number, `output.first_frame` (default 0) to the shot's
     /// last (frame index k = K - first_frame is at time k / fps).
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", allow_hyphen_values = true)]
     pub frame: String,
     /// The folder that receives the mesh file and scene.json (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// `obj` (Wavefront OBJ + MTL, the default) or `ply` (binary little-endian PLY).
-    #[arg(long, value_name = "FORMAT")]
+    #[arg(long, value_name = "FORMAT", allow_hyphen_values = true)]
     pub format: Option<String>,
     /// Print no summary.
     #[arg(long)]
@@ -100,7 +100,8 @@ pub fn parse_format(text: &str) -> Result<Format> {
         .map(|&(_, f)| f)
         .ok_or_else(|| {
             Error::input(format!(
-                "{text:?} is not a mesh format; allowed: \"obj\", \"ply\""
+                "{:?} is not a mesh format; allowed: \"obj\", \"ply\"",
+                crate::error::clip(text)
             ))
             .at("--format")
         })
@@ -125,7 +126,8 @@ pub fn parse_frame(text: &str, first: u32, total: u32) -> Result<u32> {
     )?;
     if range.len() != 1 {
         return Err(Error::input(format!(
-            "'{text}' is more than one frame; allowed: {allowed}"
+            "'{}' is more than one frame; allowed: {allowed}",
+            crate::error::clip(text)
         ))
         .at("--frame"));
     }

@@ -63,7 +63,8 @@ pub const MAX_SHARDS: u32 = 1_000_000;
 pub fn parse_shard(text: &str) -> Result<ShardSpec> {
     let err = |why: &str| {
         Error::input(format!(
-            "'{text}' {why}; allowed: I/N with 0 <= I < N <= {MAX_SHARDS} (this worker's share: the frames at positions I, I+N, I+2N, ...), auto (I and N from SLURM_ARRAY_TASK_* or JOB_COMPLETION_INDEX with SNOWFALL_SHARDS), or auto/N"
+            "'{}' {why}; allowed: I/N with 0 <= I < N <= {MAX_SHARDS} (this worker's share: the frames at positions I, I+N, I+2N, ...), auto (I and N from SLURM_ARRAY_TASK_* or JOB_COMPLETION_INDEX with SNOWFALL_SHARDS), or auto/N",
+            crate::error::clip(text)
         ))
         .at("--shard")
     };
@@ -305,12 +306,15 @@ pub struct ClaimState {
     pub expired: bool,
 }
 
+/// Largest claim file read (a claim is a few lines).
+const MAX_CLAIM_BYTES: u64 = 64 << 10;
+
 /// Reads the claim at `path`; `None` if there is none. `lease` stands for the lease
 /// of a claim whose holder has not written it yet.
 pub fn read_claim(path: &Path, lease: Duration) -> Option<ClaimState> {
     let meta = std::fs::metadata(path).ok()?;
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let info = ClaimInfo::parse(&text);
+    let bytes = crate::files::read_capped(path, MAX_CLAIM_BYTES).unwrap_or_default();
+    let info = ClaimInfo::parse(&String::from_utf8_lossy(&bytes));
     let idle = meta
         .modified()
         .ok()
@@ -521,7 +525,8 @@ pub fn parse_lease(text: &str) -> Result<Duration> {
         .map(Duration::from_secs_f64)
         .ok_or_else(|| {
             Error::input(format!(
-                "'{text}'; allowed: seconds from 1 to 86400 (a claim not touched for this long is taken over; its holder touches it every quarter of it)"
+                "'{}'; allowed: seconds from 1 to 86400 (a claim not touched for this long is taken over; its holder touches it every quarter of it)",
+                crate::error::clip(text)
             ))
             .at("--lease")
         })

@@ -57,8 +57,9 @@ pub fn parse_frame_list(text: &str, first: u32, total: u32) -> Result<Vec<u32>> 
     let allowed = format!(
         "comma-separated items, each A..B with {first} <= A < B <= {end} (the shot has {total} frames, numbered {first} to {last}), A.., ..B, one of them with :S for every S-th frame (S >= 1), or one frame {first} <= K <= {last}; e.g. 0..10,20..30:2,45"
     );
+    let shown = crate::error::clip(text);
     let err =
-        |why: String| Error::input(format!("'{text}' {why}; allowed: {allowed}")).at("--frames");
+        |why: String| Error::input(format!("'{shown}' {why}; allowed: {allowed}")).at("--frames");
     if text.trim().is_empty() {
         return Err(err("is empty".into()));
     }
@@ -89,19 +90,14 @@ pub fn parse_frame_list(text: &str, first: u32, total: u32) -> Result<Vec<u32>> 
             allowed: allowed.clone(),
             beyond: "goes beyond the shot",
         };
-        let range = parse_range_within(range_text, first..end, words).map_err(|_| {
-            let why = match parse_range_within(
-                range_text,
-                0..u32::MAX,
-                RangeWords {
-                    flag: "--frames",
-                    noun: "frame range",
-                    allowed: String::new(),
-                    beyond: "",
-                },
-            ) {
-                Ok(r) if r.start < r.end => format!("has '{item}', which goes beyond the shot"),
-                _ => format!("has '{item}', which is not a frame, a range or an empty one"),
+        let range = parse_range_within(range_text, first..end, words).map_err(|e| {
+            let item = crate::error::clip(item);
+            let why = if e.message.contains(" is empty") {
+                format!("has '{item}', an empty range (A..B needs A < B)")
+            } else if e.message.contains("goes beyond") {
+                format!("has '{item}', which goes beyond the shot")
+            } else {
+                format!("has '{item}', which is not a frame or a range")
             };
             err(why)
         })?;
@@ -178,32 +174,43 @@ pub fn parse_range(text: &str, total: u32, words: RangeWords) -> Result<Range<u3
 pub fn parse_range_within(text: &str, bounds: Range<u32>, words: RangeWords) -> Result<Range<u32>> {
     let total = bounds.end;
     let err = |why: &str| {
-        Error::input(format!("'{text}' {why}; allowed: {}", words.allowed)).at(words.flag)
+        Error::input(format!(
+            "'{}' {why}; allowed: {}",
+            crate::error::clip(text),
+            words.allowed
+        ))
+        .at(words.flag)
     };
     let num = |s: &str| -> Result<u32> {
         s.trim()
             .parse::<u32>()
             .map_err(|_| err(&format!("is not a {}", words.noun)))
     };
-    let range = match text.split_once("..") {
+    // Whether the range has an end of its own (`A..B`, `..B`, `K`): only then can it
+    // be empty; `A..` past the end goes beyond the shot.
+    let (range, has_end) = match text.split_once("..") {
         Some((a, b)) => {
             let a = if a.trim().is_empty() {
                 bounds.start
             } else {
                 num(a)?
             };
-            let b = if b.trim().is_empty() { total } else { num(b)? };
-            a..b
+            let explicit = !b.trim().is_empty();
+            let b = if explicit { num(b)? } else { total };
+            (a..b, explicit)
         }
         None => {
             let k = num(text)?;
-            k..k.saturating_add(1)
+            if k >= total || k < bounds.start {
+                return Err(err(words.beyond));
+            }
+            (k..k + 1, true)
         }
     };
-    if range.start >= range.end {
+    if range.start >= range.end && has_end {
         return Err(err("is empty"));
     }
-    if range.end > total || range.start < bounds.start {
+    if range.start >= range.end || range.end > total || range.start < bounds.start {
         return Err(err(words.beyond));
     }
     Ok(range)

@@ -161,7 +161,8 @@ pub struct DirectionRow {
 pub fn parse_orientations(text: &str) -> Result<Vec<u32>> {
     let err = |why: String| {
         Error::input(format!(
-            "'{text}': {why}; allowed: a comma-separated list of orientation counts, each a whole number from 1 to {MAX_ORIENTATIONS}, e.g. 4,6,8,12,16"
+            "'{}': {why}; allowed: a comma-separated list of orientation counts, each a whole number from 1 to {MAX_ORIENTATIONS}, e.g. 4,6,8,12,16",
+            crate::error::clip(text)
         ))
         .at("--orientations")
     };

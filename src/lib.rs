@@ -50,6 +50,7 @@ pub mod error;
 pub(crate) mod export;
 pub(crate) mod fall;
 pub mod farm;
+pub mod files;
 pub mod film;
 pub mod flake;
 pub mod frames;

@@ -52,9 +52,30 @@ use crate::math::{rng, Bounds, Ray, Stream};
 use crate::texture::profile::{depths_along, widening_scale};
 use crate::texture::{GridFrame, Texture};
 
-/// A budget in bytes as the messages print it (`8192 MiB (8.0 GiB)`).
+/// A budget in bytes as the messages print it (`8192 MiB (8.0 GiB)`; `64 MiB` below a
+/// GiB).
 fn budget_text(bytes: u64) -> String {
-    format!("{} MiB ({:.1} GiB)", bytes >> 20, bytes as f64 / GIB)
+    if bytes < 1 << 30 {
+        format!("{} MiB", bytes >> 20)
+    } else {
+        format!("{} MiB ({:.1} GiB)", bytes >> 20, bytes as f64 / GIB)
+    }
+}
+
+/// A size in bytes for messages, in the largest unit that leaves at least 1 (`512
+/// bytes`, `3.5 KiB`, `27.0 MiB`, `1.5 GiB`), so that a small size never reads as
+/// `0.0 GiB`.
+pub fn human_bytes(b: f64) -> String {
+    const KIB: f64 = 1024.0;
+    if b < KIB {
+        format!("{b:.0} bytes")
+    } else if b < KIB * KIB {
+        format!("{:.1} KiB", b / KIB)
+    } else if b < GIB {
+        format!("{:.1} MiB", b / (KIB * KIB))
+    } else {
+        format!("{:.1} GiB", b / GIB)
+    }
 }
 const GIB: f64 = (1u64 << 30) as f64;
 
@@ -986,10 +1007,10 @@ pub fn check_dense_memory(desc: &SceneDesc) -> Result<()> {
         return Err(Error::key(
         "texture.resolution",
         format!(
-            "{}^3 voxels for each of {} prototypes need up to {:.1} GiB at the finest level; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution or snow.prototypes)",
+            "{}^3 voxels for each of {} prototypes need up to {} at the finest level; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution or snow.prototypes)",
             desc.texture.resolution,
             desc.snow.prototypes as usize + meshes,
-            worst / GIB,
+            human_bytes(worst),
             budget_text(budget)
         ),
         ));
@@ -1020,10 +1041,10 @@ pub fn check_sparse_memory(texture: &TextureDesc, prototypes: &[Prototype]) -> R
     Err(Error::key(
         key,
         format!(
-            "every level of the {} prototypes' {} textures could need up to {:.1} GiB; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution, texture.orientations or snow.prototypes)",
+            "every level of the {} prototypes' {} textures could need up to {}; allowed: at most the texture memory budget, {} (texture.memory_budget_mib or --memory-budget; or lower texture.resolution, texture.orientations or snow.prototypes)",
             prototypes.len(),
             crate::config::method_name(texture.method),
-            worst as f64 / GIB,
+            human_bytes(worst as f64),
             budget_text(texture.memory_budget)
         ),
     ))

@@ -244,7 +244,7 @@ pub fn load_with_flags(
     sets: &[String],
     flags: &[(&str, String)],
 ) -> Result<SceneDesc> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_text_capped(path, crate::files::MAX_CONFIG_BYTES)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(path))?;
     let mut table: toml::Table =
         toml::from_str(&text).map_err(|e| syntax_error(&text, &e).in_file(path))?;
@@ -286,7 +286,8 @@ pub fn load_with_flags(
 /// Sets one `KEY=VALUE` in `table` (sections made as needed); returns the key.
 fn apply_set(table: &mut toml::Table, set: &str) -> Result<String> {
     let allowed = "allowed: KEY=VALUE, KEY a dotted config key and VALUE in TOML syntax, e.g. output.width=1920 or texture.method=\"improved\"";
-    let bad = |why: String| Error::input(format!("{set:?} {why}; {allowed}")).at("--set");
+    let shown = crate::error::clip(set);
+    let bad = |why: String| Error::input(format!("{shown:?} {why}; {allowed}")).at("--set");
     let Some((key, value)) = set.split_once('=') else {
         return Err(bad("has no `=`".into()));
     };
@@ -310,7 +311,12 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<String> {
     let value = match parsed {
         Some(v) => v,
         None if bare_word => toml::Value::String(value.to_string()),
-        None => return Err(bad(format!("has a value that is not TOML: {value}"))),
+        None => {
+            return Err(bad(format!(
+                "has a value that is not TOML: {}",
+                crate::error::clip(value)
+            )))
+        }
     };
     let (last, sections) = parts.split_last().unwrap_or((&"", &[]));
     let mut at = table;
@@ -721,14 +727,14 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
                 let path = base.join(&rel);
                 if o.is_recording() {
                     // The schema walk for the reference reads no file.
-                } else if path.is_dir() {
-                    return Err(
-                        o.error("path", format!("{rel:?} is a folder; allowed: an OBJ file"))
-                    );
-                } else if !path.is_file() {
+                } else if let Some(why) = crate::files::not_a_file(&path) {
                     return Err(o.error(
                         "path",
-                        format!("{rel:?}: no such file (looked for {})", path.display()),
+                        format!(
+                            "{:?} {why} (looked for {}); allowed: an OBJ file, relative to the scene file",
+                            crate::error::clip(&rel),
+                            crate::error::clip_path(&path)
+                        ),
                     ));
                 }
                 let size_mm = o.get(

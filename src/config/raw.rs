@@ -443,8 +443,10 @@ impl<'a> Section<'a> {
 
     /// The dotted path of `key` in this table, as error locations name it.
     pub fn key_path(&self, key: &str) -> String {
+        // A key is the user's text: a long one is cut for the message.
+        let key = crate::error::clip(key);
         if self.path.is_empty() {
-            key.to_string()
+            key
         } else {
             format!("{}.{key}", self.path)
         }
@@ -702,7 +704,14 @@ impl<'a> Section<'a> {
                 let _ = write!(message, "; did you mean `{n}`?");
             }
             None => {
-                let list: Vec<String> = self.known.iter().map(|k| format!("`{k}`")).collect();
+                // A key asked for twice (`has`, then `get`) is listed once.
+                let mut list: Vec<String> = Vec::new();
+                for k in &self.known {
+                    let k = format!("`{k}`");
+                    if !list.contains(&k) {
+                        list.push(k);
+                    }
+                }
                 let noun = if top { "sections" } else { "keys" };
                 let _ = write!(message, "; valid {noun}: {}", list.join(", "));
             }
@@ -785,13 +794,23 @@ pub fn fmt_f64(v: f64) -> String {
 /// The candidate nearest to `word` by edit distance, if it is close enough to be a
 /// likely typo (about one edit per four characters, at least one).
 pub fn nearest<'c>(word: &str, candidates: &[&'c str]) -> Option<&'c str> {
+    // The distance is at least the difference in length, and the table it fills is
+    // the product of the lengths: a word much longer than every candidate (a 10 MB
+    // value) is compared with none, in no memory.
     candidates
         .iter()
+        .filter(|c| {
+            let (a, b) = (word.len(), c.len());
+            a.abs_diff(b) <= 1 + a.max(b) / 4 && a <= MAX_SUGGEST_BYTES
+        })
         .map(|c| (edit_distance(word, c), *c))
         .filter(|(d, c)| *d <= 1 + word.len().max(c.len()) / 4)
         .min_by_key(|(d, _)| *d)
         .map(|(_, c)| c)
 }
+
+/// Longest word [`nearest`] finds a suggestion for (a key or a choice is far shorter).
+const MAX_SUGGEST_BYTES: usize = 256;
 
 /// Optimal string alignment distance: insertions, deletions, substitutions and swaps
 /// of neighbours each cost one.
@@ -837,6 +856,9 @@ mod tests {
         assert_eq!(nearest("fovdeg", &keys), Some("fov_deg"));
         assert_eq!(nearest("postion", &keys), Some("position"));
         assert_eq!(nearest("zoom", &keys), None);
+        // A huge word is compared with nothing (no O(n*m) table).
+        assert_eq!(nearest(&"a".repeat(10 << 20), &keys), None);
+        assert_eq!(nearest(&"fov_deg".repeat(100), &keys), None);
     }
 
     #[test]

@@ -88,7 +88,7 @@ pub const MAX_SCENES: usize = 16;
 /// Reads and validates the selection file at `path`, every study it makes and every
 /// point of those.
 pub fn load_select(path: &Path) -> Result<SelectDesc> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_text_capped(path, crate::files::MAX_CONFIG_BYTES)
         .map_err(|e| Error::input(format!("cannot read selection file: {e}")).in_file(path))?;
     let table: Table =
         toml::from_str(&text).map_err(|e| super::syntax_error(&text, &e).in_file(path))?;

@@ -255,7 +255,7 @@ pub struct StudyDesc {
 /// Reads and validates the study file at `path` and the scene it names. Every point's
 /// scene is validated later by [`StudyDesc::point_desc`], before anything is rendered.
 pub fn load_study(path: &Path) -> Result<StudyDesc> {
-    let text = std::fs::read_to_string(path)
+    let text = crate::files::read_text_capped(path, crate::files::MAX_CONFIG_BYTES)
         .map_err(|e| Error::input(format!("cannot read study file: {e}")).in_file(path))?;
     let table: Table =
         toml::from_str(&text).map_err(|e| super::syntax_error(&text, &e).in_file(path))?;
@@ -275,12 +275,13 @@ pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     let rel = s.get("scene", String::new(), &super::raw::Text)?;
     let base_dir = path.parent().unwrap_or(Path::new(""));
     let scene_file = base_dir.join(&rel);
-    if !scene_file.is_file() {
+    if let Some(why) = crate::files::not_a_file(&scene_file) {
         return Err(s.error(
             "scene",
             format!(
-                "{rel:?}: no such file (looked for {})",
-                scene_file.display()
+                "{:?} {why} (looked for {}); allowed: a scene file, relative to the study file",
+                crate::error::clip(&rel),
+                crate::error::clip_path(&scene_file)
             ),
         ));
     }
@@ -331,7 +332,7 @@ pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
     r.finish()?;
 
     // The scene, then [base] over it.
-    let scene_text = std::fs::read_to_string(&scene_file)
+    let scene_text = crate::files::read_text_capped(&scene_file, crate::files::MAX_CONFIG_BYTES)
         .map_err(|e| Error::input(format!("cannot read scene file: {e}")).in_file(&scene_file))?;
     let mut base: Table = toml::from_str(&scene_text)
         .map_err(|e| super::syntax_error(&scene_text, &e).in_file(&scene_file))?;

@@ -143,25 +143,11 @@ pub fn files_read(path: &Path) -> Vec<PathBuf> {
     files
 }
 
-/// A whole file as UTF-8 text, or a message saying why not.
+/// A whole file as UTF-8 text (a leading byte-order mark dropped), or a message
+/// saying why not: read through a cap of [`MAX_FILE_BYTES`], never trusting the
+/// size a FIFO or a device reports.
 fn read_text(path: &Path) -> std::result::Result<String, String> {
-    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
-    if !meta.is_file() {
-        return Err("not a regular file".into());
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(format!(
-            "{} bytes; allowed: at most {MAX_FILE_BYTES} bytes",
-            meta.len()
-        ));
-    }
-    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
-    String::from_utf8(bytes).map_err(|e| {
-        format!(
-            "not UTF-8 text (invalid byte at offset {})",
-            e.utf8_error().valid_up_to()
-        )
-    })
+    crate::files::read_text_capped(path, MAX_FILE_BYTES)
 }
 
 /// Parses OBJ text; `file` is for messages; `mtl` resolves an mtllib name to its text
@@ -177,6 +163,8 @@ pub fn parse_obj(
             .in_file(file)
     };
     let folder = file.parent().map_or_else(PathBuf::new, Path::to_path_buf);
+    // A byte-order mark some editors write first is not part of the first statement.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
 
     let mut positions: Vec<Vec3> = Vec::new();
     let mut texcoords = 0usize;

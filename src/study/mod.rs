@@ -398,7 +398,8 @@ fn setting(desc: &SceneDesc) -> String {
     let mut meshes = String::new();
     for o in &desc.objects {
         if let crate::config::ObjectShape::Obj { path, .. } = &o.shape {
-            let bytes = std::fs::read(path).unwrap_or_default();
+            let bytes = crate::files::read_capped(path, crate::flake::obj::MAX_FILE_BYTES)
+                .unwrap_or_default();
             meshes += &fnv(&String::from_utf8_lossy(&bytes));
         }
     }
