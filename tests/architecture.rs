@@ -136,7 +136,8 @@ fn the_layers_hold() {
         ("math", &[]),
         ("film", &["error"]),
         ("frames", &["error"]),
-        ("config", &["error", "frames"]),
+        ("files", &["error"]),
+        ("config", &["error", "files", "frames"]),
         ("accel", &["math"]),
     ];
     for (m, ok) in allowed {
