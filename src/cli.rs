@@ -101,7 +101,7 @@ pub struct StudyArgs {
     /// positions I, I+N, ... of the study's list, into DIR/points/ (`auto`: I and N
     /// from a Slurm job array or a Kubernetes Indexed Job, as `render --shard`). A
     /// later `snowfall study` without it merges them and writes the report.
-    #[arg(long, value_name = "I/N|auto")]
+    #[arg(long, value_name = "I/N|auto", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// On a farm: measure whichever missing points no other worker has done or
     /// claimed (DIR/.claims/NAME, made with O_EXCL), into DIR/points/. Not with
@@ -111,7 +111,7 @@ pub struct StudyArgs {
     /// Seconds a point's claim lasts without its holder's heartbeat before another
     /// worker takes it over, 1 to 86400; also how old another host's temporary file
     /// must be to count as stale. Default: 120.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     pub lease: Option<String>,
 }
 
@@ -124,8 +124,8 @@ pub struct SweepFlags {
     pub out: Option<PathBuf>,
     /// Worker threads, 1 to 256. Default: one per core. Times depend on it; images,
     /// errors and a selection's choice do not.
-    #[arg(long, value_name = "N")]
-    pub threads: Option<usize>,
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub threads: Option<String>,
     /// Measure every point again instead of keeping the ones a previous run of the
     /// same study finished.
     #[arg(long)]
@@ -142,16 +142,16 @@ pub struct InspectArgs {
     /// Build the basic type with each of these orientation counts at every level
     /// (comma-separated, each 1 to 8192), one table section per count, e.g.
     /// `4,6,8,12,16`. Default: the config's `texture.orientations`.
-    #[arg(long, value_name = "N,N,...")]
+    #[arg(long, value_name = "N,N,...", allow_hyphen_values = true)]
     pub orientations: Option<String>,
     /// Levels to build, as a Rust range (0 = the finest): `A..B` builds A up to but
     /// not including B; `A..`, `..B`, or `K` for level K alone. Default: all.
-    #[arg(long, value_name = "A..B")]
+    #[arg(long, value_name = "A..B", allow_hyphen_values = true)]
     pub levels: Option<String>,
     /// Texture memory budget in MiB (1 to 1048576), checked for every method and
     /// orientation count before anything is built. Overrides
     /// `texture.memory_budget_mib`.
-    #[arg(long, value_name = "MIB")]
+    #[arg(long, value_name = "MIB", allow_hyphen_values = true)]
     pub memory_budget: Option<String>,
     /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
     /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
@@ -177,18 +177,18 @@ pub struct RenderArgs {
     /// starts at its first frame, `K` renders frame K alone; `A..B:S` every S-th frame
     /// from A; and comma-separated lists of these (`1,5,9`, `0..10,20..30`).
     /// Default: the whole shot.
-    #[arg(long, value_name = "LIST")]
+    #[arg(long, value_name = "LIST", allow_hyphen_values = true)]
     pub frames: Option<String>,
     /// The order frames are rendered in: `ascending`, or `binary` (the first, the
     /// last, the middle, then the quarters, ...: a shot stopped part way already
     /// shows its whole length).
-    #[arg(long, value_name = "ORDER")]
+    #[arg(long, value_name = "ORDER", allow_hyphen_values = true)]
     pub order: Option<String>,
     /// Render only this worker's share of the frames: `I/N` takes the frames at
     /// positions I, I+N, I+2N, ... of the list (in render order; 0 <= I < N). `auto`
     /// takes I and N from a Slurm job array (SLURM_ARRAY_TASK_*) or a Kubernetes
     /// Indexed Job (JOB_COMPLETION_INDEX, with N from `auto/N` or SNOWFALL_SHARDS).
-    #[arg(long, value_name = "I/N|auto")]
+    #[arg(long, value_name = "I/N|auto", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// Share the frames with any other workers rendering into the folder: each frame
     /// is claimed (DIR/.claims/NNNN, made with O_EXCL) before it is rendered; frames
@@ -199,27 +199,27 @@ pub struct RenderArgs {
     /// Seconds a claim lasts without its holder's heartbeat (every quarter of it)
     /// before another worker takes it over, 1 to 86400; also how old another host's
     /// temporary file must be to count as stale. Default: 120.
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", allow_hyphen_values = true)]
     pub lease: Option<String>,
     /// The folder that receives the frames. Default: out/NAME, the scene's name.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Worker threads, 1 to 256. Default: one per core. The images do not depend on it.
-    #[arg(long, value_name = "N")]
-    pub threads: Option<usize>,
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub threads: Option<String>,
     /// Print no progress bar and no summary.
     #[arg(long)]
     pub quiet: bool,
     /// The renderer, `volume` (the 3D textures) or `geometry` (the triangle
     /// reference). Overrides `[render] renderer`.
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, value_name = "NAME", allow_hyphen_values = true)]
     pub renderer: Option<String>,
     /// Samples per pixel of the geometry renderer, 1 to 4096. Overrides `[render] spp`.
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub spp: Option<String>,
     /// The frame files' format: `png` (8-bit sRGB), `png16` (16-bit sRGB) or `exr`
     /// (linear, RGBA, with `output.channels`). Overrides `[output] format`.
-    #[arg(long, value_name = "NAME")]
+    #[arg(long, value_name = "NAME", allow_hyphen_values = true)]
     pub format: Option<String>,
     /// Skip frames already in the folder that are complete: each is decoded as a PNG
     /// of the scene's size, and the folder's .snowfall-scene marker must be this
@@ -233,7 +233,7 @@ pub struct RenderArgs {
     pub force: bool,
     /// Texture memory budget in MiB (1 to 1048576): a scene whose textures could
     /// need more is refused before any is built. Overrides `texture.memory_budget_mib`.
-    #[arg(long, value_name = "MIB")]
+    #[arg(long, value_name = "MIB", allow_hyphen_values = true)]
     pub memory_budget: Option<String>,
     /// Override a config key: KEY a dotted key (`output.width`), VALUE in TOML syntax
     /// (`--set output.width=1920 --set texture.method=improved`; a bare word is a
@@ -255,7 +255,8 @@ pub fn apply_memory_budget(desc: &mut config::SceneDesc, mib: Option<&str>) -> R
         .filter(|n| (1..=config::MAX_MEMORY_BUDGET_MIB).contains(n))
         .ok_or_else(|| {
             Error::input(format!(
-                "'{text}'; allowed: a whole number of MiB from 1 to {}",
+                "'{}'; allowed: a whole number of MiB from 1 to {}",
+                crate::error::clip(text),
                 config::MAX_MEMORY_BUDGET_MIB
             ))
             .at("--memory-budget")
@@ -277,7 +278,8 @@ pub fn parse_order(text: Option<&str>) -> Result<Order> {
         None | Some("ascending") => Ok(Order::Ascending),
         Some("binary") => Ok(Order::Binary),
         Some(other) => Err(Error::input(format!(
-            "{other:?} is not an order; allowed: \"ascending\", or \"binary\" (the first frame, the last, the middle, then the quarters, ...)"
+            "{:?} is not an order; allowed: \"ascending\", or \"binary\" (the first frame, the last, the middle, then the quarters, ...)",
+            crate::error::clip(other)
         ))
         .at("--order")),
     }
@@ -301,7 +303,8 @@ pub fn apply_render_flags(
                 .map(|(n, _)| format!("{n:?}"))
                 .collect();
             return Err(Error::input(format!(
-                "{name:?} is not a renderer; allowed: one of {}",
+                "{:?} is not a renderer; allowed: one of {}",
+                crate::error::clip(name),
                 names.join(", ")
             ))
             .at("--renderer"));
@@ -316,7 +319,8 @@ pub fn apply_render_flags(
             .filter(|n| (1..=config::MAX_SPP).contains(n))
             .ok_or_else(|| {
                 Error::input(format!(
-                    "'{text}'; allowed: a whole number of samples per pixel from 1 to {}",
+                    "'{}'; allowed: a whole number of samples per pixel from 1 to {}",
+                    crate::error::clip(text),
                     config::MAX_SPP
                 ))
                 .at("--spp")
@@ -329,6 +333,7 @@ pub fn apply_render_flags(
 /// Runs the command line; returns the process exit code (0, or 3 for `status` of a
 /// shot that is not complete), or the error that carries it.
 pub fn run(cli: Cli) -> Result<i32> {
+    global_pool(&cli.command)?;
     match cli.command {
         Command::Render(args) => render(args),
         Command::Inspect(args) => inspect(args),
@@ -347,20 +352,75 @@ pub fn run(cli: Cli) -> Result<i32> {
     .map(|()| 0)
 }
 
-/// Checks `--threads` and makes the pool.
-fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    if let Some(n) = threads {
-        if !(1..=MAX_THREADS).contains(&n) {
-            return Err(Error::input(format!(
-                "{n} threads; allowed: a whole number from 1 to {MAX_THREADS}"
+/// The worker threads to use: `--threads` if given, else `RAYON_NUM_THREADS` if set
+/// (rayon's own variable, checked here so that it cannot pass the limit), else one
+/// per core; each at most [`MAX_THREADS`]. A bad value is an input error naming the
+/// flag or the variable.
+pub fn thread_count(flag: Option<&str>, env: Option<&str>) -> Result<usize> {
+    let check = |text: &str, what: &str, zero_is_default: bool| -> Result<Option<usize>> {
+        let n = text.trim().parse::<usize>().ok();
+        match n {
+            Some(0) if zero_is_default => Ok(None),
+            Some(n) if (1..=MAX_THREADS).contains(&n) => Ok(Some(n)),
+            _ => Err(Error::input(format!(
+                "'{}' threads; allowed: a whole number from 1 to {MAX_THREADS}",
+                crate::error::clip(text)
             ))
-            .at("--threads"));
+            .at(what)),
+        }
+    };
+    if let Some(text) = flag {
+        if let Some(n) = check(text, "--threads", false)? {
+            return Ok(n);
         }
     }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
+    if let Some(text) = env {
+        if let Some(n) = check(text, "RAYON_NUM_THREADS (environment variable)", true)? {
+            return Ok(n);
+        }
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    Ok(cores.min(MAX_THREADS))
+}
+
+/// The location of an error about the default output folder `out/NAME`: the key
+/// that names it, as no `--out` was given.
+fn default_out_flag(name_key: &str) -> String {
+    format!("{name_key} (the default --out folder, out/NAME)")
+}
+
+/// Checks `--threads` (and `RAYON_NUM_THREADS`) and runs `f` on a pool of exactly
+/// the count checked: the global pool when it has that many threads (as [`run`]
+/// makes it), else a pool of its own.
+fn in_pool<T: Send>(threads: Option<&str>, f: impl FnOnce() -> T + Send) -> Result<T> {
+    let n = thread_count(threads, std::env::var("RAYON_NUM_THREADS").ok().as_deref())?;
+    if rayon::current_num_threads() == n {
+        return Ok(f());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
         .build()
-        .map_err(|e| Error::input(format!("cannot start threads: {e}")).at("--threads"))
+        .map_err(|e| Error::input(format!("cannot start {n} threads: {e}")).at("--threads"))?;
+    Ok(pool.install(f))
+}
+
+/// Makes rayon's global pool with the checked count (`--threads` of the command,
+/// else `RAYON_NUM_THREADS`, else one per core), before anything else uses it:
+/// `RAYON_NUM_THREADS` beyond [`MAX_THREADS`] is refused rather than obeyed.
+fn global_pool(command: &Command) -> Result<()> {
+    let flag = match command {
+        Command::Render(a) => a.threads.as_deref(),
+        Command::Study(a) => a.run.threads.as_deref(),
+        Command::Select(a) => a.run.threads.as_deref(),
+        _ => None,
+    };
+    let n = thread_count(flag, std::env::var("RAYON_NUM_THREADS").ok().as_deref())?;
+    // Already made (a library caller's own): theirs stands, and `in_pool` makes
+    // one of the count checked.
+    let _ = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build_global();
+    Ok(())
 }
 
 fn study(args: StudyArgs) -> Result<()> {
@@ -371,7 +431,7 @@ fn study(args: StudyArgs) -> Result<()> {
     sweep(
         &args.run,
         farm,
-        crate::study::default_out(&study),
+        (crate::study::default_out(&study), "study.name"),
         |o| crate::study::run(&study, o),
         |o| o.summary(),
     )
@@ -416,7 +476,7 @@ fn select(args: SelectArgs) -> Result<()> {
     sweep(
         &args.run,
         None,
-        crate::study::select::default_out(&desc),
+        (crate::study::select::default_out(&desc), "select.name"),
         |o| crate::study::select::run(&desc, o),
         |o| o.summary(),
     )
@@ -427,20 +487,23 @@ fn select(args: SelectArgs) -> Result<()> {
 fn sweep<T: Send>(
     flags: &SweepFlags,
     farm: Option<crate::study::StudyFarm>,
-    default_out: PathBuf,
+    (default_out, name_key): (PathBuf, &str),
     run: impl FnOnce(&crate::study::StudyOptions) -> Result<T> + Send,
     summary: impl Fn(&T) -> String,
 ) -> Result<()> {
-    let out_dir = flags.out.clone().unwrap_or(default_out);
-    crate::output::check_out_folder(&out_dir, "--out")?;
-    let pool = thread_pool(flags.threads)?;
+    let (out_dir, flag) = match &flags.out {
+        Some(dir) => (dir.clone(), "--out".to_string()),
+        None => (default_out, default_out_flag(name_key)),
+    };
+    crate::output::check_out_folder(&out_dir, &flag)?;
+
     let options = crate::study::StudyOptions {
         out_dir,
         progress: !flags.quiet,
         fresh: flags.fresh,
         farm,
     };
-    let outcome = pool.install(|| run(&options))?;
+    let outcome = in_pool(flags.threads.as_deref(), || run(&options))??;
     if !flags.quiet {
         eprintln!("{}", summary(&outcome));
     }
@@ -514,18 +577,23 @@ fn render(args: RenderArgs) -> Result<()> {
         .map(crate::farm::parse_lease)
         .transpose()?
         .unwrap_or(crate::farm::DEFAULT_LEASE);
-    let out_dir = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("out").join(&desc.name));
-    crate::output::check_out_folder(&out_dir, "--out")?;
-    let pool = thread_pool(args.threads)?;
-    let plan = crate::output::plan(&out_dir, &desc, args.resume || args.claim, args.force)?;
+    let (out_dir, flag) = match &args.out {
+        Some(dir) => (dir.clone(), "--out".to_string()),
+        None => (
+            PathBuf::from("out").join(&desc.name),
+            default_out_flag("scene.name"),
+        ),
+    };
+    crate::output::check_out_folder(&out_dir, &flag)?;
+    crate::output::check_frame_paths(&out_dir, &desc, &frames, &flag)?;
+
+    let plan = crate::output::plan(&out_dir, &desc, args.resume || args.claim, args.force)
+        .map_err(|e| e.at(&flag))?;
     let progress_mode = Mode::detect(args.quiet);
 
     // Step 2: build the scene and render, once per method the config names.
     // Every method's scene is built (and checked) before the first frame is written.
-    pool.install(|| {
+    in_pool(args.threads.as_deref(), || {
         let mut scenes = Vec::new();
         for &method in &desc.texture.methods {
             let scene_start = Instant::now();
@@ -647,5 +715,117 @@ fn render(args: RenderArgs) -> Result<()> {
             );
         }
         Ok(())
-    })
+    })?
+}
+
+/// An error of the argument parser as one line (exit code 2): the flag or argument,
+/// what is wrong, a did-you-mean for a mistyped flag or command, and where the
+/// allowed ones are listed; clap's own usage block and tips (one of which, `use '--
+/// -1'`, would mislead: values may start with `-`) are left out.
+pub fn usage_error(e: &clap::Error) -> String {
+    use clap::error::{ContextKind as C, ContextValue as V, ErrorKind as K};
+    let get = |k: C| -> Option<String> {
+        match e.get(k)? {
+            V::String(s) => Some(s.clone()),
+            V::Strings(v) => Some(v.join(", ")),
+            V::StyledStr(s) => Some(s.to_string()),
+            V::StyledStrs(v) => Some(
+                v.iter()
+                    .map(|s| s.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ),
+            V::Number(n) => Some(n.to_string()),
+            _ => None,
+        }
+    };
+    // `snowfall render` from "Usage: snowfall render [OPTIONS] <CONFIG>".
+    let command = get(C::Usage)
+        .and_then(|u| {
+            let words: Vec<&str> = u
+                .split_whitespace()
+                .skip_while(|w| *w != "snowfall")
+                .take_while(|w| !w.starts_with(['[', '<', '-']))
+                .collect();
+            (!words.is_empty()).then(|| words.join(" "))
+        })
+        .unwrap_or_else(|| "snowfall".to_string());
+    let help = format!("see {command} --help");
+    // "--threads <N>" names the flag "--threads".
+    let flag = |a: &str| a.split_whitespace().next().unwrap_or(a).to_string();
+    let clipped = |s: &str| crate::error::clip(s);
+    let message = match e.kind() {
+        K::UnknownArgument => {
+            let arg = get(C::InvalidArg).unwrap_or_default();
+            let what = if arg.starts_with('-') {
+                format!("{}: unknown flag", clipped(&arg))
+            } else {
+                format!("'{}': unexpected argument", clipped(&arg))
+            };
+            match get(C::SuggestedArg) {
+                Some(s) => format!("{what}; did you mean '{}'? ({help})", flag(&s)),
+                None => format!("{what}; allowed: the flags {help} lists"),
+            }
+        }
+        K::InvalidSubcommand => {
+            let arg = get(C::InvalidSubcommand).unwrap_or_default();
+            let what = format!("'{}' is not a command", clipped(&arg));
+            match get(C::SuggestedSubcommand) {
+                Some(s) => format!("{what}; did you mean '{s}'? ({help})"),
+                None => format!("{what}; allowed: the commands {help} lists"),
+            }
+        }
+        K::InvalidValue | K::ValueValidation => {
+            let arg = flag(&get(C::InvalidArg).unwrap_or_default());
+            let value = get(C::InvalidValue).unwrap_or_default();
+            if value.is_empty() {
+                format!("{arg}: needs a value; {help}")
+            } else {
+                let mut m = format!("{arg}: '{}' is not allowed", clipped(&value));
+                if let Some(valid) = get(C::ValidValue) {
+                    m += &format!("; allowed: {valid}");
+                } else if let Some(source) = std::error::Error::source(e) {
+                    m += &format!(" ({source}); {help}");
+                } else {
+                    m += &format!("; {help}");
+                }
+                m
+            }
+        }
+        K::MissingRequiredArgument => {
+            let args = get(C::InvalidArg).unwrap_or_default();
+            format!("missing {args}; {help}")
+        }
+        K::MissingSubcommand => {
+            format!("a command is needed; allowed: the commands {help} lists")
+        }
+        _ => {
+            // Any other: clap's first line and its tips, on one line.
+            let text = e.render().to_string();
+            let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+            let first = lines
+                .next()
+                .unwrap_or("bad arguments")
+                .trim_start_matches("error: ")
+                .to_string();
+            let tips: Vec<&str> = lines
+                .filter_map(|l| l.strip_prefix("tip: "))
+                .filter(|t| !t.contains("use '--"))
+                .collect();
+            let mut m = clipped_line(&first);
+            for t in tips {
+                m += &format!("; {t}");
+            }
+            format!("{m}; {help}")
+        }
+    };
+    message.replace(['\n', '\r'], " ")
+}
+
+/// A line of clap's, cut to a few echoes' length (it may quote a long argument).
+fn clipped_line(line: &str) -> String {
+    match line.char_indices().nth(4 * crate::error::MAX_ECHO) {
+        None => line.to_string(),
+        Some((end, _)) => format!("{}...", &line[..end]),
+    }
 }

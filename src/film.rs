@@ -367,14 +367,46 @@ pub fn parse_temp_name(name: &str) -> Option<(String, Option<(String, u32)>)> {
     }
 }
 
+/// Makes a new temporary file beside `path` ([`temp_path`]) and opens it for
+/// writing: a name that something else already holds (a folder squatting on it, a
+/// file of another run) is passed over for the next. An error names the temporary
+/// file, not `path`.
+pub fn create_temp(path: &Path) -> Result<(std::path::PathBuf, std::fs::File)> {
+    let mut last = None;
+    for _ in 0..64 {
+        let tmp = temp_path(path);
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+        {
+            Ok(f) => return Ok((tmp, f)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => last = Some(tmp),
+            Err(e) => {
+                return Err(crate::error::Error {
+                    message: format!(
+                        "cannot make a temporary file: {}",
+                        crate::error::os_message(&e)
+                    ),
+                    ..crate::error::Error::io(&tmp, &e)
+                })
+            }
+        }
+    }
+    let tmp = last.unwrap_or_else(|| temp_path(path));
+    Err(crate::error::Error {
+        message: "cannot make a temporary file: 64 names in a row are taken".into(),
+        ..crate::error::Error::io(&tmp, &std::io::Error::other("taken"))
+    })
+}
+
 /// Writes `bytes` to a temporary file beside `path` ([`temp_path`]: its name is
 /// this writer's own), syncs it, and renames it into place. Two writers of the same
 /// bytes leave the same file; a reader never sees a half-written one.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
-    let tmp = temp_path(path);
+    let (tmp, mut f) = create_temp(path)?;
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)

@@ -2,15 +2,24 @@
 //! trusted, and the clean-up of temporary files a killed run left behind.
 //!
 //! A render writes `DIR/.snowfall-scene` (atomically, like every frame) before its first
-//! frame:
+//! frame: one JSON object (format 2), every string quoted, so that no name (of the
+//! scene, of a file in the folder) can add a line or a field:
 //!
 //! ```text
-//! snowfall scene marker 1
-//! name = small
-//! hash = 3f9a0c5be1d27e44
-//! pattern = frame_NNNN.png
-//! untrusted =
+//! {
+//!   "snowfall_scene_marker": 2,
+//!   "name": "small",
+//!   "hash": "3f9a0c5be1d27e44",
+//!   "pattern": "frame_NNNN.png",
+//!   "untrusted": [],
+//!   "fps": 12.0,
+//!   "shot": { "version": "0.1.0 (commit ...)", "frames": 6, ... }
+//! }
 //! ```
+//!
+//! The line-based marker earlier versions wrote (format 1, first line `snowfall
+//! scene marker 1`) is read as another build's: its folder is refused like another
+//! scene's, and `--force` takes it over with every frame file untrusted.
 //!
 //! `hash` is FNV-1a of the validated scene description with the fields that do not
 //! change the images left out (the scene's name, the memory budget, and the shot's
@@ -21,14 +30,15 @@
 //! frames (unless the default names take a fifth digit past frame 9999). `--frames`,
 //! `--threads` and `--quiet` are not part of the description. `untrusted` lists the frame files that were in the
 //! folder when `--force` took it over from another scene and that no run of this
-//! scene has rewritten since: `--resume` never skips them.
+//! scene has rewritten since: `--resume` never skips them. Only names of this
+//! scene's own frame files are listed ([`is_own_frame_name`]).
 //!
 //! A folder is refused (input error naming `--out`) when it holds another scene's
 //! frames: a marker with another hash, or frame files (`frame_*.png`, `frame_*.exr`,
 //! or names of `output.pattern`) and no marker. `--force`
 //! renders anyway; it deletes nothing.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use crate::config::{Background, FrameFormat, ObjectShape, OutputDesc, SceneDesc};
@@ -38,8 +48,39 @@ use crate::film::write_atomically;
 /// The marker's file name inside the output folder.
 pub const MARKER: &str = ".snowfall-scene";
 
-/// The marker's first line (format version 1).
-const MARKER_HEADER: &str = "snowfall scene marker 1";
+/// The first line of the line-based marker (format 1) earlier versions wrote.
+const MARKER_HEADER_1: &str = "snowfall scene marker 1";
+
+/// The marker's format: the value of its `snowfall_scene_marker` field.
+pub const MARKER_FORMAT: u32 = 2;
+
+/// The marker file as JSON (format 2).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MarkerFile {
+    snowfall_scene_marker: u32,
+    name: String,
+    hash: String,
+    pattern: String,
+    untrusted: Vec<String>,
+    fps: f32,
+    shot: Option<ShotFile>,
+}
+
+/// [`Shot`] as JSON.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShotFile {
+    version: String,
+    frames: u32,
+    first_frame: u32,
+    width: u32,
+    height: u32,
+    format: String,
+    background: String,
+    channels: Vec<String>,
+    methods: Vec<String>,
+}
 
 /// FNV-1a, 64 bits.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
@@ -69,7 +110,10 @@ pub fn scene_hash(desc: &SceneDesc) -> u64 {
         if let ObjectShape::Obj { path, .. } = &mut o.shape {
             let hashes: Vec<String> = crate::flake::obj::files_read(path)
                 .iter()
-                .map(|f| format!("{:016x}", fnv1a(&std::fs::read(f).unwrap_or_default())))
+                .map(|f| {
+                    let bytes = crate::files::read_capped(f, crate::flake::obj::MAX_FILE_BYTES);
+                    format!("{:016x}", fnv1a(&bytes.unwrap_or_default()))
+                })
                 .collect();
             *path = PathBuf::from(hashes.join("+"));
         }
@@ -143,6 +187,31 @@ fn looks_like_frame(output: &OutputDesc, name: &str) -> bool {
     let (_, start, ext) = frame_files(output);
     name.strip_prefix(start.as_str())
         .is_some_and(|rest| rest.starts_with(|c: char| c.is_ascii_digit()) && rest.ends_with(&ext))
+}
+
+/// Whether `rel` (a path relative to the output folder) is the name of one of
+/// `desc`'s frame files: the pattern's text before the number, digits only, and the
+/// text after it, with `_<method>` before the extension for one of the methods
+/// when several are rendered. Only such names are ever listed in a marker.
+pub fn is_own_frame_name(desc: &SceneDesc, rel: &str) -> bool {
+    let (prefix, _, suffix) = naming(&desc.output);
+    let several = desc.texture.methods.len() > 1;
+    let untagged = |name: &str| {
+        name.strip_prefix(prefix.as_str())
+            .and_then(|r| r.strip_suffix(suffix.as_str()))
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    if !several {
+        return untagged(rel);
+    }
+    desc.texture.methods.iter().any(|&m| {
+        let tag = format!("_{}", crate::config::method_name(m));
+        let name = match rel.rsplit_once('.') {
+            Some((stem, ext)) => stem.strip_suffix(&tag).map(|s| format!("{s}.{ext}")),
+            None => rel.strip_suffix(&tag).map(str::to_string),
+        };
+        name.is_some_and(|n| untagged(&n))
+    })
 }
 
 /// A marker as read from a folder.
@@ -269,84 +338,60 @@ impl Marker {
         }
     }
 
-    /// The marker file's text.
+    /// The marker file's text: one JSON object (format 2, see the module docs), every
+    /// string quoted, so no name can add or change a field.
     pub fn to_text(&self) -> String {
-        let untrusted: Vec<&str> = self.untrusted.iter().map(|s| s.as_str()).collect();
-        let mut text = format!(
-            "{MARKER_HEADER}\nname = {}\nhash = {:016x}\npattern = {}\nuntrusted = {}\nfps = {}\n",
-            self.name,
-            self.hash,
-            self.pattern,
-            untrusted.join(" "),
-            self.fps
-        );
-        if let Some(s) = &self.shot {
-            text += &format!(
-                "version = {}\nframes = {}\nfirst_frame = {}\nsize = {}x{}\nformat = {}\nbackground = {}\nchannels = {}\nmethods = {}\n",
-                s.version,
-                s.frames,
-                s.first_frame,
-                s.width,
-                s.height,
-                s.format,
-                s.background,
-                s.channels.join(" "),
-                s.methods.join(" ")
-            );
-        }
-        text
+        let file = MarkerFile {
+            snowfall_scene_marker: MARKER_FORMAT,
+            name: self.name.clone(),
+            hash: format!("{:016x}", self.hash),
+            pattern: self.pattern.clone(),
+            untrusted: self.untrusted.iter().cloned().collect(),
+            fps: self.fps,
+            shot: self.shot.as_ref().map(|s| ShotFile {
+                version: s.version.clone(),
+                frames: s.frames,
+                first_frame: s.first_frame,
+                width: s.width,
+                height: s.height,
+                format: s.format.clone(),
+                background: s.background.clone(),
+                channels: s.channels.clone(),
+                methods: s.methods.clone(),
+            }),
+        };
+        // Serialising plain strings, numbers and lists cannot fail.
+        serde_json::to_string_pretty(&file).unwrap_or_default() + "\n"
     }
 
-    /// Parses a marker file's text; `None` if it is not one.
+    /// Parses a marker file's text; `None` if it is not a marker of this format
+    /// (see [`marker_problem`] for why).
     pub fn parse(text: &str) -> Option<Marker> {
-        let mut lines = text.lines();
-        if lines.next()? != MARKER_HEADER {
+        let file: MarkerFile = serde_json::from_str(text).ok()?;
+        if file.snowfall_scene_marker != MARKER_FORMAT {
             return None;
         }
-        let (mut name, mut hash, mut pattern, mut untrusted) = (None, None, None, None);
-        let mut fps = 24.0;
-        let mut shot: BTreeMap<&str, &str> = BTreeMap::new();
-        for line in lines {
-            let (key, value) = line
-                .split_once(" = ")
-                .unwrap_or((line.trim_end_matches(" ="), ""));
-            match key {
-                "name" => name = Some(value.to_string()),
-                "hash" => hash = u64::from_str_radix(value, 16).ok(),
-                "pattern" => pattern = Some(value.to_string()),
-                "untrusted" => {
-                    untrusted = Some(value.split_whitespace().map(String::from).collect())
-                }
-                "fps" => fps = value.parse::<f32>().ok().filter(|f| *f > 0.0)?,
-                "version" | "frames" | "first_frame" | "size" | "format" | "background"
-                | "channels" | "methods" => {
-                    shot.insert(key, value);
-                }
-                _ => return None,
-            }
+        let hash = u64::from_str_radix(&file.hash, 16).ok()?;
+        if !(file.fps.is_finite() && file.fps > 0.0) {
+            return None;
         }
-        let words = |v: &str| v.split_whitespace().map(String::from).collect::<Vec<_>>();
-        let shot = (|| {
-            let (w, h) = shot.get("size")?.split_once('x')?;
-            Some(Shot {
-                version: shot.get("version")?.to_string(),
-                frames: shot.get("frames")?.parse().ok()?,
-                first_frame: shot.get("first_frame")?.parse().ok()?,
-                width: w.parse().ok()?,
-                height: h.parse().ok()?,
-                format: shot.get("format")?.to_string(),
-                background: shot.get("background")?.to_string(),
-                channels: words(shot.get("channels")?),
-                methods: words(shot.get("methods")?),
-            })
-        })();
         Some(Marker {
-            name: name?,
-            hash: hash?,
-            pattern: pattern?,
-            untrusted: untrusted?,
-            fps,
-            shot,
+            name: file.name,
+            hash,
+            pattern: file.pattern,
+            untrusted: file.untrusted.into_iter().collect(),
+            fps: file.fps,
+            shot: file.shot.map(|s| Shot {
+                version: s.version,
+                frames: s.frames,
+                first_frame: s.first_frame,
+                width: s.width,
+                height: s.height,
+                format: s.format,
+                background: s.background,
+                channels: s.channels,
+                methods: s.methods,
+            }),
         })
     }
 
@@ -363,13 +408,13 @@ impl Marker {
     pub fn create_once(&self, dir: &Path) -> Result<bool> {
         use std::io::Write;
         let path = dir.join(MARKER);
-        let tmp = crate::film::temp_path(&path);
+        let (tmp, mut f) = crate::film::create_temp(&path)?;
         let text = self.to_text();
         let written = (|| {
-            let mut f = std::fs::File::create(&tmp)?;
             f.write_all(text.as_bytes())?;
             f.sync_all()
         })();
+        drop(f);
         let linked = written.and_then(|_| std::fs::hard_link(&tmp, &path));
         let _ = std::fs::remove_file(&tmp);
         match linked {
@@ -397,25 +442,69 @@ impl Marker {
     }
 }
 
-/// Reads the marker of `dir`: `Ok(None)` if there is none, `Err(())` if the file is
-/// not a marker. A marker that does not parse is read again for up to a second, in
-/// case another writer is still writing it (only where there are no hard links).
-pub fn read_marker(dir: &Path) -> Result<Option<std::result::Result<Marker, ()>>> {
-    let path = dir.join(MARKER);
-    for attempt in 0..20 {
-        match std::fs::read(&path) {
-            Ok(bytes) => match Marker::parse(&String::from_utf8_lossy(&bytes)) {
-                Some(m) => return Ok(Some(Ok(m))),
-                None if attempt < 19 && !bytes.ends_with(b"\n") => {
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                }
-                None => return Ok(Some(Err(()))),
-            },
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(Error::io(&path, &e)),
+/// Why a `.snowfall-scene` file is not a marker this program can use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MarkerProblem {
+    /// Not a marker at all (or a damaged one).
+    NotAMarker,
+    /// The line-based marker (format 1) of an earlier snowfall: frames of another
+    /// build, as a marker of another program version would be.
+    EarlierFormat,
+}
+
+impl MarkerProblem {
+    /// What the folder has, for a message ("has ... ; allowed: ...").
+    pub fn describe(self) -> String {
+        match self {
+            MarkerProblem::NotAMarker => format!("has a {MARKER} file that is not a scene marker"),
+            MarkerProblem::EarlierFormat => format!(
+                "has the {MARKER} marker of an earlier snowfall (format 1), whose frames this version does not trust"
+            ),
         }
     }
-    Ok(Some(Err(())))
+}
+
+/// Why `text` (a `.snowfall-scene` file that [`Marker::parse`] refused) is not a
+/// usable marker.
+pub fn marker_problem(text: &str) -> MarkerProblem {
+    if text.starts_with(MARKER_HEADER_1) {
+        MarkerProblem::EarlierFormat
+    } else {
+        MarkerProblem::NotAMarker
+    }
+}
+
+/// Reads the marker of `dir`: `Ok(None)` if there is none, `Err(problem)` if the file
+/// is not a marker of this format. A marker that does not parse is read again for up
+/// to a second, in case another writer is still writing it (only where there are no
+/// hard links). A marker path that is not a regular file (a folder, a FIFO, a link to
+/// a device) or is too big is an input error naming it; it is read through a cap of
+/// [`crate::files::MAX_MARKER_BYTES`].
+pub fn read_marker(dir: &Path) -> Result<Option<std::result::Result<Marker, MarkerProblem>>> {
+    let path = dir.join(MARKER);
+    for attempt in 0..20 {
+        match std::fs::symlink_metadata(&path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => return Ok(None),
+            _ => {}
+        }
+        let bytes = crate::files::read_capped(&path, crate::files::MAX_MARKER_BYTES)
+            .map_err(|why| {
+                Error::input(format!(
+                    "{why}, where the scene marker belongs; allowed: a regular file that snowfall wrote, or none"
+                ))
+                .in_file(&path)
+            })?;
+        let text = String::from_utf8_lossy(&bytes);
+        match Marker::parse(&text) {
+            Some(m) => return Ok(Some(Ok(m))),
+            None if attempt < 19 && !bytes.ends_with(b"\n") => {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            None => return Ok(Some(Err(marker_problem(&text)))),
+        }
+    }
+    Ok(Some(Err(MarkerProblem::NotAMarker)))
 }
 
 /// What a folder holds before a run, as far as safe output cares.
@@ -423,8 +512,8 @@ pub fn read_marker(dir: &Path) -> Result<Option<std::result::Result<Marker, ()>>
 pub struct FolderState {
     /// The marker, if the folder has a readable one.
     pub marker: Option<Marker>,
-    /// A marker file exists but is not readable as one.
-    pub bad_marker: bool,
+    /// A marker file exists but is not one this program can use.
+    pub bad_marker: Option<MarkerProblem>,
     /// `frame_*.png` files in the folder.
     pub frames: BTreeSet<String>,
 }
@@ -469,7 +558,7 @@ pub fn read_folder(dir: &Path, output: &OutputDesc) -> Result<FolderState> {
     }
     match read_marker(dir)? {
         Some(Ok(m)) => state.marker = Some(m),
-        Some(Err(())) => state.bad_marker = true,
+        Some(Err(problem)) => state.bad_marker = Some(problem),
         None => {}
     }
     Ok(state)
@@ -513,7 +602,8 @@ impl OutputPlan {
                 "was taken by another scene while this run started ('{}', scene hash {:016x}; this scene '{}' is {:016x})",
                 m.name, m.hash, self.marker.name, self.marker.hash
             ),
-            _ => format!("has a {MARKER} file that is not a scene marker"),
+            Some(Err(problem)) => problem.describe(),
+            None => format!("lost its {MARKER} file while this run started"),
         };
         Err(Error::input(format!(
             "{} {why}; allowed: one scene per folder",
@@ -550,12 +640,12 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
             "holds frames of another scene ('{}', scene hash {:016x}; this scene '{}' is {:016x})",
             m.name, m.hash, marker.name, marker.hash
         )),
-        (None, true) => Some(format!("has a {MARKER} file that is not a scene marker")),
-        (None, false) if !state.frames.is_empty() => Some(format!(
+        (None, Some(problem)) => Some(problem.describe()),
+        (None, None) if !state.frames.is_empty() => Some(format!(
             "holds {} frame file(s) and no {MARKER} marker saying which scene made them",
             state.frames.len()
         )),
-        (None, false) => None,
+        (None, None) => None,
     };
     match foreign {
         Some(why) if !force => Err(Error::input(format!(
@@ -566,7 +656,11 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
         Some(_) => {
             // Taken over: every frame file present now belongs to another scene until
             // this scene rewrites it.
-            marker.untrusted = state.frames;
+            marker.untrusted = state
+                .frames
+                .into_iter()
+                .filter(|f| is_own_frame_name(desc, f))
+                .collect();
             Ok(OutputPlan {
                 dir: dir.to_path_buf(),
                 marker,
@@ -577,7 +671,12 @@ pub fn plan(dir: &Path, desc: &SceneDesc, resume: bool, force: bool) -> Result<O
         None => {
             let mut rewrite_marker = false;
             if let Some(m) = state.marker {
-                marker.untrusted = m.untrusted.clone();
+                marker.untrusted = m
+                    .untrusted
+                    .iter()
+                    .filter(|f| is_own_frame_name(desc, f))
+                    .cloned()
+                    .collect();
                 if let (Some(ours), Some(theirs)) = (&mut marker.shot, &m.shot) {
                     ours.frames = ours.frames.max(theirs.frames);
                 }
@@ -668,32 +767,190 @@ pub fn remove_stale_temps(
 /// The last 12 bytes of every complete PNG: the empty IEND chunk and its CRC.
 const IEND: [u8; 12] = [0, 0, 0, 0, b'I', b'E', b'N', b'D', 0xAE, 0x42, 0x60, 0x82];
 
-/// Refuses (input error naming `flag`, exit 2) a folder to write into that is, or
-/// lies inside, something other than a folder: every subcommand's `--out` and
-/// inspect's `--write` make the same check, before anything is built or written, so
-/// the same mistake gets the same message and exit code everywhere.
+/// Longest name of one file or folder in a path (NAME_MAX of Linux and macOS file
+/// systems), in bytes.
+pub const MAX_NAME_BYTES: usize = 255;
+
+/// Longest path, in bytes (PATH_MAX of Linux, less its terminating zero).
+pub const MAX_PATH_BYTES: usize = 4095;
+
+/// Refuses (input error naming `flag`, exit 2) a folder to write into that cannot be
+/// one: a path too long or with a name too long, a path that is, or lies inside,
+/// something other than a folder (a file, a symbolic link to nothing, a symbolic
+/// link loop), or one whose parts cannot be looked at (permission). Every
+/// subcommand's `--out`, inspect's `--write` and preview's `--gif`/`--sheet` folders
+/// make the same check, before anything is built or written, so the same mistake
+/// gets the same one-line message and exit code everywhere. Makes nothing.
 pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
+    let refuse = |what: String| {
+        Err(Error::input(format!(
+            "{what}; allowed: a folder, or a path where one can be made"
+        ))
+        .at(flag)
+        .in_file(out))
+    };
+    let bytes = out.as_os_str().len();
+    if bytes > MAX_PATH_BYTES {
+        return refuse(format!(
+            "is a path of {bytes} bytes, longer than the {MAX_PATH_BYTES} a path may have"
+        ));
+    }
+    if bytes == 0 {
+        return Err(
+            Error::input("is empty; allowed: a folder, or a path where one can be made").at(flag),
+        );
+    }
+    for part in out.components() {
+        if let std::path::Component::Normal(name) = part {
+            if name.len() > MAX_NAME_BYTES {
+                return refuse(format!(
+                    "has a name of {} bytes ('{}'), longer than the {MAX_NAME_BYTES} a file or folder name may have",
+                    name.len(),
+                    crate::error::clip(&name.to_string_lossy())
+                ));
+            }
+        }
+    }
+    // From the path up to the first part that exists: that one must be a folder
+    // (followed through symbolic links) that can be looked into.
+    let mut unreadable: Option<(PathBuf, std::io::Error)> = None;
     let mut p = Some(out);
     while let Some(dir) = p {
         if dir.as_os_str().is_empty() {
             break;
         }
-        if dir.exists() {
-            if !dir.is_dir() {
-                let what = if dir == out {
-                    "exists and is not a folder".to_string()
-                } else {
-                    format!("{} is not a folder", dir.display())
-                };
-                return Err(Error::input(format!(
-                    "{what}; allowed: a folder, or a path where one can be made"
-                ))
-                .at(flag)
-                .in_file(out));
+        let here = |what: &str| {
+            if dir == out {
+                what.to_string()
+            } else {
+                format!("{} {what}", dir.display())
             }
-            break;
+        };
+        match std::fs::symlink_metadata(dir) {
+            Ok(m) => {
+                let target = if m.file_type().is_symlink() {
+                    match std::fs::metadata(dir) {
+                        Ok(t) => t,
+                        Err(e) if e.raw_os_error() == Some(40) => {
+                            return refuse(here("is a symbolic link loop"));
+                        }
+                        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                            let to = std::fs::read_link(dir)
+                                .map(|t| format!(" ({})", t.display()))
+                                .unwrap_or_default();
+                            return refuse(here(&format!("is a symbolic link to nothing{to}")));
+                        }
+                        Err(e) => {
+                            return refuse(here(&format!(
+                                "cannot be looked at: {}",
+                                crate::error::os_message(&e)
+                            )))
+                        }
+                    }
+                } else {
+                    m
+                };
+                if !target.is_dir() {
+                    let what = if dir == out {
+                        "exists and is not a folder".to_string()
+                    } else {
+                        format!("{} is not a folder", dir.display())
+                    };
+                    return refuse(what);
+                }
+                if let Some((inner, e)) = unreadable {
+                    return refuse(format!(
+                        "{} cannot be looked at: {}",
+                        inner.display(),
+                        crate::error::os_message(&e)
+                    ));
+                }
+                break;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) if e.raw_os_error() == Some(40) => {
+                // A loop further up: the loop itself is reported where it is.
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => {}
+            Err(e) => {
+                if unreadable.is_none() {
+                    unreadable = Some((dir.to_path_buf(), e));
+                }
+            }
         }
         p = dir.parent();
+    }
+    Ok(())
+}
+
+/// Refuses (input error naming `flag`) the path of a file to write that cannot be
+/// one: its folder as [`check_out_folder`], its name too long, or the path itself
+/// a folder, a symbolic link to nothing or a loop. Makes nothing.
+pub fn check_out_file(path: &Path, flag: &str) -> Result<()> {
+    let refuse = |what: &str| {
+        Err(
+            Error::input(format!("{what}; allowed: the path of a file to write"))
+                .at(flag)
+                .in_file(path),
+        )
+    };
+    if let Some(name) = path.file_name() {
+        if name.len() > MAX_NAME_BYTES {
+            return refuse(&format!(
+                "has a name of {} bytes, longer than the {MAX_NAME_BYTES} a file name may have",
+                name.len()
+            ));
+        }
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        check_out_folder(parent, flag)?;
+    }
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => match std::fs::metadata(path) {
+            Ok(t) if t.is_dir() => refuse("is a folder"),
+            Ok(_) => Ok(()),
+            Err(e) if e.raw_os_error() == Some(40) => refuse("is a symbolic link loop"),
+            Err(_) => refuse("is a symbolic link to nothing"),
+        },
+        Ok(m) if m.is_dir() => refuse("is a folder"),
+        _ => Ok(()),
+    }
+}
+
+/// Refuses (input error naming `flag`, with `why` saying where the folder came
+/// from) the files a render will write into `dir` when one of them is squatted by
+/// something that is not a regular file (a folder named like a frame, or like the
+/// marker): checked with the folder, before anything is built or written.
+pub fn check_frame_paths(dir: &Path, desc: &SceneDesc, frames: &[u32], flag: &str) -> Result<()> {
+    let (folder, _, _) = frame_files(&desc.output);
+    if !folder.is_empty() {
+        check_out_folder(&dir.join(&folder), flag)?;
+    }
+    let mut names = vec![MARKER.to_string()];
+    for &method in &desc.texture.methods {
+        let mut d = desc.clone();
+        d.texture.method = method;
+        names.extend(frames.iter().map(|&k| scene_frame_file_name(&d, k)));
+    }
+    for name in names {
+        let path = dir.join(&name);
+        let Ok(m) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        // A symbolic link is replaced by the rename, not followed.
+        let what = if m.is_dir() {
+            "a folder"
+        } else if !m.is_file() && !m.file_type().is_symlink() {
+            "not a regular file"
+        } else {
+            continue;
+        };
+        return Err(Error::input(format!(
+            "{} is {what}, where this run writes a file; allowed: a folder whose frame and {MARKER} names are free or regular files",
+            path.display()
+        ))
+        .at(flag)
+        .in_file(dir));
     }
     Ok(())
 }
@@ -723,7 +980,11 @@ pub fn encoding(output: &OutputDesc) -> crate::film::Encoding {
 pub fn frame_is_complete(path: &Path, output: &OutputDesc) -> bool {
     use image::ImageDecoder;
     let (width, height) = (output.width, output.height);
-    let Ok(bytes) = std::fs::read(path) else {
+    // No frame of this size is bigger than its raw float pixels, every channel, twice
+    // over (a link to a device is not read at all).
+    let cap =
+        2 * (width as u64 * height as u64) * 4 * (4 + output.channels.len() as u64 + 3) + (1 << 20);
+    let Ok(bytes) = crate::files::read_capped(path, cap) else {
         return false;
     };
     let transparent = output.background == Background::Transparent;
@@ -851,6 +1112,40 @@ mod tests {
         m.untrusted.insert("frame_0004.png".into());
         assert_eq!(Marker::parse(&m.to_text()), Some(m));
         assert_eq!(Marker::parse("something else"), None);
+        // Names with newlines, quotes and `=` stay inside their strings.
+        let mut odd = Marker::parse(&Marker::of(&d).to_text()).unwrap();
+        odd.name = "a\nuntrusted = \"x\"".into();
+        odd.untrusted.insert("frame_x\nhash = 0.png".into());
+        assert_eq!(Marker::parse(&odd.to_text()), Some(odd));
+    }
+
+    #[test]
+    fn a_format_1_marker_is_an_earlier_versions() {
+        let old = "snowfall scene marker 1\nname = small\nhash = 3f9a0c5be1d27e44\npattern = frame_NNNN.png\nuntrusted =\nfps = 12\n";
+        assert_eq!(Marker::parse(old), None);
+        assert_eq!(marker_problem(old), MarkerProblem::EarlierFormat);
+        assert_eq!(marker_problem("{}"), MarkerProblem::NotAMarker);
+    }
+
+    #[test]
+    fn only_the_scenes_own_frame_names_count_as_its_frames() {
+        let desc = |text: &str| crate::config::parse(text, Path::new("a.toml")).unwrap();
+        let d = desc("");
+        assert!(is_own_frame_name(&d, "frame_0003.png"));
+        assert!(is_own_frame_name(&d, "frame_12345.png"));
+        for other in [
+            "frame_x\nhash = 0.png",
+            "frame_.png",
+            "frame_0003.exr",
+            "frame_00 3.png",
+            "x/frame_0003.png",
+        ] {
+            assert!(!is_own_frame_name(&d, other), "{other:?}");
+        }
+        let d = desc("[output]\nformat = \"exr\"\npattern = \"f/snow.####.exr\"\n[texture]\nmethod = [\"basic\", \"improved\"]");
+        assert!(is_own_frame_name(&d, "f/snow.1001_basic.exr"));
+        assert!(!is_own_frame_name(&d, "f/snow.1001.exr"));
+        assert!(!is_own_frame_name(&d, "f/snow.1001_isotropic.exr"));
     }
 
     #[test]

@@ -27,12 +27,12 @@ pub struct PreviewArgs {
     #[arg(long, value_name = "FILE")]
     pub sheet: Option<PathBuf>,
     /// Put every Nth frame on the sheet, 1 to 100000. Default: at most 16 tiles.
-    #[arg(long, value_name = "N")]
-    pub every: Option<u32>,
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub every: Option<String>,
     /// Width of the GIF and of each tile in pixels, 16 to 4096 (the height keeps the
     /// frames' aspect). Default: 320.
-    #[arg(long, value_name = "W")]
-    pub width: Option<u32>,
+    #[arg(long, value_name = "W", allow_hyphen_values = true)]
+    pub width: Option<String>,
     /// Print no summary.
     #[arg(long)]
     pub quiet: bool,
@@ -74,33 +74,36 @@ pub fn delay_cs(fps: f32) -> u16 {
 
 /// `snowfall preview`: checks the flags, then writes the GIF and the sheet.
 pub fn preview(args: PreviewArgs) -> Result<()> {
-    let width = args.width.unwrap_or(320);
-    if !(16..=4096).contains(&width) {
-        return Err(
-            Error::input(format!("{width}; allowed: a width from 16 to 4096 pixels")).at("--width"),
-        );
-    }
-    if let Some(n) = args.every {
-        if !(1..=100_000).contains(&n) {
-            return Err(
-                Error::input(format!("{n}; allowed: a whole number from 1 to 100000"))
-                    .at("--every"),
-            );
-        }
-    }
+    let whole = |text: &str, range: std::ops::RangeInclusive<u32>, flag: &str, what: &str| {
+        text.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|n| range.contains(n))
+            .ok_or_else(|| {
+                Error::input(format!(
+                    "'{}'; allowed: {what} from {} to {}",
+                    crate::error::clip(text),
+                    range.start(),
+                    range.end()
+                ))
+                .at(flag)
+            })
+    };
+    let width = match args.width.as_deref() {
+        Some(t) => whole(t, 16..=4096, "--width", "a width in pixels")?,
+        None => 320,
+    };
+    let every = args
+        .every
+        .as_deref()
+        .map(|t| whole(t, 1..=100_000, "--every", "a whole number"))
+        .transpose()?;
     let gif = args.gif.unwrap_or_else(|| args.dir.join("preview.gif"));
     let sheet = args.sheet.unwrap_or_else(|| args.dir.join("sheet.png"));
     for (path, flag) in [(&gif, "--gif"), (&sheet, "--sheet")] {
-        if path.is_dir() {
-            return Err(Error::input("is a folder; allowed: a file path")
-                .at(flag)
-                .in_file(path));
-        }
-        if let Some(parent) = path.parent() {
-            crate::output::check_out_folder(parent, flag)?;
-        }
+        crate::output::check_out_file(path, flag)?;
     }
-    let summary = write_previews(&args.dir, &gif, &sheet, args.every, width)?;
+    let summary = write_previews(&args.dir, &gif, &sheet, every, width)?;
     if !args.quiet {
         eprintln!("{}", summary.report());
     }
@@ -110,15 +113,16 @@ pub fn preview(args: PreviewArgs) -> Result<()> {
 /// The frames of the shot in `dir`, by number, as its marker's pattern names them
 /// (for several methods, those of the first method found by name).
 pub fn shot_frames(dir: &Path) -> Result<(Marker, Vec<(u32, PathBuf)>)> {
-    let marker_path = dir.join(MARKER);
-    let text = std::fs::read_to_string(&marker_path).map_err(|_| {
-        Error::input(format!(
-            "holds no readable {MARKER} marker; allowed: a folder that snowfall render wrote"
-        ))
-        .in_file(dir)
-    })?;
-    let marker = Marker::parse(&text)
-        .ok_or_else(|| Error::input(format!("{MARKER} is not a scene marker")).in_file(dir))?;
+    let allowed = "allowed: a folder that snowfall render wrote";
+    let marker = match crate::output::read_marker(dir)? {
+        Some(Ok(m)) => m,
+        Some(Err(problem)) => {
+            return Err(Error::input(format!("{}; {allowed}", problem.describe())).in_file(dir))
+        }
+        None => {
+            return Err(Error::input(format!("holds no {MARKER} marker; {allowed}")).in_file(dir))
+        }
+    };
     // `frame_NNNN.png` and `snow.####_<method>.exr` alike: the text before the number,
     // the number, and the text after it (with a method's name where `<method>` is).
     let pattern = marker.pattern.replace('N', "#");
@@ -178,7 +182,8 @@ pub fn shot_frames(dir: &Path) -> Result<(Marker, Vec<(u32, PathBuf)>)> {
 
 /// One frame file as 8-bit sRGB, over black where it has alpha.
 pub fn read_frame(path: &Path) -> Result<RgbImage> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, &e))?;
+    let bytes = crate::files::read_capped(path, crate::flake::obj::MAX_FILE_BYTES)
+        .map_err(|why| Error::input(why).in_file(path))?;
     let unreadable = || Error::input("is not a readable PNG or EXR frame").in_file(path);
     if path.extension().is_some_and(|e| e == "exr") {
         let (w, h, channels) = crate::film::read_exr(&bytes).ok_or_else(unreadable)?;

@@ -114,7 +114,7 @@ pub fn read_status(dir: &Path) -> Result<Status> {
     }
     let marker = match read_marker(dir)? {
         Some(Ok(m)) => m,
-        Some(Err(())) => return Err(refuse("has a .snowfall-scene file that is not a marker")),
+        Some(Err(problem)) => return Err(refuse(&problem.describe())),
         None => return Err(refuse("has no .snowfall-scene marker")),
     };
     let Some(shot) = marker.shot.clone() else {

@@ -729,18 +729,9 @@ fn status_reports_complete_partial_corrupt_and_claimed_folders() {
     std::fs::write(&f, &bytes).unwrap();
     std::fs::remove_dir_all(out.join(".claims")).unwrap();
     let marker = std::fs::read_to_string(out.join(".snowfall-scene")).unwrap();
-    let other: String = marker
-        .lines()
-        .map(|l| {
-            if l.starts_with("version = ") {
-                "version = 0.0.1 (commit 000000000000)".to_string()
-            } else {
-                l.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
-        + "\n";
+    let mut other = snowfall::output::Marker::parse(&marker).unwrap();
+    other.shot.as_mut().unwrap().version = "0.0.1 (commit 000000000000)".to_string();
+    let other = other.to_text();
     std::fs::write(out.join(".snowfall-scene"), other).unwrap();
     let (code, v) = status_json(&out);
     check_schema(&v);

@@ -75,8 +75,9 @@ fn a_pattern_with_a_subfolder_and_first_frame_names_the_frames_by_number() {
         ]
     );
     let marker = std::fs::read_to_string(out.join(".snowfall-scene")).unwrap();
-    assert!(
-        marker.contains("pattern = frames/snow.####.exr"),
+    assert_eq!(
+        snowfall::output::Marker::parse(&marker).unwrap().pattern,
+        "frames/snow.####.exr",
         "{marker}"
     );
     // The numbers are the shot's: frame 1002 is index 1, the same pixels as frame 1

@@ -66,6 +66,11 @@ fn marker(dir: &Path) -> String {
     std::fs::read_to_string(dir.join(".snowfall-scene")).unwrap()
 }
 
+/// The marker of `dir`, parsed (format 2, JSON).
+fn parsed(dir: &Path) -> snowfall::output::Marker {
+    snowfall::output::Marker::parse(&marker(dir)).expect("a marker")
+}
+
 /// `SMALL` and the same scene with another seed (another scene's frames).
 fn two_scenes(dir: &Path) -> (PathBuf, PathBuf) {
     let a = write_config(dir, "a.toml", common::SMALL);
@@ -92,8 +97,8 @@ fn another_scenes_folder_is_refused_and_nothing_is_written() {
     let (a, b) = two_scenes(&dir);
     let out = dir.join("out");
     render(&a, &out, &["--frames", "0..2", "--quiet"]);
-    assert!(marker(&out).contains("name = small"));
-    assert!(marker(&out).contains("pattern = frame_NNNN.png"));
+    assert_eq!(parsed(&out).name, "small");
+    assert_eq!(parsed(&out).pattern, "frame_NNNN.png");
     let before = contents(&out);
     // A marker of another scene, with or without --resume.
     for extra in [&[][..], &["--resume"][..], &["--frames", "3"][..]] {
@@ -154,13 +159,16 @@ fn force_renders_anyway_deletes_nothing_and_resume_then_redoes_the_old_frames() 
     );
     // Scene a's frame 2 is still there and decodes, but it is not b's: the marker
     // keeps it untrusted and --resume renders it again.
-    assert!(marker(&out).contains("untrusted = frame_0002.png"));
+    assert_eq!(
+        parsed(&out).untrusted.into_iter().collect::<Vec<_>>(),
+        ["frame_0002.png"]
+    );
     let summary = render(&b, &out, &["--frames", "0..3", "--resume"]);
     assert!(
         summary.contains("skipped 2 complete frame(s), re-rendered 1"),
         "{summary}"
     );
-    assert!(marker(&out).contains("untrusted = \n"), "{}", marker(&out));
+    assert!(parsed(&out).untrusted.is_empty(), "{}", marker(&out));
     render(&b, &clean, &["--frames", "0..3", "--quiet"]);
     assert_eq!(frames(&out), frames(&clean));
 }
