@@ -11,6 +11,10 @@ use std::path::Path;
 /// a few KiB).
 pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
 
+/// Largest table of a previous run read back from a study's folder (256 MiB; a
+/// FIFO or a device there counts as missing).
+pub const MAX_RESULT_BYTES: u64 = 256 << 20;
+
 /// Largest output-folder marker read (16 MiB: a hundred thousand frame names).
 pub const MAX_MARKER_BYTES: u64 = 16 << 20;
 
@@ -58,8 +62,8 @@ pub fn read_capped(path: &Path, max: u64) -> std::result::Result<Vec<u8>, String
         .map_err(|e| crate::error::os_message(&e))?;
     if bytes.len() as u64 > max {
         return Err(format!(
-            "is larger than {max} bytes; allowed: at most {max} bytes ({})",
-            crate::scene::human_bytes(max as f64)
+            "is larger than {max} bytes; allowed: at most {max} bytes ({} MiB)",
+            max >> 20
         ));
     }
     Ok(bytes)

@@ -224,7 +224,7 @@ fn split_csv(line: &str) -> Vec<String> {
 /// The rows of a previous run's `points.csv`, or none if it is missing or was written
 /// with other columns.
 pub fn read_csv(path: &Path) -> Vec<PointResult> {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    let Ok(text) = crate::files::read_text_capped(path, crate::files::MAX_RESULT_BYTES) else {
         return Vec::new();
     };
     let mut lines = text.lines();
@@ -1901,7 +1901,7 @@ fn write_gamma(
 /// The data rows of `path` whose first field is `key`, if its header is `header`
 /// and every row has that key (a table of one run).
 fn keyed_rows(path: &Path, header: &str, key: &str) -> Option<Vec<Vec<String>>> {
-    let text = std::fs::read_to_string(path).ok()?;
+    let text = crate::files::read_text_capped(path, crate::files::MAX_RESULT_BYTES).ok()?;
     let mut lines = text.lines();
     if lines.next()? != header || key.is_empty() {
         return None;
@@ -2009,7 +2009,7 @@ pub fn write_references(
 
 /// The references a previous run recorded, for the references still planned.
 pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<ReferenceRecord> {
-    let Ok(text) = std::fs::read_to_string(path) else {
+    let Ok(text) = crate::files::read_text_capped(path, crate::files::MAX_RESULT_BYTES) else {
         return Vec::new();
     };
     let mut lines = text.lines();
