@@ -153,7 +153,7 @@ pub const KEYS: &[KeyText] = &[
         .allowed("an integer from 0 to `snow.prototypes` - 1"),
     key("object.path", "", "With `shape = \"obj\"`: the OBJ file, relative to the scene file")
         .default("none: required")
-        .allowed("the path of an existing file, relative to the scene file"),
+        .allowed("the path of an existing regular file of at most 1 GiB (not a folder, FIFO or device), relative to the scene file"),
     key("object.size_mm", "mm", "With `shape = \"obj\"`: the mesh is scaled so its largest dimension is this, and centred (default 5); with `shape = \"helix\"`: the edge of the cube it fits (default 8)")
         .default("`5` for `\"obj\"`, `8` for `\"helix\"`"),
     key("object.position", "m", "Centre at time 0 (drawn while between `camera.near` and `camera.far` from the camera)"),
@@ -346,7 +346,8 @@ const HEAD: &str = "\
 <!-- Generated from the schema in src/config/mod.rs by src/config/reference.rs: do not \
 edit by hand. `SNOWFALL_UPDATE_DOCS=1 cargo test --release --test docs` rewrites it. -->
 
-A scene is one TOML file. Every key is optional and takes the default below, so an
+A scene is one TOML file (a regular file of at most 16 MiB; a leading UTF-8
+byte-order mark is ignored). Every key is optional and takes the default below, so an
 empty file is a valid scene. Unknown sections and keys are errors (with a suggestion
 for the nearest valid name), and so is every value outside its allowed range; each
 error is one line naming the file, the dotted key, the value found and what is allowed:
