@@ -377,22 +377,17 @@ pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
             Value::Array(items) => items.clone(),
             v => vec![v.clone()],
         };
-        if let Some(i) = (1..values.len()).find(|&i| {
-            values[..i]
-                .iter()
-                .any(|v| value_label(v) == value_label(&values[i]))
-        }) {
-            return Err(w.error(
-                axis.name,
-                format!(
-                    "lists {} twice; allowed: each value at most once",
-                    value_label(&values[i])
-                ),
-            ));
+        let stored: Vec<Stored> = values.iter().map(|v| Stored::of(axis.name, v)).collect();
+        if let Some((i, j)) = first_repeat(&stored) {
+            return Err(w.error(axis.name, repeat_message(&values, i, j)));
         }
         sweep.push((*axis, values));
     }
-    let geometry_spp = w
+    let spp_values = match w.raw("geometry_spp") {
+        Some(Value::Array(items)) => items.clone(),
+        _ => Vec::new(),
+    };
+    let geometry_spp: Vec<u32> = w
         .list(
             "geometry_spp",
             Vec::new(),
@@ -402,6 +397,9 @@ pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
         .into_iter()
         .map(|n| n as u32)
         .collect();
+    if let Some((i, j)) = first_repeat(&geometry_spp) {
+        return Err(w.error("geometry_spp", repeat_message(&spp_values, i, j)));
+    }
     w.finish()?;
 
     let lod_blend = if root.has("lod") {
@@ -412,6 +410,13 @@ pub(crate) fn build_study(table: &Table, path: &Path) -> Result<StudyDesc> {
             8,
             &Float::closed(0.0, 1.0).unit("levels"),
         )?;
+        if let Some((i, j)) = first_repeat(&v) {
+            let items = match l.raw("blend") {
+                Some(Value::Array(items)) => items.clone(),
+                _ => Vec::new(),
+            };
+            return Err(l.error("blend", repeat_message(&items, i, j)));
+        }
         l.finish()?;
         Some(v)
     } else {
@@ -548,6 +553,85 @@ pub struct Point {
     pub settings: Vec<(usize, usize)>,
     /// `Some(spp)`: a geometry point.
     pub geometry_spp: Option<u32>,
+}
+
+/// A sweep value as the scene stores it, for finding repeats whatever their spelling:
+/// a number of a float key as the 32-bit float it becomes (`0.1` and `0.10000000001`
+/// are one value, and so are `1` and `1.0`), an integer as itself, and for the keys
+/// that take one value or an array of per-level values (`method`, `orientations`,
+/// `max_entries`) a one-element array as its element and an array without the
+/// repeats of its last value, which serves every coarser level anyway. A number that
+/// is no 32-bit float keeps its spelling: it is refused as out of range later.
+#[derive(Debug, Clone, PartialEq)]
+enum Stored {
+    Float(f32),
+    Int(i64),
+    Text(String),
+    Bool(bool),
+    Array(Vec<Stored>),
+    Other(String),
+}
+
+impl Stored {
+    fn of(axis: &str, v: &Value) -> Stored {
+        const FLOAT_AXES: &[&str] = &[
+            "lod_bias",
+            "lod_blend",
+            "merge_angle_deg",
+            "kept_fraction",
+            "gamma",
+            "step",
+            "min_transmittance",
+        ];
+        const LIST_AXES: &[&str] = &["method", "orientations", "max_entries"];
+        let float = FLOAT_AXES.contains(&axis);
+        let as_f32 = |x: f64| {
+            let f = x as f32;
+            if f.is_finite() {
+                Stored::Float(f + 0.0)
+            } else {
+                Stored::Other(x.to_string())
+            }
+        };
+        match v {
+            Value::Float(x) if float => as_f32(*x),
+            Value::Integer(i) if float => as_f32(*i as f64),
+            Value::Float(x) => Stored::Other(x.to_string()),
+            Value::Integer(i) => Stored::Int(*i),
+            Value::String(s) => Stored::Text(s.clone()),
+            Value::Boolean(b) => Stored::Bool(*b),
+            Value::Array(items) => {
+                let mut all: Vec<Stored> = items.iter().map(|x| Stored::of(axis, x)).collect();
+                if LIST_AXES.contains(&axis) && axis != "method" {
+                    while all.len() > 1 && all[all.len() - 1] == all[all.len() - 2] {
+                        all.pop();
+                    }
+                }
+                if LIST_AXES.contains(&axis) && all.len() == 1 {
+                    return all.remove(0);
+                }
+                Stored::Array(all)
+            }
+            v => Stored::Other(value_label(v)),
+        }
+    }
+}
+
+/// The first pair of indices `(i, j)`, `i < j`, of equal values.
+fn first_repeat<T: PartialEq>(values: &[T]) -> Option<(usize, usize)> {
+    (1..values.len()).find_map(|j| (0..j).find(|&i| values[i] == values[j]).map(|i| (i, j)))
+}
+
+/// The error of values `i` and `j` of an axis that the scene stores as one.
+fn repeat_message(values: &[Value], i: usize, j: usize) -> String {
+    let label = |k: usize| values.get(k).map_or_else(String::new, value_label);
+    let (a, b) = (label(i), label(j));
+    let spelled = if a == b {
+        String::new()
+    } else {
+        format!(" ({a} and {b} are one value as the scene stores it)")
+    };
+    format!("lists {a} twice, at [{i}] and [{j}]{spelled}; allowed: each value at most once")
 }
 
 /// A TOML value as a short label (`32`, `improved`, `[6, 24]`).
@@ -917,6 +1001,61 @@ shadows = [false, true]
         assert_eq!(e.exit_code(), 2);
         let e = study("[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [1, 1.0]\n").unwrap_err();
         assert!(e.to_string().contains("twice"), "{e}");
+        // Repeats whatever their spelling, compared as the scene stores them.
+        for (sweep, key, at) in [
+            ("gamma = [0.1, 0.10000000001]", "sweep.gamma", "[0] and [1]"),
+            (
+                "gamma = [0.5, 2, 1e-9, 2.0000000001]",
+                "sweep.gamma",
+                "[1] and [3]",
+            ),
+            ("step = [0.5, 0.50000001]", "sweep.step", "[0] and [1]"),
+            ("lod_bias = [-0.0, 0]", "sweep.lod_bias", "[0] and [1]"),
+            ("geometry_spp = [4, 4]", "sweep.geometry_spp", "[0] and [1]"),
+            (
+                "geometry_spp = [1, 4, 2, 4]",
+                "sweep.geometry_spp",
+                "[1] and [3]",
+            ),
+            (
+                "resolution = [16, 8, 16]",
+                "sweep.resolution",
+                "[0] and [2]",
+            ),
+            (
+                "method = [\"basic\", [\"basic\"]]",
+                "sweep.method",
+                "[0] and [1]",
+            ),
+            (
+                "orientations = [24, [24, 24]]",
+                "sweep.orientations",
+                "[0] and [1]",
+            ),
+            (
+                "max_entries = [[8, 4], [8, 4, 4]]",
+                "sweep.max_entries",
+                "[0] and [1]",
+            ),
+            ("shadows = [true, true]", "sweep.shadows", "[0] and [1]"),
+        ] {
+            let e = study(&format!(
+                "[study]\nscene = \"scene.toml\"\n[sweep]\n{sweep}\n"
+            ))
+            .unwrap_err();
+            let m = e.to_string();
+            assert!(
+                m.contains(key) && m.contains("twice") && m.contains(at) && !m.contains('\n'),
+                "{sweep}: {m}"
+            );
+            assert_eq!(e.exit_code(), 2, "{sweep}");
+        }
+        let e = study("[study]\nscene = \"scene.toml\"\n[lod]\nblend = [0.25, 0.250000001]\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("lod.blend"), "{e}");
+        // Values apart as 32-bit floats, or numbers too large for one, are not repeats.
+        study("[study]\nscene = \"scene.toml\"\n[sweep]\ngamma = [0.1, 0.1000001]\n").unwrap();
+        study("[study]\nscene = \"scene.toml\"\n[sweep]\norientations = [24, [24, 6]]\nmethod = \"basic\"\n").unwrap();
         // 1e12 combinations are refused by their count, without making them.
         let long: Vec<String> = (1..=100).map(|i| format!("{}", i as f64 * 0.01)).collect();
         let axes = [
