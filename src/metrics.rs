@@ -51,8 +51,12 @@ pub fn luminance(c: Vec3) -> f64 {
     0.2126 * c.x as f64 + 0.7152 * c.y as f64 + 0.0722 * c.z as f64
 }
 
-/// PSNR of a mean squared error on a peak of 1, capped at [`PSNR_CAP`].
+/// PSNR of a mean squared error on a peak of 1, capped at [`PSNR_CAP`]; NaN (no
+/// value) for an error that is itself NaN or infinite, never the cap.
 pub fn psnr(mse: f64) -> f64 {
+    if !(mse.is_finite() && mse >= 0.0) {
+        return f64::NAN;
+    }
     (10.0 * (1.0 / mse.max(1e-15)).log10()).min(PSNR_CAP)
 }
 
@@ -66,7 +70,9 @@ pub fn ratio(light: f64, reference_light: f64) -> f64 {
     }
 }
 
-/// One image against its reference.
+/// One image against its reference. An error that has no value is NaN (written as
+/// an empty field): every error when an image has a pixel that is not finite, and the
+/// `*_flake` ones when the reference has no flake pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ImageMetrics {
     pub rmse: f64,
@@ -126,14 +132,30 @@ pub fn compare(image: Shot, reference: Shot, exposure: f32) -> ImageMetrics {
         bias += luminance(p) - luminance(r);
         flake_pixels += is_flake_pixel(reference, i, exposure) as usize;
     }
-    let mse = sq / (3 * n.max(1)) as f64;
-    // No flake in the reference: the error per pixel of the image.
-    let per_flake_pixel = (3 * flake_pixels.max(1).min(n.max(1))) as f64;
-    let mse_flake = sq / per_flake_pixel;
+    // No value (NaN) for an empty image or one with a pixel that is not finite.
+    let mse = if n > 0 && sq.is_finite() {
+        sq / (3 * n) as f64
+    } else {
+        f64::NAN
+    };
+    // No flake in the reference: no flake-pixel error (NaN), not the error per pixel.
+    let per_flake_pixel = if flake_pixels > 0 {
+        (3 * flake_pixels.min(n)) as f64
+    } else {
+        f64::NAN
+    };
+    let mse_flake = if mse.is_finite() {
+        sq / per_flake_pixel
+    } else {
+        f64::NAN
+    };
     let rmse_flake_box = BOXES.map(|b| {
-        (block_squared_error(image.pixels, reference.pixels, image.width, b, exposure)
-            / per_flake_pixel)
-            .sqrt()
+        let e = block_squared_error(image.pixels, reference.pixels, image.width, b, exposure);
+        if mse_flake.is_finite() && e.is_finite() {
+            (e / per_flake_pixel).sqrt()
+        } else {
+            f64::NAN
+        }
     });
     let light = flake_light(image, exposure);
     let reference_light = flake_light(reference, exposure);
@@ -263,6 +285,7 @@ impl BucketErrors {
     pub fn rmse(&self, b: usize) -> Option<f64> {
         (self.flake_pixels[b] > 0)
             .then(|| (self.squared[b] / (3 * self.flake_pixels[b]) as f64).sqrt())
+            .filter(|v| v.is_finite())
     }
 }
 
@@ -359,13 +382,20 @@ impl ReferenceError {
     /// The RMS standard error per flake pixel, normalised as `rmse_flake` (the
     /// image's whole variance over 3 x the flake pixels): an image equal to the
     /// truth would measure about this `rmse_flake` against the reference.
+    /// NaN (no value) when the reference has no flake pixel.
     pub fn rms(&self) -> f64 {
-        (self.variance / (3 * self.flake_pixels.max(1)) as f64).sqrt()
+        if self.flake_pixels == 0 {
+            return f64::NAN;
+        }
+        (self.variance / (3 * self.flake_pixels) as f64).sqrt()
     }
 
-    /// The mean per-pixel standard error over the flake pixels.
+    /// The mean per-pixel standard error over the flake pixels (NaN with none).
     pub fn mean(&self) -> f64 {
-        self.se_sum / self.flake_pixels.max(1) as f64
+        if self.flake_pixels == 0 {
+            return f64::NAN;
+        }
+        self.se_sum / self.flake_pixels as f64
     }
 
     /// [`ReferenceError::rms`] over bucket `b`'s pixels, `None` if it has no flake

@@ -541,13 +541,22 @@ fn sequence_metrics(
     // Every frame's squared error over every frame's reference flake pixels (the
     // per-frame definition, pooled).
     let flake_px: usize = per.iter().map(|m| m.flake_pixels).sum();
-    let mse_flake = mse * n * pixels / (flake_px.max(1) as f64).min(n * pixels);
+    // No reference flake pixel in any frame: no flake-pixel error (NaN, an empty field).
+    let mse_flake = if flake_px > 0 {
+        mse * n * pixels / (flake_px as f64).min(n * pixels)
+    } else {
+        f64::NAN
+    };
     // The block-averaged errors pooled the same way: each frame's squared error over
-    // its own flake pixels, weighted back by them.
-    let weight = |m: &ImageMetrics| (m.flake_pixels.max(1) as f64).min(pixels);
-    let weights: f64 = per.iter().map(weight).sum::<f64>().max(1.0);
+    // its own flake pixels, weighted back by them (frames without any count nothing).
+    let weight = |m: &ImageMetrics| (m.flake_pixels as f64).min(pixels);
+    let weights: f64 = per.iter().map(weight).sum::<f64>();
     let rmse_flake_box = [0, 1, 2].map(|b| {
+        if weights <= 0.0 {
+            return f64::NAN;
+        }
         (per.iter()
+            .filter(|m| m.flake_pixels > 0)
             .map(|m| m.rmse_flake_box[b] * m.rmse_flake_box[b] * weight(m))
             .sum::<f64>()
             / weights)
@@ -1117,7 +1126,8 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             }
             let bound = study.standard_error_fraction * smallest;
             let rms = r.error.rms();
-            if rms <= bound {
+            // Within its bound, or no error measured (no flake pixel).
+            if rms.is_nan() || rms <= bound {
                 continue;
             }
             let factor = (rms / bound.max(1e-12)).powi(2);
@@ -1444,16 +1454,27 @@ fn gamma_fit(
         }
         // One gamma for every level: the candidate (each level's best) with the least
         // summed error.
-        let mut shared = (base.shading.gamma, f64::INFINITY, Vec::new());
+        // An error without a value (NaN: no flake pixel, or a pixel not finite) never
+        // wins, and the first candidate stands when none has one.
+        let mut shared = (base.shading.gamma, f64::NAN, Vec::new());
         for &(g, _, _) in &best {
             let errs: Vec<f64> = (0..levels as usize).map(|l| error(l, g)).collect();
             let sum: f64 = errs.iter().sum();
-            if sum < shared.1 {
+            if shared.2.is_empty() || sum < shared.1 || (shared.1.is_nan() && !sum.is_nan()) {
                 shared = (g, sum, errs);
             }
         }
         for (l, &(g, e, at_base)) in best.iter().enumerate() {
             let c32 = |v: f32| canonical(v as f64) as f32;
+            // A gamma chosen by no measured error has no value either.
+            let (g, shared_g) = (
+                if e.is_nan() { f32::NAN } else { g },
+                if shared.1.is_nan() {
+                    f32::NAN
+                } else {
+                    shared.0
+                },
+            );
             rows.push(report::GammaRow {
                 method,
                 level: l as u32,
@@ -1462,8 +1483,8 @@ fn gamma_fit(
                 best_rmse: canonical(e),
                 base_gamma: base.shading.gamma,
                 base_rmse: canonical(at_base),
-                shared_gamma: c32(shared.0),
-                shared_rmse: canonical(shared.2[l]),
+                shared_gamma: c32(shared_g),
+                shared_rmse: canonical(shared.2.get(l).copied().unwrap_or(f64::NAN)),
             });
         }
     }
@@ -1473,6 +1494,25 @@ fn gamma_fit(
 /// Golden-section search of `f` over `[lo, hi]` in log space (`iterations` narrowing
 /// steps after the two probes); the best argument seen and its value.
 fn golden_log(mut f: impl FnMut(f32) -> f64, lo: f32, hi: f32, iterations: u32) -> (f32, f64) {
+    // A value that is NaN (no error measured) counts as the worst, and comes back NaN.
+    let mut f = |g: f32| {
+        let v = f(g);
+        if v.is_nan() {
+            f64::INFINITY
+        } else {
+            v
+        }
+    };
+    let (g, v) = golden_log_inner(&mut f, lo, hi, iterations);
+    (g, if v == f64::INFINITY { f64::NAN } else { v })
+}
+
+fn golden_log_inner(
+    f: &mut impl FnMut(f32) -> f64,
+    lo: f32,
+    hi: f32,
+    iterations: u32,
+) -> (f32, f64) {
     let phi = 0.5 * (5f64.sqrt() - 1.0);
     let (mut a, mut b) = ((lo as f64).ln(), (hi as f64).ln());
     let mut c = b - phi * (b - a);

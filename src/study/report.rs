@@ -128,7 +128,10 @@ pub fn pareto(points: &[(f64, f64)]) -> Vec<usize> {
 }
 
 pub(super) fn g(v: f64) -> String {
-    if v == 0.0 {
+    if !v.is_finite() {
+        // No value (no flake pixel, or a pixel that is not finite): an empty field.
+        String::new()
+    } else if v == 0.0 {
         "0".into()
     } else if v.abs() >= 1e-3 && v.abs() < 1e6 {
         let s = format!("{v:.6}");
@@ -292,7 +295,8 @@ pub fn read_csv(path: &Path) -> Vec<PointResult> {
             },
             flicker: with_flicker.then(|| (num("flicker"), num("flicker_ratio"))),
         };
-        let finite = [r.build_ms, r.bytes, r.render_ms, r.metrics.rmse_flake]
+        // An error may have no value (empty: no flake pixel), the times may not.
+        let finite = [r.build_ms, r.bytes, r.render_ms]
             .iter()
             .all(|v| v.is_finite());
         if finite {
@@ -877,7 +881,55 @@ pub fn write_all(study: &StudyDesc, o: &StudyOutcome) -> Result<()> {
     if let Some(rows) = &o.gamma {
         write_gamma(&mut md, out, rows, &o.gamma_key, study.gamma_range)?;
     }
-    write_atomically(&out.join("report.md"), md.as_bytes())
+    if results.iter().all(|r| r.metrics.flake_pixels == 0) {
+        md += "\nNo flake pixels: the reference shows no flake in any frame studied, so the errors over flake pixels have no value (`-` here, empty fields in the CSVs).\n";
+    }
+    write_atomically(&out.join("report.md"), no_value_words(&md).as_bytes())
+}
+
+/// `text` with every number that has no value (`NaN`, `inf`, `-inf`, as Rust prints
+/// them: an error over no flake pixel, or of an image with a pixel not finite) written
+/// as `-`, with the unit or percent sign after it dropped.
+pub fn no_value_words(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let word_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '.';
+    let chars: Vec<char> = text.chars().collect();
+    let mut i = 0;
+    while i < chars.len() {
+        let before_ok = i == 0 || !word_char(chars[i - 1]);
+        let mut matched = 0;
+        if before_ok {
+            for w in ["-inf", "inf", "NaN"] {
+                let n = w.chars().count();
+                let fits = chars.len() >= i + n
+                    && chars[i..i + n].iter().copied().eq(w.chars())
+                    && (i + n == chars.len() || !word_char(chars[i + n]));
+                if fits {
+                    matched = n;
+                    break;
+                }
+            }
+        }
+        if matched == 0 {
+            out.push(chars[i]);
+            i += 1;
+            continue;
+        }
+        out.push('-');
+        i += matched;
+        // The unit of the number: " dB", " m", " %" or "%".
+        for unit in [" dB", " ms", " m", " %", "%"] {
+            let n = unit.chars().count();
+            if chars.len() >= i + n
+                && chars[i..i + n].iter().copied().eq(unit.chars())
+                && (i + n == chars.len() || !chars[i + n].is_ascii_alphanumeric())
+            {
+                i += n;
+                break;
+            }
+        }
+    }
+    out
 }
 
 /// Textures against supersampled geometry at equal error and at equal time.
@@ -1900,6 +1952,15 @@ fn write_gamma(
 
 /// The data rows of `path` whose first field is `key`, if its header is `header`
 /// and every row has that key (a table of one run).
+/// A number field of a CSV this module wrote: empty is NaN (no value, see [`g`]).
+fn value(field: &str) -> Option<f64> {
+    if field.is_empty() {
+        Some(f64::NAN)
+    } else {
+        field.parse().ok()
+    }
+}
+
 fn keyed_rows(path: &Path, header: &str, key: &str) -> Option<Vec<Vec<String>>> {
     let text = std::fs::read_to_string(path).ok()?;
     let mut lines = text.lines();
@@ -1942,9 +2003,9 @@ pub fn read_lod(path: &Path, key: &str) -> Option<LodTables> {
             distance: num(5)?,
             level: num(6)?,
             metrics: ImageMetrics {
-                rmse_flake: num(7)?,
-                psnr_flake: num(8)?,
-                light_ratio: num(9)?,
+                rmse_flake: value(&r[7])?,
+                psnr_flake: value(&r[8])?,
+                light_ratio: value(&r[9])?,
                 light: num(10)?,
                 reference_light: num(11)?,
                 ..Default::default()
@@ -1964,12 +2025,12 @@ pub fn read_gamma(path: &Path, key: &str) -> Option<Vec<GammaRow>> {
                 method: method_of(&r[1])?,
                 level: r[2].parse().ok()?,
                 resolution: r[3].parse().ok()?,
-                best_gamma: r[4].parse().ok()?,
-                best_rmse: r[5].parse().ok()?,
+                best_gamma: value(&r[4])? as f32,
+                best_rmse: value(&r[5])?,
                 base_gamma: r[6].parse().ok()?,
-                base_rmse: r[7].parse().ok()?,
-                shared_gamma: r[8].parse().ok()?,
-                shared_rmse: r[9].parse().ok()?,
+                base_rmse: value(&r[7])?,
+                shared_gamma: value(&r[8])? as f32,
+                shared_rmse: value(&r[9])?,
             })
         })
         .collect()
@@ -2031,8 +2092,8 @@ pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<ReferenceRec
                 shadows,
                 spp: f[2].parse().ok()?,
                 frame_ms: num(3)?,
-                rms_se: num(4)?,
-                mean_se: num(5)?,
+                rms_se: value(&f[4])?,
+                mean_se: value(&f[5])?,
                 max_se: num(6)?,
                 bucket_se: [num(7), num(8), num(9)],
             })
@@ -2131,6 +2192,14 @@ pub fn reference_lines(
                 ),
                 None => "; no point compared with it".to_string(),
             };
+            if r.rms_se.is_nan() {
+                return format!(
+                    "reference (shadows {}): {} spp, {} per frame; its standard error: none (no flake pixels){bound}",
+                    r.shadows,
+                    r.spp,
+                    fmt_ms(r.frame_ms),
+                );
+            }
             format!(
                 "reference (shadows {}): {} spp, {} per frame; its standard error over flake pixels: RMS {:.3e} (mean {:.3e}, max {:.3e}){bound}",
                 r.shadows,

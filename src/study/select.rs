@@ -448,7 +448,7 @@ fn write(
     write_atomically(&out.join("selection.csv"), csv.as_bytes())?;
     write_atomically(
         &out.join("report.md"),
-        report(desc, studies, chosen).as_bytes(),
+        super::report::no_value_words(&report(desc, studies, chosen)).as_bytes(),
     )
 }
 
