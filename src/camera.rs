@@ -7,7 +7,7 @@
 //!
 //! TOML read (via `config`): `[camera] position, target, up, fov_deg`, `[output] width, height`.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use crate::config::{CameraDesc, OutputDesc};
 use crate::math::Ray;
@@ -23,11 +23,28 @@ pub struct Camera {
     pub tan_half: f32,
 }
 
+/// The camera's unit frame `(forward, right, up)`: `forward` along `target -
+/// position`, `right = normalize(forward x up)`, `up = right x forward`. Computed in
+/// f64 from the config's f32 values, so that any `up` the config allows (1e-23 or
+/// 3e38 long) and a target a denormal away from the position give the same frame as
+/// unit vectors would; the f32 result is the f64 frame rounded. A degenerate input
+/// (refused by the config) falls back to looking along +z with y up.
+pub fn frame(desc: &CameraDesc) -> (Vec3, Vec3, Vec3) {
+    let forward = (desc.target.as_dvec3() - desc.position.as_dvec3())
+        .try_normalize()
+        .unwrap_or(DVec3::Z);
+    let up = desc.up.as_dvec3().try_normalize().unwrap_or(DVec3::Y);
+    let right = forward
+        .cross(up)
+        .try_normalize()
+        .unwrap_or_else(|| crate::math::basis(forward.as_vec3()).0.as_dvec3());
+    let up = right.cross(forward);
+    (forward.as_vec3(), right.as_vec3(), up.as_vec3())
+}
+
 impl Camera {
     pub fn new(desc: &CameraDesc, output: &OutputDesc) -> Camera {
-        let forward = (desc.target - desc.position).normalize();
-        let right = forward.cross(desc.up).normalize();
-        let up = right.cross(forward);
+        let (forward, right, up) = frame(desc);
         Camera {
             forward,
             right,

@@ -72,7 +72,7 @@ use rand::Rng;
 use rand_pcg::Pcg64Mcg;
 
 use crate::config::{CameraDesc, CrystalKind, FallDesc};
-use crate::math::{basis, rng, Stream};
+use crate::math::{rng, Stream};
 
 /// Sinusoids per horizontal axis that make up the shared gusts.
 pub const GUSTS_PER_AXIS: usize = 3;
@@ -179,15 +179,10 @@ impl Region {
     ///
     /// Inputs are expected validated; an aspect ratio that is not positive and finite
     /// counts as 1, a negative or non-finite margin as 0, and the field of view is
-    /// clamped to (0, 179] degrees so the box is always finite.
+    /// clamped to [1e-3, 179] degrees so the box is always finite.
     pub fn around_view(camera: &CameraDesc, aspect: f32, margin: f32) -> Region {
         // Step 1: the camera frame.
-        let forward = (camera.target - camera.position).normalize_or(Vec3::NEG_Z);
-        let right = forward
-            .cross(camera.up)
-            .try_normalize()
-            .unwrap_or_else(|| basis(forward).0);
-        let up = right.cross(forward);
+        let (forward, right, up) = crate::camera::frame(camera);
 
         // Step 2: the frustum's extent at the far plane, plus the margin.
         let aspect = if aspect.is_finite() && aspect > 0.0 {
@@ -235,10 +230,15 @@ impl Region {
     /// the subtraction happens in f64, so a scene far from the world origin keeps
     /// the precision of one at it.
     pub fn wrap_relative(&self, p: DVec3, origin: DVec3) -> Vec3 {
+        let local = self.axes.as_dmat3().transpose() * (p - self.center);
+        self.wrap_local(local, origin)
+    }
+
+    /// [`Region::wrap_relative`] of the point at box-local coordinates `local`.
+    pub fn wrap_local(&self, local: DVec3, origin: DVec3) -> Vec3 {
         let axes = self.axes.as_dmat3();
         let center = self.center;
         let half = self.half.as_dvec3();
-        let local = axes.transpose() * (p - center);
         let mut wrapped = DVec3::ZERO;
         for a in 0..3 {
             let size = 2.0 * half[a];
@@ -413,7 +413,41 @@ impl FallModel {
 
     /// Wrapped world position of the flake centre at time t (seconds).
     pub fn position(&self, path: &FallPath, t: f64) -> Vec3 {
-        self.region.wrap(self.position_unwrapped(path, t))
+        self.position_relative(path, t, DVec3::ZERO)
+    }
+
+    /// [`FallModel::position`] relative to `origin` (the camera), subtracted in f64.
+    ///
+    /// Until the steady drift has carried the flake [`REDUCE_BEYOND`] metres this is
+    /// the unwrapped position wrapped into the region. Beyond, `drift t` alone would
+    /// have lost the precision of the flake's place in the box (at t = 1e16 s a
+    /// metre-per-second drift is known to about a metre, and the wrapped positions of
+    /// every flake collapse onto the box's faces), so each of its box-local
+    /// coordinates `v t` is first reduced modulo the box's size exactly: `v t` is split
+    /// into its f64 product and the product's rounding error (a fused multiply-add),
+    /// the product reduced by the exact f64 remainder. The wrapped position is then a
+    /// function of (seed, id, t) as exact as at small times, uniform in the box.
+    pub fn position_relative(&self, path: &FallPath, t: f64, origin: DVec3) -> Vec3 {
+        let drifted = path.drift.length() * t.abs();
+        if drifted.is_nan() || drifted <= REDUCE_BEYOND {
+            return self
+                .region
+                .wrap_relative(self.position_unwrapped(path, t), origin);
+        }
+        let r = &self.region;
+        let to_local = r.axes.as_dmat3().transpose();
+        let tau = path.gust_offset;
+        let gust = self.gust_integral(t + tau) - self.gust_integral(tau);
+        let sway_amplitude = f64::from(finite_or(self.desc.sway, 0.0));
+        let sway = sway_amplitude
+            * ((path.sway_omega * t + path.sway_phase).sin() - path.sway_phase.sin());
+        let offset = path.start + gust + path.sway_dir * sway;
+        let mut local = to_local * (offset - r.center);
+        let drift = to_local * path.drift;
+        for a in 0..3 {
+            local[a] += reduced_product(drift[a], t, 2.0 * f64::from(r.half[a]));
+        }
+        r.wrap_local(local, origin)
     }
 
     /// Unwrapped position (for tests of continuity).
@@ -508,6 +542,22 @@ impl FallModel {
         });
         DVec3::new(x, 0.0, z)
     }
+}
+
+/// Displacement (metres) past which [`FallModel::position_relative`] reduces the
+/// drift modulo the region: below it the f64 product `drift t` is exact to 1.5e-8 m.
+pub const REDUCE_BEYOND: f64 = (1u64 << 26) as f64;
+
+/// `v t` modulo `size` (any sign), as exactly as f64 holds `v` and `t`: the product's
+/// exact remainder plus its rounding error. `v t` itself where `size` is not a
+/// positive finite number (an axis that does not wrap) or the product is not finite.
+fn reduced_product(v: f64, t: f64, size: f64) -> f64 {
+    let p = v * t;
+    if !(size.is_finite() && size > 0.0 && p.is_finite()) {
+        return p;
+    }
+    let e = v.mul_add(t, -p);
+    p % size + e
 }
 
 /// `x` if it is finite, else `fallback`.

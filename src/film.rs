@@ -177,7 +177,14 @@ impl Film {
         let half = encoding.kind == FileKind::ExrHalf;
         let samples = |values: Vec<f32>| {
             if half {
-                FlatSamples::F16(values.into_iter().map(f16::from_f32).collect())
+                // Clamped to the largest half (65504): a brighter value is white, not
+                // the infinity the conversion would round it to.
+                FlatSamples::F16(
+                    values
+                        .into_iter()
+                        .map(|v| f16::from_f32(v.min(f32::from(f16::MAX))))
+                        .collect(),
+                )
             } else {
                 FlatSamples::F32(values)
             }

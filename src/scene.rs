@@ -430,10 +430,8 @@ impl Scene {
     /// Camera-relative position of flake `path` at time `t`, wrapped into the region.
     /// Computed in f64 so a scene far from the origin keeps its precision.
     pub fn relative_position(&self, path: &FallPath, t: f64) -> Vec3 {
-        let p = self.fall.position_unwrapped(path, t);
         self.fall
-            .region()
-            .wrap_relative(p, self.desc.camera.position.as_dvec3())
+            .position_relative(path, t, self.desc.camera.position.as_dvec3())
     }
 
     /// The level of detail for a flake whose finest voxel is `fine_voxel_m` metres at
@@ -445,8 +443,14 @@ impl Scene {
         let k = footprint / coarsest;
         if k > 1.0 {
             // Smaller than a pixel even at one voxel: that voxel, widened, whatever
-            // the bias (a finer level widened would not keep the flake's light).
-            return (coarsest_level, k);
+            // the bias (a finer level widened would not keep the flake's light). Not
+            // widened so far that its bound (a radius of about 2.6 k voxels) reaches
+            // the camera, which would then sit inside the flake and see it in every
+            // pixel: where one pixel spans tens of degrees (a field of view near 179
+            // degrees, an image a few pixels high) the flake stays smaller than the
+            // pixel, seen by the rays that meet it.
+            let most = (distance / (3.0 * coarsest)).max(1.0);
+            return (coarsest_level, k.min(most));
         }
         let ideal = (footprint / fine_voxel_m).log2() + self.desc.texture.lod_bias;
         (ideal.round().clamp(0.0, coarsest_level as f32) as u32, 1.0)

@@ -9,7 +9,7 @@
 //! the dotted key, the value found and what is allowed, e.g.
 //!
 //! ```text
-//! configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
+//! configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in [0.01, 179]
 //! ```
 //!
 //! The full list of keys is in `docs/config.md`, generated from this schema by
@@ -173,6 +173,10 @@ pub fn pattern_mismatch(output: &OutputDesc) -> Option<String> {
         )
     })
 }
+
+/// Smallest `camera.fov_deg`: below, the frame's rays and the simulated region
+/// (clamped there) lose the precision that tells pixels apart.
+pub const MIN_FOV_DEG: f64 = 0.01;
 
 /// Largest `output.first_frame`.
 pub const MAX_FIRST_FRAME: i64 = 1_000_000_000;
@@ -404,7 +408,9 @@ fn build(table: &toml::Table, default_name: &str, base: &Path) -> Result<SceneDe
 fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<SceneDesc> {
     let finite = Float::finite();
     let world_m = Float::closed(-1e9, 1e9).unit("metres");
-    let radiance = Float::at_least(0.0);
+    // Radiances and weights up to 1e6: with the other bounds every shaded value stays
+    // finite in f32, after the exposure too.
+    let radiance = Float::closed(0.0, 1e6);
     let coefficient = Float::closed(0.0, 100.0);
     let probability = Float::closed(0.0, 1.0).noun("a probability");
     let fraction = Float::open(0.0, 1.0).noun("a fraction of the radius");
@@ -427,7 +433,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
             24.0,
             &Float::open_closed(0.0, 1000.0).unit("frames per second"),
         )?,
-        exposure: s.get("exposure", 1.0, &Float::open_closed(0.0, 1e6))?,
+        exposure: s.get("exposure", 1.0, &Float::closed(1e-6, 1e6))?,
         view: s.get("view", ViewMode::Shaded, &Choice(VIEWS))?,
         format: s.get("format", FrameFormat::Png, &Choice(FORMATS))?,
         exr_precision: s.get("exr_precision", ExrPrecision::Half, &Choice(EXR_PRECISIONS))?,
@@ -463,7 +469,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         fov_deg: s.get(
             "fov_deg",
             40.0,
-            &Float::open_closed(0.0, 179.0).unit("degrees"),
+            &Float::closed(MIN_FOV_DEG, 179.0).unit("degrees"),
         )?,
         near: s.get("near", 0.05, &Float::open(0.0, 1e6).unit("metres"))?,
         far: s.get("far", 10.0, &Float::open_closed(0.0, 1e7).unit("metres"))?,
@@ -536,7 +542,7 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         arm_width: d.get(
             "arm_width",
             0.08,
-            &Float::open_closed(0.0, 0.5).noun("a fraction of the radius"),
+            &Float::closed(0.01, 0.5).noun("a fraction of the radius"),
         )?,
         branches: pair_u32(d.pair("branches", ["lo", "hi"], (3, 6), &Int::range(0, 32))?),
         branch_start: d.get("branch_start", 0.25, &fraction)?,
@@ -692,6 +698,14 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         c2: s.get("c2", 0.5, &unit)?,
         c3: s.get("c3", 0.5, &unit)?,
     };
+    let r = &texture.reduction;
+    let all_lumped = r.kept_fraction == 0.0 || r.max_entries.iter().all(|&m| m == 0);
+    if texture.methods.contains(&Method::Improved) && all_lumped && r.c3 == 0.0 {
+        return Err(s.error(
+            "c3",
+            "0 with every entry lumped (kept_fraction = 0 or max_entries = 0) leaves the improved type's flakes without density; allowed: c3 > 0, or entries kept",
+        ));
+    }
     s.finish()?;
 
     // [[object]]: objects placed by hand
@@ -803,7 +817,7 @@ fn pair_u32((lo, hi): (i64, i64)) -> (u32, u32) {
 fn mix(s: &mut Section) -> Result<[f32; 3]> {
     let given = s.has("mix");
     let mut m = s.section("mix")?;
-    let weight = Float::at_least(0.0);
+    let weight = Float::closed(0.0, 1e6);
     let d = if given { [0.0; 3] } else { [0.4, 0.2, 0.4] };
     let mix = [
         m.get("dendrite", d[0], &weight)?,

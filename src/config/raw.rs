@@ -79,7 +79,8 @@ impl Float {
     pub const fn open(lo: f64, hi: f64) -> Self {
         Float::new(lo, true, hi, true)
     }
-    /// `>= lo`
+    /// `>= lo` (no key is unbounded above now; kept for the description's tests).
+    #[allow(dead_code)]
     pub const fn at_least(lo: f64) -> Self {
         Float::new(lo, false, f64::INFINITY, true)
     }
@@ -151,15 +152,17 @@ impl Spec for Float {
         // Check the value as it will be stored, so that 1e-50 does not pass `> 0`.
         let stored = v as f32;
         let s = f64::from(stored);
+        // A closed end is the bound as written, so the f32 nearest it (0.01 is
+        // 0.0099999998 as an f32) is inside.
         let above = if self.lo_open {
             s > self.lo
         } else {
-            s >= self.lo
+            s >= self.lo || stored == self.lo as f32
         };
         let below = if self.hi_open {
             s < self.hi
         } else {
-            s <= self.hi
+            s <= self.hi || stored == self.hi as f32
         };
         if v.abs() > f64::from(f32::MAX) {
             return Err(Problem::bad(shown, "is too large for a 32-bit float"));

@@ -352,7 +352,7 @@ for the nearest valid name), and so is every value outside its allowed range; ea
 error is one line naming the file, the dotted key, the value found and what is allowed:
 
 ```text
-configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in (0, 179]
+configs/x.toml: camera.fov_deg: 0 is out of range; allowed: a number of degrees in [0.01, 179]
 configs/x.toml: camera.fovdeg: unknown key; did you mean `fov_deg`?
 configs/x.toml: output.width: expected an integer from 1 to 16384, found a string (\"640\")
 ```
@@ -363,4 +363,35 @@ of exactly that many values. Intervals: `[a, b]` includes both ends, `(a, b]` ex
 `a`. Units: world lengths in metres, flake sizes in millimetres, angles in degrees,
 time in seconds, colours as linear radiance. The allowed values are quoted from the
 error messages, so they read the same.
+
+## Supported ranges
+
+Every value the tables below allow is supported: at either end of its range, alone
+or with the others at theirs, a frame is finite (no NaN or infinity in any pixel, in
+an EXR after the exposure, or in `export`'s `scene.json`) and its flakes do not
+vanish (`tests/extreme_values.rs` renders every numeric key at both ends). A closed
+end is the number as written: its nearest 32-bit float is inside. What that takes:
+
+- The camera frame is computed in f64 from the 32-bit values, so `camera.up` may be
+  any non-zero length (1e-23 or 3e38) and `camera.target` any distance from
+  `camera.position` that a 32-bit float tells apart from it.
+- A frame's time `k / output.fps` may be any size (at an fps of 1.4e-45, frame 1 is
+  at 7e44 s): past 2^26 m of drift each flake's place in its box is reduced modulo
+  the box exactly (a fused multiply-add and the exact f64 remainder), so the falling
+  snow stays uniform in the box instead of collapsing onto its faces.
+- The ranges are narrowed where a value could only give a black, flat or infinite
+  frame: `camera.fov_deg` from 0.01 degrees (below, pixels' rays stop being told
+  apart), `output.exposure` from 1e-6 (below, linear values round to 0), radiances,
+  `shading.albedo` and the `snow.mix` weights up to 1e6 (so the brightest shading
+  times the largest exposure stays a finite 32-bit float), `snow.dendrite.arm_width`
+  from 0.01 (thinner arms have no area at any resolution), and `reduction.c3 = 0` is
+  refused when every entry is lumped (the improved type's flakes would have no
+  density).
+- Half-float EXR samples brighter than 65504 (the largest half) are written as 65504.
+- Where one pixel spans tens of degrees (`fov_deg` near 179, or an image a few pixels
+  high) a sub-pixel flake is widened at most until its bound is a third of its
+  distance from the camera: it stays smaller than the pixel and shows in the pixels
+  whose rays meet it, instead of holding the camera and filling the frame.
+- A PNG frame holds 8 or 16 bits per channel: at the ends of `output.exposure` it may
+  be all black or all white although the linear frame is not; EXR `float` keeps it.
 ";
