@@ -185,6 +185,16 @@ pub fn union_area(polys: &[Vec<Vec2>]) -> f32 {
         }
         ccw.push(q);
     }
+    if ccw.len() > EXACT_SWEEP_MAX {
+        return union_area_many(ccw);
+    }
+    union_area_ccw(&ccw)
+}
+
+/// The union of at most [`EXACT_SWEEP_MAX`] counter-clockwise polygons, exactly: by
+/// inclusion-exclusion up to [`INCLUSION_EXCLUSION_MAX`], else by the event sweep
+/// (more polygons take its fixed slabs).
+fn union_area_ccw(ccw: &[Vec<Vec2>]) -> f32 {
     match ccw.len() {
         0 => 0.0,
         1 => signed_area_2d(&ccw[0]),
@@ -195,8 +205,92 @@ pub fn union_area(polys: &[Vec<Vec2>]) -> f32 {
             }
             total
         }
-        _ => union_area_sweep(&ccw),
+        _ => union_area_sweep(ccw),
     }
+}
+
+/// [`union_area`] of more than [`EXACT_SWEEP_MAX`] counter-clockwise polygons (a
+/// fine mesh or a pile of copies in one voxel). Exact copies count once (they are
+/// dropped first: 10,000 copies of one triangle are one triangle); the rest are split
+/// into groups that overlap (polygons whose interiors meet, through a sweep over
+/// their bounding boxes), and each group's union is added: a polygon that overlaps
+/// none (the usual case for the pieces of one surface, which only share edges) is
+/// its own area, small groups go to inclusion-exclusion or the exact sweep, and
+/// only a group of more than [`EXACT_SWEEP_MAX`] polygons takes the fixed slabs, over
+/// its own polygons alone.
+fn union_area_many(mut polys: Vec<Vec<Vec2>>) -> f32 {
+    // Exact copies: the same vertices in the same cyclic order, from any start.
+    for p in polys.iter_mut() {
+        let first = (0..p.len())
+            .min_by(|&a, &b| {
+                (p[a].x, p[a].y)
+                    .partial_cmp(&(p[b].x, p[b].y))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            })
+            .unwrap_or(0);
+        p.rotate_left(first);
+    }
+    let cmp = |a: &Vec<Vec2>, b: &Vec<Vec2>| {
+        a.len().cmp(&b.len()).then_with(|| {
+            a.iter()
+                .map(|v| (v.x.to_bits(), v.y.to_bits()))
+                .cmp(b.iter().map(|v| (v.x.to_bits(), v.y.to_bits())))
+        })
+    };
+    polys.sort_by(cmp);
+    polys.dedup_by(|a, b| cmp(a, b) == std::cmp::Ordering::Equal);
+    if polys.len() <= EXACT_SWEEP_MAX {
+        return union_area_ccw(&polys);
+    }
+    // Groups of overlapping polygons (union-find over the pairs whose boxes meet).
+    let boxes: Vec<(Vec2, Vec2)> = polys
+        .iter()
+        .map(|p| {
+            p.iter().fold(
+                (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+                |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+            )
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..polys.len()).collect();
+    order.sort_by(|&a, &b| boxes[a].0.x.total_cmp(&boxes[b].0.x));
+    let mut parent: Vec<usize> = (0..polys.len()).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut inter = Vec::new();
+    for (k, &a) in order.iter().enumerate() {
+        for &b in &order[k + 1..] {
+            if boxes[b].0.x >= boxes[a].1.x {
+                break;
+            }
+            if boxes[b].0.y >= boxes[a].1.y || boxes[a].0.y >= boxes[b].1.y {
+                continue;
+            }
+            let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+            if ra == rb || apart(&polys[a], &polys[b]) {
+                continue;
+            }
+            intersect_convex(&polys[a], &polys[b], &mut inter);
+            if inter.len() >= 3 && signed_area_2d(&inter) > AREA_EPS {
+                parent[ra] = rb;
+            }
+        }
+    }
+    let mut groups: std::collections::BTreeMap<usize, Vec<Vec<Vec2>>> = Default::default();
+    for (i, p) in polys.into_iter().enumerate() {
+        let r = root(&mut parent, i);
+        groups.entry(r).or_default().push(p);
+    }
+    let mut total = 0.0f64;
+    for group in groups.into_values() {
+        total += union_area_ccw(&group) as f64;
+    }
+    total as f32
 }
 
 /// Adds `sign * area(inter)` and recurses into every intersection with a later polygon.
@@ -214,6 +308,22 @@ fn inclusion_exclusion(inter: &[Vec2], rest: &[Vec<Vec2>], sign: f32, total: &mu
             inclusion_exclusion(&owned, &rest[i + 1..], -sign, total);
         }
     }
+}
+
+/// Whether two convex counter-clockwise polygons have interiors that cannot meet: an
+/// edge of one has the other on its outer side, up to 1e-6 of the voxel (pieces of
+/// one surface that share an edge, the usual neighbours, are told apart by it
+/// without clipping one by the other). `false` decides nothing: the caller clips.
+fn apart(a: &[Vec2], b: &[Vec2]) -> bool {
+    let outside = |p: &[Vec2], q: &[Vec2]| {
+        (0..p.len()).any(|i| {
+            let (u, v) = (p[i], p[(i + 1) % p.len()]);
+            let e = v - u;
+            let len = e.length();
+            len > 0.0 && q.iter().all(|&w| e.perp_dot(w - u) <= 1e-6 * len)
+        })
+    };
+    outside(a, b) || outside(b, a)
 }
 
 /// Most polygons whose union the sweep finds with exact events; beyond, it uses
@@ -251,13 +361,70 @@ pub fn union_area_sweep(polys: &[Vec<Vec2>]) -> f32 {
     };
     let mut intervals: Vec<(f64, f64)> = Vec::with_capacity(polys.len());
     let mut area = 0.0f64;
+    if polys.len() <= EXACT_SWEEP_MAX {
+        for w in xs.windows(2) {
+            let (x0, x1) = (w[0], w[1]);
+            if x1 > x0 {
+                area += union_length(polys, 0.5 * (x0 + x1), &mut intervals) * (x1 - x0);
+            }
+        }
+        return area as f32;
+    }
+    // The fixed slabs: each slab's middle meets only the polygons whose x-range holds
+    // it, found by a sweep over the polygons sorted by their left end.
+    let ranges: Vec<(f64, f64)> = polys
+        .iter()
+        .map(|p| {
+            p.iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v.x as f64), hi.max(v.x as f64))
+                })
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..polys.len()).collect();
+    order.sort_by(|&a, &b| ranges[a].0.total_cmp(&ranges[b].0));
+    let mut next = 0;
+    let mut active: Vec<usize> = Vec::new();
+    let mut slab_polys: Vec<&Vec<Vec2>> = Vec::new();
     for w in xs.windows(2) {
         let (x0, x1) = (w[0], w[1]);
-        if x1 > x0 {
-            area += union_length(polys, 0.5 * (x0 + x1), &mut intervals) * (x1 - x0);
+        if x1 <= x0 {
+            continue;
         }
+        let x = 0.5 * (x0 + x1);
+        while next < order.len() && ranges[order[next]].0 <= x {
+            active.push(order[next]);
+            next += 1;
+        }
+        active.retain(|&i| ranges[i].1 >= x);
+        intervals.clear();
+        slab_polys.clear();
+        slab_polys.extend(active.iter().map(|&i| &polys[i]));
+        intervals.extend(slab_polys.iter().filter_map(|p| cross_section(p, x)));
+        area += merged_length(&mut intervals) * (x1 - x0);
     }
     area as f32
+}
+
+/// Length of the union of `intervals` (sorted here).
+fn merged_length(intervals: &mut [(f64, f64)]) -> f64 {
+    intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut length = 0.0;
+    let mut cur: Option<(f64, f64)> = None;
+    for &(lo, hi) in intervals.iter() {
+        match cur {
+            Some((clo, chi)) if lo <= chi => cur = Some((clo, chi.max(hi))),
+            Some((clo, chi)) => {
+                length += chi - clo;
+                cur = Some((lo, hi));
+            }
+            None => cur = Some((lo, hi)),
+        }
+    }
+    if let Some((clo, chi)) = cur {
+        length += chi - clo;
+    }
+    length
 }
 
 /// Every vertex abscissa and every crossing of edges of two different polygons,
@@ -407,6 +574,55 @@ mod tests {
         }
         let estimate = hits as f32 / (n * n) as f32;
         assert!((fast - estimate).abs() < 2e-3, "{fast} vs {estimate}");
+    }
+
+    #[test]
+    fn ten_thousand_copies_of_one_triangle_are_one_triangle_in_well_under_a_second() {
+        let tri = [
+            Vec2::new(0.1, 0.2),
+            Vec2::new(0.9, 0.3),
+            Vec2::new(0.4, 0.8),
+        ];
+        // Copies from every start and in both windings.
+        let soup: Vec<Vec<Vec2>> = (0..10_000)
+            .map(|i| {
+                let mut p = tri.to_vec();
+                p.rotate_left(i % 3);
+                if i % 2 == 1 {
+                    p.reverse();
+                }
+                p
+            })
+            .collect();
+        let start = std::time::Instant::now();
+        let a = union_area(&soup);
+        let took = start.elapsed();
+        assert!((a - signed_area_2d(&tri)).abs() < 1e-6, "{a}");
+        assert!(took.as_secs_f64() < 1.0, "{took:?}");
+    }
+
+    #[test]
+    fn a_tiled_patch_of_many_triangles_is_its_exact_area() {
+        // 20 x 20 squares, each two triangles sharing the diagonal: 800 polygons that
+        // only share edges, covering [0.1, 0.9]^2 less one missing square.
+        let (n, s0, w) = (20, 0.1f32, 0.04f32);
+        let mut soup = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                if (i, j) == (7, 11) {
+                    continue;
+                }
+                let p = |a: usize, b: usize| Vec2::new(s0 + a as f32 * w, s0 + b as f32 * w);
+                soup.push(vec![p(i, j), p(i + 1, j), p(i + 1, j + 1)]);
+                soup.push(vec![p(i, j), p(i + 1, j + 1), p(i, j + 1)]);
+            }
+        }
+        let start = std::time::Instant::now();
+        let a = union_area(&soup);
+        let took = start.elapsed();
+        let exact = 0.8f32 * 0.8 - w * w;
+        assert!((a - exact).abs() < 1e-5, "{a} vs {exact}");
+        assert!(took.as_secs_f64() < 0.5, "{took:?}");
     }
 
     #[test]

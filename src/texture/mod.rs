@@ -163,11 +163,25 @@ pub fn cut_polygons(
     mesh: &Mesh,
     frame: GridFrame,
     n: u32,
+    f: impl FnMut(usize, &mut Vec<clip::Piece>),
+) {
+    cut_polygons_where(mesh, frame, n, |_| true, f)
+}
+
+/// [`cut_polygons`] of the polygons `keep` accepts (by index) only.
+pub fn cut_polygons_where(
+    mesh: &Mesh,
+    frame: GridFrame,
+    n: u32,
+    keep: impl Fn(usize) -> bool,
     mut f: impl FnMut(usize, &mut Vec<clip::Piece>),
 ) {
     let mut cut = Vec::new();
     let mut grid_poly = Vec::new();
     for (i, poly) in mesh.polygons.iter().enumerate() {
+        if !keep(i) {
+            continue;
+        }
         grid_poly.clear();
         grid_poly.extend(poly.verts.iter().map(|&v| frame.core_from_flake(v, n)));
         cut.clear();
@@ -189,78 +203,132 @@ pub fn voxelize(mesh: &Mesh, frame: GridFrame) -> Voxelization {
 pub fn voxelize_with(mesh: &Mesh, materials: &Materials, frame: GridFrame) -> Voxelization {
     let start = Instant::now();
     let n = frame.resolution;
-    // Step 1-1: clip every polygon into per-voxel pieces.
-    let mut pieces = Vec::new();
-    cut_polygons(mesh, frame, n, |i, cut| {
-        pieces.extend(cut.drain(..).map(|mut p| {
-            p.polygon = i as u32;
-            p
-        }));
-    });
+    // Exact copies of one polygon (the same vertices from any start, in either
+    // winding) are cut once: their pieces are the same, so they count once in the
+    // shadows, as overlapping polygons do, and `copies` times in the area, the normal
+    // tensor and the colour (10,000 copies of one triangle would otherwise be cut
+    // into 10,000 times its pieces). A mesh without copies sums the same numbers.
+    let (copies, colour_of) = polygon_copies(mesh, materials);
+    // Step 1-1: clip every polygon into per-voxel pieces (on every thread; the
+    // pieces come out in polygon order, as one thread would make them).
+    use rayon::prelude::*;
+    let mut pieces: Vec<clip::Piece> = (0..mesh.polygons.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .filter(|&i| copies[i] > 0)
+        .flat_map_iter(|i| {
+            let grid_poly: Vec<Vec3> = mesh.polygons[i]
+                .verts
+                .iter()
+                .map(|&v| frame.core_from_flake(v, n))
+                .collect();
+            let mut cut = Vec::new();
+            clip::split_into_voxels(&grid_poly, n, &mut cut);
+            for p in &mut cut {
+                p.polygon = i as u32;
+            }
+            cut
+        })
+        .collect();
     let index_of = |v: [u32; 3]| v[0] + n * (v[1] + n * v[2]);
-    pieces.sort_by_key(|p| index_of(p.voxel));
+    pieces.par_sort_by_key(|p| index_of(p.voxel));
 
-    // Steps 1-2 and 1-3 per voxel.
-    let mut voxels = Vec::new();
+    // Steps 1-2 and 1-3 per voxel, the voxels on every thread, kept in index order.
+    let mut runs = Vec::new();
     let mut start_i = 0;
-    let mut shadow: [Vec<Vec<glam::Vec2>>; 3] = Default::default();
     while start_i < pieces.len() {
         let index = index_of(pieces[start_i].voxel);
         let mut end = start_i;
         while end < pieces.len() && index_of(pieces[end].voxel) == index {
             end += 1;
         }
-        let corner = Vec3::from_array(pieces[start_i].voxel.map(|c| c as f32));
-        let mut tensor = [0.0f32; 6];
-        let mut area = 0.0;
-        let mut colour = Vec3::ZERO;
-        for s in shadow.iter_mut() {
-            s.clear();
-        }
-        for piece in &pieces[start_i..end] {
-            let av = clip::area_vector(&piece.verts);
-            let a = av.length();
-            if a <= 0.0 {
-                continue;
-            }
-            let nrm = av / a;
-            area += a;
-            let m = materials.of(piece.polygon as usize);
-            colour += (m.front + m.back) * (0.5 * a);
-            add_outer(&mut tensor, nrm, a);
-            for (axis, s) in shadow.iter_mut().enumerate() {
-                let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-                s.push(
-                    piece
-                        .verts
-                        .iter()
-                        .map(|p| glam::Vec2::new(p[u] - corner[u], p[v] - corner[v]))
-                        .collect(),
-                );
-            }
-        }
-        if area > 0.0 {
-            let density = shadow
-                .iter()
-                .map(|s| clip::union_area(s).clamp(0.0, 1.0))
-                .sum::<f32>()
-                / 3.0;
-            voxels.push(FineVoxel {
-                index,
-                density,
-                tensor,
-                area,
-                colour: colour.to_array(),
-            });
-        }
+        runs.push((start_i, end));
         start_i = end;
     }
+    let voxels: Vec<FineVoxel> = runs
+        .into_par_iter()
+        .with_min_len(16)
+        .filter_map(|(start_i, end)| {
+            let index = index_of(pieces[start_i].voxel);
+            let corner = Vec3::from_array(pieces[start_i].voxel.map(|c| c as f32));
+            let mut tensor = [0.0f32; 6];
+            let mut area = 0.0;
+            let mut colour = Vec3::ZERO;
+            let mut shadow: [Vec<Vec<glam::Vec2>>; 3] = Default::default();
+            for piece in &pieces[start_i..end] {
+                let av = clip::area_vector(&piece.verts);
+                let a = av.length();
+                if a <= 0.0 {
+                    continue;
+                }
+                let nrm = av / a;
+                let w = copies[piece.polygon as usize] as f32;
+                area += w * a;
+                colour += colour_of[piece.polygon as usize] * (0.5 * a);
+                add_outer(&mut tensor, nrm, w * a);
+                for (axis, s) in shadow.iter_mut().enumerate() {
+                    let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+                    s.push(
+                        piece
+                            .verts
+                            .iter()
+                            .map(|p| glam::Vec2::new(p[u] - corner[u], p[v] - corner[v]))
+                            .collect(),
+                    );
+                }
+            }
+            (area > 0.0).then(|| {
+                let density = shadow
+                    .iter()
+                    .map(|s| clip::union_area(s).clamp(0.0, 1.0))
+                    .sum::<f32>()
+                    / 3.0;
+                FineVoxel {
+                    index,
+                    density,
+                    tensor,
+                    area,
+                    colour: colour.to_array(),
+                }
+            })
+        })
+        .collect();
     Voxelization {
         frame,
         coloured: !materials.is_snow(),
         voxels,
         build_time: start.elapsed(),
     }
+}
+
+/// Per polygon of `mesh`, how many exact copies of it the mesh holds if it is the
+/// first of them (0 for the later ones), and the summed front and back colours of
+/// those copies.
+fn polygon_copies(mesh: &Mesh, materials: &Materials) -> (Vec<u32>, Vec<Vec3>) {
+    let count = mesh.polygons.len();
+    let mut copies = vec![0u32; count];
+    let mut colour = vec![Vec3::ZERO; count];
+    let mut first: std::collections::HashMap<Vec<[u32; 3]>, usize> =
+        std::collections::HashMap::with_capacity(count);
+    for (i, poly) in mesh.polygons.iter().enumerate() {
+        let mut key: Vec<[u32; 3]> = poly
+            .verts
+            .iter()
+            .map(|v| v.to_array().map(f32::to_bits))
+            .collect();
+        if let Some(start) = (0..key.len()).min_by_key(|&k| key[k]) {
+            key.rotate_left(start);
+            // One winding: the smaller of the second and last vertices follows.
+            if key.len() > 2 && key[key.len() - 1] < key[1] {
+                key[1..].reverse();
+            }
+        }
+        let rep = *first.entry(key).or_insert(i);
+        copies[rep] += 1;
+        let m = materials.of(i);
+        colour[rep] += m.front + m.back;
+    }
+    (copies, colour)
 }
 
 /// Adds `w n n^T` to the symmetric tensor `t` (`[xx, yy, zz, xy, xz, yz]`).
