@@ -777,10 +777,12 @@ pub const MAX_PATH_BYTES: usize = 4095;
 /// Refuses (input error naming `flag`, exit 2) a folder to write into that cannot be
 /// one: a path too long or with a name too long, a path that is, or lies inside,
 /// something other than a folder (a file, a symbolic link to nothing, a symbolic
-/// link loop), or one whose parts cannot be looked at (permission). Every
+/// link loop), one whose parts cannot be looked at (permission), or one whose
+/// nearest existing folder takes no new file (read-only, no write permission). Every
 /// subcommand's `--out`, inspect's `--write` and preview's `--gif`/`--sheet` folders
 /// make the same check, before anything is built or written, so the same mistake
-/// gets the same one-line message and exit code everywhere. Makes nothing.
+/// gets the same one-line message and exit code everywhere. Leaves nothing (the write
+/// test is a probe file made and removed at once).
 pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
     let refuse = |what: String| {
         Err(Error::input(format!(
@@ -864,6 +866,32 @@ pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
                         inner.display(),
                         crate::error::os_message(&e)
                     ));
+                }
+                // The folder the rest would be made in must take a new file (a
+                // read-only file system, a folder without write permission, /proc):
+                // a probe made and removed at once.
+                let probe = dir.join(format!(".snowfall-probe-{}", std::process::id()));
+                match std::fs::OpenOptions::new()
+                    .write(true)
+                    .create_new(true)
+                    .open(&probe)
+                {
+                    Ok(_) => {
+                        let _ = std::fs::remove_file(&probe);
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+                    Err(e) => {
+                        let what = if dir == out {
+                            format!("cannot be written in: {}", crate::error::os_message(&e))
+                        } else {
+                            format!(
+                                "{} cannot be written in: {}",
+                                dir.display(),
+                                crate::error::os_message(&e)
+                            )
+                        };
+                        return refuse(what);
+                    }
                 }
                 break;
             }

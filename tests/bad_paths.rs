@@ -44,6 +44,16 @@ fn out_under_a_file_a_dangling_link_or_a_loop_is_refused_by_every_subcommand() {
             &["--write", what],
         );
     }
+    // A folder that takes no new file: /proc, and /sys where it is mounted read-only
+    // (containers; as root a permission bit would not stop a write).
+    for path in ["/proc/snowfall-out", "/proc/snowfall-out/sub"] {
+        refused(
+            &cwd,
+            &["render", "scene.toml", "--frames", "0", "--out", path],
+            2,
+            &["--out", "cannot be written in"],
+        );
+    }
     // A path longer than any the system takes.
     let too_long = vec![long(200); 25].join("/");
     refused(
