@@ -824,8 +824,5 @@ pub fn usage_error(e: &clap::Error) -> String {
 
 /// A line of clap's, cut to a few echoes' length (it may quote a long argument).
 fn clipped_line(line: &str) -> String {
-    match line.char_indices().nth(4 * crate::error::MAX_ECHO) {
-        None => line.to_string(),
-        Some((end, _)) => format!("{}...", &line[..end]),
-    }
+    crate::error::clip_to(line, 4 * crate::error::MAX_ECHO)
 }

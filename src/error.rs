@@ -127,7 +127,12 @@ fn clip_location(loc: &str) -> String {
 
 /// `text` cut to [`MAX_ECHO`] characters (`...` after it when cut).
 pub fn clip(text: &str) -> String {
-    match text.char_indices().nth(MAX_ECHO) {
+    clip_to(text, MAX_ECHO)
+}
+
+/// `text` cut to its first `n` characters, "..." marking a cut.
+pub fn clip_to(text: &str, n: usize) -> String {
+    match text.char_indices().nth(n) {
         None => text.to_string(),
         Some((end, _)) => format!("{}...", &text[..end]),
     }
@@ -151,7 +156,7 @@ pub fn os_message(err: &std::io::Error) -> String {
     if let Some(m) = known {
         return m.to_string();
     }
-    if err.raw_os_error() == Some(40) {
+    if is_link_loop(err) {
         return "a symbolic link loop".into();
     }
     let text = err.to_string();
@@ -164,4 +169,21 @@ pub fn os_message(err: &std::io::Error) -> String {
         Some(c) => c.to_lowercase().chain(chars).collect(),
         None => text,
     }
+}
+
+/// Whether `e` is the system's "too many levels of symbolic links" (ELOOP: 40 on
+/// Linux, 62 on macOS and the BSDs), which `std::io::ErrorKind` does not name yet.
+pub fn is_link_loop(e: &std::io::Error) -> bool {
+    const ELOOP: i32 = if cfg!(any(
+        target_os = "macos",
+        target_os = "ios",
+        target_os = "freebsd",
+        target_os = "openbsd",
+        target_os = "netbsd"
+    )) {
+        62
+    } else {
+        40
+    };
+    e.raw_os_error() == Some(ELOOP)
 }

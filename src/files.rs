@@ -34,7 +34,7 @@ pub fn not_a_file(path: &Path) -> Option<String> {
 /// link, or the OS error.
 fn missing(path: &Path, e: &std::io::Error) -> String {
     let link = std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink());
-    if e.raw_os_error() == Some(40) {
+    if crate::error::is_link_loop(e) {
         "is a symbolic link loop".into()
     } else if link && e.kind() == std::io::ErrorKind::NotFound {
         "is a symbolic link to nothing".into()

@@ -833,7 +833,7 @@ pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
                 let target = if m.file_type().is_symlink() {
                     match std::fs::metadata(dir) {
                         Ok(t) => t,
-                        Err(e) if e.raw_os_error() == Some(40) => {
+                        Err(e) if crate::error::is_link_loop(&e) => {
                             return refuse(here("is a symbolic link loop"));
                         }
                         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -896,7 +896,7 @@ pub fn check_out_folder(out: &Path, flag: &str) -> Result<()> {
                 break;
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) if e.raw_os_error() == Some(40) => {
+            Err(e) if crate::error::is_link_loop(&e) => {
                 // A loop further up: the loop itself is reported where it is.
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotADirectory => {}
@@ -937,7 +937,7 @@ pub fn check_out_file(path: &Path, flag: &str) -> Result<()> {
         Ok(m) if m.file_type().is_symlink() => match std::fs::metadata(path) {
             Ok(t) if t.is_dir() => refuse("is a folder"),
             Ok(_) => Ok(()),
-            Err(e) if e.raw_os_error() == Some(40) => refuse("is a symbolic link loop"),
+            Err(e) if crate::error::is_link_loop(&e) => refuse("is a symbolic link loop"),
             Err(_) => refuse("is a symbolic link to nothing"),
         },
         Ok(m) if m.is_dir() => refuse("is a folder"),

@@ -119,11 +119,10 @@ pub struct Scene {
     /// view and light directions ([`crate::texture::blob::SelfLightTable`]), built
     /// by the first frame that widens one of its flakes.
     widened: Vec<std::sync::OnceLock<crate::texture::blob::SelfLightTable>>,
-    /// Per (prototype, level), its absorbed area toward every direction for the
+    /// Per prototype and level, its absorbed area toward every direction for the
     /// shadow grid ([`crate::shadow::AreaTable`]), built by the first frame that
     /// needs it.
-    shadow_areas:
-        std::sync::Mutex<std::collections::HashMap<(u32, u32), Arc<crate::shadow::AreaTable>>>,
+    shadow_areas: Vec<Vec<std::sync::OnceLock<crate::shadow::AreaTable>>>,
 }
 
 /// One prototype's triangles in flake space (mm), for the geometry reference
@@ -358,6 +357,11 @@ impl Scene {
         let widened = (0..prototypes.len())
             .map(|_| std::sync::OnceLock::new())
             .collect();
+        // Every prototype's grid has the levels of `texture.resolution` (a power of 2).
+        let levels = desc.texture.resolution.trailing_zeros() as usize + 1;
+        let shadow_areas = (0..prototypes.len())
+            .map(|_| (0..levels).map(|_| std::sync::OnceLock::new()).collect())
+            .collect();
         if volume {
             check_sparse_memory(&desc.texture, &prototypes)?;
         }
@@ -395,7 +399,7 @@ impl Scene {
             to_light: -desc.light.direction.normalize(),
             geometry,
             widened,
-            shadow_areas: Default::default(),
+            shadow_areas,
         })
     }
 
@@ -614,33 +618,20 @@ impl Scene {
         if !instances.iter().any(|i| i.blow_up > 1.0) {
             return None;
         }
-        // The tables this frame needs, each built once (in parallel over keys).
+        // The tables this frame needs, each built once (in parallel over keys; a
+        // table builds on one thread, so the same bytes whatever the count).
         let mut keys: Vec<(u32, u32)> = instances.iter().map(|i| (i.prototype, i.level)).collect();
         keys.sort_unstable();
         keys.dedup();
-        let missing: Vec<(u32, u32)> = {
-            let have = self.shadow_areas.lock().unwrap_or_else(|e| e.into_inner());
-            keys.iter()
-                .copied()
-                .filter(|k| !have.contains_key(k))
-                .collect()
-        };
-        let built: Vec<((u32, u32), Arc<crate::shadow::AreaTable>)> = missing
-            .par_iter()
-            .map(|&(p, level)| {
+        let table = |p: u32, level: u32| {
+            self.shadow_areas[p as usize][level as usize].get_or_init(|| {
                 let texture = self.cache.level(p, level).texture;
-                let fine_per_voxel = (1u64 << level) as f32;
-                let table = crate::shadow::AreaTable::build(&texture, fine_per_voxel, gamma);
-                ((p, level), Arc::new(table))
+                crate::shadow::AreaTable::build(&texture, (1u64 << level) as f32, gamma)
             })
-            .collect();
-        let tables = {
-            let mut have = self.shadow_areas.lock().unwrap_or_else(|e| e.into_inner());
-            have.extend(built);
-            keys.iter()
-                .map(|k| (*k, have[k].clone()))
-                .collect::<std::collections::HashMap<_, _>>()
         };
+        keys.par_iter().for_each(|&(p, level)| {
+            table(p, level);
+        });
         let centres: Vec<Vec3> = instances.iter().map(|i| i.bounds.center()).collect();
         let widened: Vec<bool> = instances.iter().map(|i| i.blow_up > 1.0).collect();
         let areas: Vec<f32> = instances
@@ -648,7 +639,7 @@ impl Scene {
             .map(|i| {
                 let fine_m = self.cache.frame(i.prototype).fine_voxel() * 1e-3;
                 let scale = i.density_scale / i.widening;
-                tables[&(i.prototype, i.level)].get(i.to_light) * scale * fine_m * fine_m
+                table(i.prototype, i.level).get(i.to_light) * scale * fine_m * fine_m
             })
             .collect();
         // At true size: a widened flake's bound is blown up by its widening.

@@ -185,11 +185,13 @@ fn the_same_mistake_gets_the_same_exit_code_from_every_subcommand() {
         let args = vec![sub.to_string(), c.clone(), "--no-such-flag".into()];
         assert_eq!(code(&args).0, Some(2), "{sub}");
     }
-    // A failure while running (the folder cannot be made under /proc): exit 1.
+    // A folder that takes no new file (under /proc): found before anything runs,
+    // exit 2 naming the flag (exit 1 stays for failures while running).
     let proc_dest = "/proc/snowfall-cannot-make-this";
     for args in with_dest(proc_dest) {
         let (code, err) = code(&args);
-        assert_eq!(code, Some(1), "{args:?}: {err}");
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains("cannot be written in"), "{args:?}: {err}");
     }
     // --help documents the codes, for every subcommand.
     for sub in ["render", "export", "inspect", "study", "select", "preview"] {

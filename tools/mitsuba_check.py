@@ -228,13 +228,14 @@ def split_by_material(obj_path, out_dir, faded=()):
 PASSES = 16
 
 
-def present(flake, opacity, k):
-    """Whether faded `flake` of `opacity` is in pass `k` of PASSES: in a share
-    `opacity` of the passes (stratified, from an offset hashed from its id), so the
-    average over the passes sees it as snowfall's stochastic transparency does: for
-    camera, shadow and sky rays alike."""
+def present(flake, opacity, k, passes=PASSES):
+    """Whether faded `flake` of `opacity` is in pass `k` of `passes`: in a share
+    `opacity` of the passes (stratified, from an offset hashed from its id, so that
+    different flakes are present in different passes), so the average over the
+    passes sees it as snowfall's stochastic transparency does: for camera, shadow
+    and sky rays alike."""
     u = ((flake * 2654435761) % 4294967296) / 4294967296.0
-    return ((k + u) / PASSES) % 1.0 < opacity
+    return (k / passes + u) % 1.0 < opacity
 
 
 def sampler_dict(sampler, spp, seed):
@@ -268,7 +269,7 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratifi
     meshes, centre = split_by_material(
         os.path.join(mesh_dir, s["mesh"]["file"]), mesh_dir, set(opacity)
     )
-    passes = PASSES if opacity and spp >= PASSES else 1
+    passes = min(PASSES, spp) if opacity else 1
     scene = {
         "type": "scene",
         # BSDF samples estimate the constant environment with little noise (for a
@@ -318,7 +319,7 @@ def mitsuba_image(scene_json, mesh_dir, spp, ambient, variant, sampler="stratifi
         shapes["sensor"] = dict(scene["sensor"])
         shapes["sensor"]["sampler"] = sampler_dict(sampler, spp // passes, seed * passes + k)
         for i, ((name, flake), path) in enumerate(sorted(meshes.items(), key=lambda kv: str(kv[0]))):
-            if flake is not None and not present(flake, opacity[flake], k):
+            if flake is not None and not present(flake, opacity[flake], k, passes):
                 continue
             front, back = materials.get(name, [[1.0] * 3, [1.0] * 3])
             shapes[f"mesh_{i}"] = {

@@ -258,8 +258,9 @@ pub struct RenderDesc {
 pub enum ShadowMethod {
     /// A ray toward the light from each sample, marched through every flake it meets.
     Rays,
-    /// The flakes within a short reach marched as `Rays`, the rest from a per-frame
-    /// grid of optical depth toward the light (`src/shadow.rs`).
+    /// The widened (sub-pixel) flakes' shadows from a per-frame grid of optical
+    /// depth toward the light (`src/shadow.rs`); marched flakes still march their
+    /// rays through the other marched flakes.
     Grid,
 }
 

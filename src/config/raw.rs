@@ -771,14 +771,7 @@ fn plural(n: usize) -> &'static str {
 }
 
 fn truncate(s: &str) -> String {
-    const MAX: usize = 40;
-    if s.chars().count() <= MAX {
-        s.to_string()
-    } else {
-        let mut t: String = s.chars().take(MAX).collect();
-        t.push_str("...");
-        t
-    }
+    crate::error::clip_to(s, 40)
 }
 
 /// A number for messages: plain decimals for ordinary magnitudes, `1e7` style beyond.

@@ -345,7 +345,7 @@ fn in_shadow(
 }
 
 /// Whether `sray` (camera-relative world, unit direction) meets a triangle of a flake
-/// other than `instance` that is present for the camera sample of `key`.
+/// other than `instance` that is present for the camera sample `at`.
 fn blocked_by_others(
     scene: &Scene,
     frame: &Frame,

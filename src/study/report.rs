@@ -1950,8 +1950,6 @@ fn write_gamma(
     Ok(())
 }
 
-/// The data rows of `path` whose first field is `key`, if its header is `header`
-/// and every row has that key (a table of one run).
 /// A number field of a CSV this module wrote: empty is NaN (no value, see [`g`]).
 fn value(field: &str) -> Option<f64> {
     if field.is_empty() {
@@ -1961,6 +1959,8 @@ fn value(field: &str) -> Option<f64> {
     }
 }
 
+/// The data rows of `path` whose first field is `key`, if its header is `header`
+/// and every row has that key (a table of one run).
 fn keyed_rows(path: &Path, header: &str, key: &str) -> Option<Vec<Vec<String>>> {
     let text = crate::files::read_text_capped(path, crate::files::MAX_RESULT_BYTES).ok()?;
     let mut lines = text.lines();

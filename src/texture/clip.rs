@@ -464,23 +464,7 @@ fn sweep_events(polys: &[Vec<Vec2>]) -> Vec<f64> {
 fn union_length(polys: &[Vec<Vec2>], x: f64, intervals: &mut Vec<(f64, f64)>) -> f64 {
     intervals.clear();
     intervals.extend(polys.iter().filter_map(|p| cross_section(p, x)));
-    intervals.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut length = 0.0;
-    let mut cur: Option<(f64, f64)> = None;
-    for &(lo, hi) in intervals.iter() {
-        match cur {
-            Some((clo, chi)) if lo <= chi => cur = Some((clo, chi.max(hi))),
-            Some((clo, chi)) => {
-                length += chi - clo;
-                cur = Some((lo, hi));
-            }
-            None => cur = Some((lo, hi)),
-        }
-    }
-    if let Some((clo, chi)) = cur {
-        length += chi - clo;
-    }
-    length
+    merged_length(intervals)
 }
 
 /// The interval `[y_lo, y_hi]` where the vertical line at `x` crosses convex `poly`.
