@@ -201,12 +201,20 @@ impl TextureCache {
                 self.directions(n);
             });
         }
+        if self.method == Method::Isotropic {
+            // Each prototype's voxelization first, one task per prototype: it builds
+            // in parallel itself inside its OnceLock, and a thread that waits in it
+            // must not steal another level's task of the same prototype and wait on
+            // the same lock again (a deadlock: seen with 8 threads).
+            let mut protos: Vec<u32> = missing.iter().map(|k| k.0).collect();
+            protos.dedup();
+            protos.par_iter().for_each(|&p| {
+                self.voxelization(p);
+            });
+        }
         let built: Vec<((u32, u32), Arc<Texture>, BuildRecord)> = missing
             .par_iter()
             .map(|&(p, level)| {
-                if self.method == Method::Isotropic {
-                    self.voxelization(p);
-                }
                 let start = Instant::now();
                 let tex = self.build(p, level).into_storage(self.texture.storage);
                 let record = BuildRecord {
