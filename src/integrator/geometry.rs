@@ -16,7 +16,7 @@
 //! The texture renderer fades a flake in over `[near, 1.5 near]` and out over the
 //! last tenth of `[near, far]` by scaling its density (`Scene::fade`). Here a flake
 //! of fade `f < 1` is present for a camera sample with probability `f` (stochastic
-//! transparency, stratified over the pixel's samples, see [`present`]), so over a
+//! transparency, stratified over the pixel's samples, see `present`), so over a
 //! pixel's samples it covers `f` of what it would cover whole.
 //! The shadow and sky rays of a sample see the same flakes as its camera ray. For
 //! this renderer an instance's `density_scale` is its fade alone (no calibration,
