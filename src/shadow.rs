@@ -146,11 +146,15 @@ impl ShadowGrid {
         }
         let inv_area = 1.0 / (cell * cell);
         let per_slab = SIDE * SIDE;
+        // Each slab's deposits straight into its own layer of the table (the slabs in
+        // parallel, each slab's deposits in instance order), then summed in place
+        // from the top: no second copy of the layers.
         let sums = |far: bool| {
-            let layers: Vec<Vec<f32>> = slab_of
-                .par_iter()
-                .map(|ids| {
-                    let mut layer = vec![0.0f32; per_slab];
+            let mut above = vec![0.0f32; per_slab * (SLABS + 1)];
+            above
+                .par_chunks_mut(per_slab)
+                .zip(slab_of.par_iter())
+                .for_each(|(layer, ids)| {
                     for &i in ids {
                         let i = i as usize;
                         let a = areas[i] * inv_area;
@@ -162,15 +166,11 @@ impl ShadowGrid {
                             layer[n] += a * wt;
                         }
                     }
-                    layer
-                })
-                .collect();
-            let mut above = vec![0.0f32; per_slab * (SLABS + 1)];
+                });
             for k in (0..SLABS).rev() {
                 let (below, top) = above.split_at_mut((k + 1) * per_slab);
-                let here = &mut below[k * per_slab..];
-                for n in 0..per_slab {
-                    here[n] = top[n] + layers[k][n];
+                for (here, up) in below[k * per_slab..].iter_mut().zip(&top[..per_slab]) {
+                    *here += *up;
                 }
             }
             above
