@@ -5,7 +5,17 @@
 //! every flake position is taken relative to it, so a scene placed at 1e6 m keeps the
 //! precision of one placed at the origin.
 //!
-//! TOML read (via `config`): `[camera] position, target, up, fov_deg`, `[output] width, height`.
+//! With `camera.aperture_f > 0` the camera is a thin lens (docs/method.md §18): a
+//! ray of pixel `p` leaves a point of the lens disc of radius `R = focal_length / (2
+//! aperture_f)` (in the plane of `right` and `up` through the eye) toward the point
+//! where the pinhole ray of `p` crosses the plane in focus, `focus_distance` along
+//! the view. A point at depth `z` is then blurred over a disc of world radius
+//! `R |z - f| / f` about the pinhole ray, whose diameter in pixels is the thin lens's
+//! circle of confusion `A |z - f| / (z f) * height / (2 tan(fov / 2))` (`A = 2R`,
+//! with `fov_deg` the field of view when in focus).
+//!
+//! TOML read (via `config`): `[camera] position, target, up, fov_deg, aperture_f,
+//! focal_length_mm, focus_distance`, `[output] width, height`.
 
 use glam::{DVec3, Vec3};
 
@@ -21,6 +31,10 @@ pub struct Camera {
     pub height: u32,
     /// `tan(fov / 2)` of the vertical field of view.
     pub tan_half: f32,
+    /// The thin lens's aperture radius, metres (0: the pinhole).
+    pub lens_radius: f32,
+    /// The distance in focus along `forward`, metres.
+    pub focus: f32,
 }
 
 /// The camera's unit frame `(forward, right, up)`: `forward` along `target -
@@ -52,7 +66,40 @@ impl Camera {
             width: output.width,
             height: output.height,
             tan_half: (desc.fov_deg.to_radians() * 0.5).tan(),
+            lens_radius: if desc.aperture_f > 0.0 {
+                0.5e-3 * desc.focal_length_mm / desc.aperture_f
+            } else {
+                0.0
+            },
+            focus: desc.focus_distance,
         }
+    }
+
+    /// The ray through image point `(x, y)` from the point `lens` of the unit disc
+    /// (scaled to the aperture): toward where the pinhole ray meets the plane in
+    /// focus. The pinhole ray itself without a lens or at the disc's centre.
+    pub fn lens_ray(&self, x: f32, y: f32, lens: glam::Vec2) -> Ray {
+        let pinhole = self.ray(x, y);
+        if self.lens_radius <= 0.0 || lens == glam::Vec2::ZERO {
+            return pinhole;
+        }
+        let focus = pinhole.dir * (self.focus / pinhole.dir.dot(self.forward));
+        let origin = (self.right * lens.x + self.up * lens.y) * self.lens_radius;
+        Ray::new(origin, (focus - origin).normalize())
+    }
+
+    /// World radius (metres) at depth `z` (along `forward`) of the disc that a
+    /// pixel's lens rays cover about its pinhole ray: `R |z - f| / f`.
+    pub fn blur_radius(&self, z: f32) -> f32 {
+        self.lens_radius * (z - self.focus).abs() / self.focus
+    }
+
+    /// The circle of confusion's diameter in pixels of a point at depth `z`.
+    pub fn coc_px(&self, z: f32) -> f32 {
+        if self.lens_radius <= 0.0 {
+            return 0.0;
+        }
+        2.0 * self.blur_radius(z) / self.footprint(z.max(1e-9))
     }
 
     pub fn aspect(&self) -> f32 {
@@ -167,6 +214,10 @@ mod tests {
                 fov_deg: 30.0,
                 near: 0.01,
                 far: 10.0,
+                shutter: 0.0,
+                aperture_f: 0.0,
+                focal_length_mm: 50.0,
+                focus_distance: 1.0,
             },
             &output(64, 48),
         );
@@ -190,6 +241,10 @@ mod tests {
                 fov_deg: 90.0,
                 near: 0.1,
                 far: 10.0,
+                shutter: 0.0,
+                aperture_f: 0.0,
+                focal_length_mm: 50.0,
+                focus_distance: 1.0,
             },
             &output(200, 100),
         )

@@ -487,6 +487,20 @@ impl FallModel {
         }
     }
 
+    /// A bound (m/s) on the speed of a flake of steady `drift`: the drift, the
+    /// gusts' peak on both axes and the fastest sway.
+    pub fn speed_bound(&self, drift: DVec3) -> f64 {
+        let axis = |a: usize| -> f64 { self.gusts[a].iter().map(|g| g.amplitude.abs()).sum() };
+        let sway = f64::from(finite_or(self.desc.sway, 0.0)).abs() * TAU
+            / (0.8 * f64::from(positive_or(self.desc.sway_period, 1.0)));
+        let bound = drift.length() + axis(0) + axis(1) + sway;
+        if bound.is_finite() {
+            bound
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// The steady drift (m/s) of a flake of terminal velocity `speed` (before
     /// `speed_scale`): the wind plus its fall.
     pub fn drift(&self, speed: f32) -> DVec3 {
@@ -620,6 +634,10 @@ mod tests {
             fov_deg: 50.0,
             near: 0.2,
             far: 12.0,
+            shutter: 0.0,
+            aperture_f: 0.0,
+            focal_length_mm: 50.0,
+            focus_distance: 1.0,
         }
     }
 

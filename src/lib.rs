@@ -40,6 +40,7 @@
 
 #[doc(hidden)]
 pub mod accel;
+pub mod blur;
 pub mod cache;
 pub(crate) mod camera;
 #[doc(hidden)]

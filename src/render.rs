@@ -191,18 +191,49 @@ fn render_pixels(
             s.composite()
         }
     };
+    // Motion blur and depth of field (crate::blur): the geometry renderer draws a
+    // time and a lens point for each of its samples; the volume renderer takes
+    // several samples only in the pixels whose ray meets a flake whose blur it
+    // samples, one ray elsewhere.
+    let (blur_time, blur_lens) = (
+        scene.desc.camera.shutter > 0.0,
+        scene.camera.lens_radius > 0.0,
+    );
+    let geometry = matches!(integrator, Integrator::Geometry { .. });
+    let volume_blur = !geometry && frame.instances.iter().any(|i| i.blur > 0.0);
+    let geometry_blur = geometry && (blur_time || blur_lens);
+    let cap = scene.desc.render.max_blur_samples;
     film.pixels
         .par_chunks_mut(w as usize)
         .zip(var_rows.par_iter_mut().zip(more_rows.par_iter_mut()))
         .enumerate()
         .for_each_init(
-            || (Scratch::default(), Vec::new(), Vec::new()),
-            |(scratch, offsets, samples), (y, (row, (var_row, more_row)))| {
+            || (Scratch::default(), Vec::new(), Vec::new(), Vec::new()),
+            |(scratch, offsets, samples, blurs), (y, (row, (var_row, more_row)))| {
                 for (x, px) in row.iter_mut().enumerate() {
-                    if spp == 1 {
-                        let ray = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
-                        let at = PixelSample::new(seed, frame.index, (x as u32, y as u32), 0);
-                        let s = integrator.sample(scene, frame, &ray, at, extras.level, scratch);
+                    let pixel = (x as u32, y as u32);
+                    let centre = scene.camera.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    let n = if spp > 1 {
+                        spp
+                    } else if volume_blur {
+                        crate::blur::count_for(
+                            crate::integrator::volume::blur_met(frame, &centre),
+                            scene.desc.render.blur_sample_factor,
+                            cap,
+                        )
+                    } else {
+                        1
+                    };
+                    if n == 1 && !geometry_blur {
+                        let at = PixelSample::new(seed, frame.index, pixel, 0);
+                        let s = integrator.sample(
+                            scene,
+                            frame,
+                            (&centre, None),
+                            at,
+                            extras.level,
+                            scratch,
+                        );
                         *px = colour(&s);
                         if any_extra {
                             more_row[x] = PixelExtras {
@@ -216,18 +247,58 @@ fn render_pixels(
                     crate::integrator::geometry::sample_offsets(
                         seed,
                         frame.index,
-                        (x as u32, y as u32),
+                        pixel,
                         spp,
                         offsets,
                     );
+                    if blur_time || blur_lens {
+                        crate::blur::samples(
+                            seed,
+                            frame.index,
+                            pixel,
+                            n,
+                            (blur_time, blur_lens),
+                            blurs,
+                        );
+                    } else {
+                        blurs.clear();
+                        blurs.resize(n as usize, crate::blur::BlurSample::STILL);
+                    }
+                    if volume_blur {
+                        // The splats are crossed along the pinhole ray by every sample:
+                        // once for the pixel.
+                        crate::integrator::volume::prime_splats(
+                            scene,
+                            frame,
+                            centre.dir,
+                            &mut scratch.volume,
+                        );
+                    }
                     let mut sum = glam::Vec3::ZERO;
                     let mut moments = crate::metrics::Moments::default();
                     samples.clear();
-                    for (i, &(u, v)) in offsets.iter().enumerate() {
-                        let ray = scene.camera.ray(x as f32 + u, y as f32 + v);
-                        let at =
-                            PixelSample::new(seed, frame.index, (x as u32, y as u32), i as u32);
-                        let s = integrator.sample(scene, frame, &ray, at, extras.level, scratch);
+                    for (i, &b) in blurs.iter().enumerate() {
+                        // The geometry renderer's samples spread over the pixel; the
+                        // volume renderer's stay on its centre (one ray per pixel,
+                        // several only in time and on the lens).
+                        let (u, v) = offsets
+                            .get(i)
+                            .copied()
+                            .filter(|_| spp > 1)
+                            .unwrap_or((0.5, 0.5));
+                        let (fx, fy) = (x as f32 + u, y as f32 + v);
+                        let ray = scene.camera.lens_ray(fx, fy, b.lens);
+                        let pinhole = scene.camera.ray(fx, fy).dir;
+                        let mut at = PixelSample::new(seed, frame.index, pixel, i as u32);
+                        at.shift = b.shift;
+                        let s = integrator.sample(
+                            scene,
+                            frame,
+                            (&ray, Some(pinhole)),
+                            at,
+                            extras.level,
+                            scratch,
+                        );
                         let l = colour(&s);
                         sum += l;
                         if variance {
@@ -237,7 +308,10 @@ fn render_pixels(
                             samples.push(s);
                         }
                     }
-                    *px = sum / spp as f32;
+                    if volume_blur {
+                        crate::integrator::volume::unprime_splats(&mut scratch.volume);
+                    }
+                    *px = sum / n as f32;
                     if variance {
                         var_row[x] = moments.variance_of_mean();
                     }

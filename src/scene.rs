@@ -224,6 +224,58 @@ pub struct Instance {
     /// drawn at the other of its two blended levels (each twin's `density_scale`
     /// carries its weight); they shade and shadow as one flake.
     pub twin: Option<u32>,
+    /// For a flake whose blur is sampled ([`BlurKind::Sampled`], and every moving
+    /// flake of the geometry renderer): its displacement over the open shutter
+    /// (camera-relative world, metres); a camera sample at `shift` sees it `shift *
+    /// sweep` from where the frame places it. Zero otherwise.
+    pub sweep: Vec3,
+    /// For a flake whose blur is sampled: that blur (the larger of its streak and
+    /// its circle of confusion) over its own size, both in pixels, which sets how
+    /// many samples a pixel meeting it takes ([`crate::blur::count_for`]). 0
+    /// otherwise.
+    pub blur: f32,
+}
+
+/// How a flake moves over the open shutter (`camera.shutter`): the displacement of
+/// its centre from the shutter's opening to its closing (camera-relative world,
+/// metres), and how far its path bends from that straight line (the distance from
+/// the frame's position to the chord's midpoint).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Motion {
+    pub sweep: Vec3,
+    pub bend: f32,
+}
+
+impl Motion {
+    /// A motion with every component finite (a non-finite one is no motion).
+    fn checked(sweep: Vec3, bend: f32) -> Motion {
+        if sweep.is_finite() && bend.is_finite() {
+            Motion { sweep, bend }
+        } else {
+            Motion::default()
+        }
+    }
+
+    fn is_still(&self) -> bool {
+        self.sweep == Vec3::ZERO && self.bend == 0.0
+    }
+}
+
+/// How many times its sweep and its lens blur radius a blurred flake's bound may
+/// reach beyond its still bound (see `Scene::blur_margin`).
+const BLUR_REACH: f32 = 3.5;
+
+/// How the volume renderer draws a flake's motion blur and defocus (docs/method.md
+/// §18).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BlurKind {
+    /// At the frame's time through the lens centre (no blur, or too little to see).
+    Still,
+    /// A widened flake's blob stretched along its sweep and widened to its circle of
+    /// confusion, in closed form.
+    Analytic,
+    /// Time and lens sampled per pixel.
+    Sampled,
 }
 
 /// The level (or two) a flake is drawn at, from [`Scene::pick_levels`].
@@ -422,16 +474,31 @@ impl Scene {
     /// The flakes that may be in view at time `t` ([`crate::cull`]), in id order.
     fn candidates(&self, t: f64) -> Vec<u32> {
         // Per prototype, its half extent and coarsest voxel (metres).
-        let sizes: Vec<(f64, f64)> = (0..self.snow_prototypes)
+        // With a shutter, how far a flake may move from its frame position (half the
+        // shutter at its fastest), and with a lens, how far its blur reaches.
+        let h = 0.5 * self.shutter_seconds();
+        let sizes: Vec<(f64, f64, f64)> = (0..self.snow_prototypes)
             .map(|p| {
                 let f = self.cache.frame(p);
                 let fine = f.fine_voxel() as f64 * 1e-3;
+                let proto = &self.prototypes[p as usize];
+                let moving = if h > 0.0 {
+                    let drift = self
+                        .fall
+                        .drift(terminal_velocity(proto.kind, proto.size_mm));
+                    h * self.fall.speed_bound(drift)
+                } else {
+                    0.0
+                };
                 (
                     f.half_extent as f64 * 1e-3,
                     fine * (1u64 << (f.levels() - 1)) as f64,
+                    moving,
                 )
             })
             .collect();
+        let lens = self.camera.lens_radius as f64;
+        let focus = self.camera.focus as f64;
         self.cells.candidates(
             &self.fall,
             &self.camera,
@@ -439,8 +506,15 @@ impl Scene {
             self.desc.camera.far,
             t,
             |p, d| {
-                let (half, coarsest) = sizes[p];
-                crate::cull::bound_radius(&self.camera, half, coarsest, d)
+                let (half, coarsest, moving) = sizes[p];
+                // The lens's blur radius at any depth up to d: R |z - f| / f <= R (d + f) / f.
+                let blur = if lens > 0.0 {
+                    lens * (d + focus) / focus
+                } else {
+                    0.0
+                };
+                let reach = BLUR_REACH as f64 * (2.0 * moving + blur);
+                crate::cull::bound_radius(&self.camera, half, coarsest, d) + reach
             },
         )
     }
@@ -675,7 +749,8 @@ impl Scene {
             .filter_map(|&id| {
                 let flake = self.flake(id);
                 let rel = self.relative_position(&flake.path, t);
-                self.visible_level(flake.prototype, rel, forced)
+                let motion = self.flake_motion(&flake.path, t);
+                self.visible_level(flake.prototype, rel, forced, self.blur_margin(rel, motion))
                     .map(|pick| (id, flake.prototype, rel, pick))
             })
             .collect();
@@ -683,7 +758,11 @@ impl Scene {
         let mut placed_objects = Vec::new();
         for (j, o) in self.objects.iter().enumerate() {
             let (rel, rotation) = self.object_pose(&o.desc, t);
-            if let Some(pick) = self.visible_level(o.prototype, rel, o.desc.level.or(forced)) {
+            let motion = self.object_motion(&o.desc);
+            let margin = self.blur_margin(rel, motion);
+            if let Some(pick) =
+                self.visible_level(o.prototype, rel, o.desc.level.or(forced), margin)
+            {
                 placed_objects.push((j, rel, rotation, pick));
             }
         }
@@ -754,16 +833,21 @@ impl Scene {
             .flat_map_iter(|&(id, p, rel, pick)| {
                 let flake = self.flake(id);
                 let rotation: Quat = self.fall.rotation(&flake.path, t);
-                pair(self.make_instances((id, p), rel, rotation, pick, fade))
+                let motion = self.flake_motion(&flake.path, t);
+                pair(self.make_instances((id, p), (rel, rotation, motion), pick, fade))
             })
             .collect();
         drop(placed);
         let first_object = self.flake_count;
         for &(j, rel, rotation, pick) in &placed_objects {
             let id = (first_object + j as u32, self.objects[j].prototype);
-            instances.extend(pair(
-                self.make_instances(id, rel, rotation, pick, |inst| inst),
-            ));
+            let motion = self.object_motion(&self.objects[j].desc);
+            instances.extend(pair(self.make_instances(
+                id,
+                (rel, rotation, motion),
+                pick,
+                |inst| inst,
+            )));
         }
         let mut i = 0;
         while i < instances.len() {
@@ -786,18 +870,24 @@ impl Scene {
     fn make_instances(
         &self,
         (flake, p): (u32, u32),
-        rel: Vec3,
-        rotation: Quat,
+        (rel, rotation, motion): (Vec3, Quat, Motion),
         pick: LevelPick,
         finish: impl Fn(Instance) -> Instance,
     ) -> (Instance, Option<Instance>) {
-        let first = finish(self.instance(flake, p, rel, rotation, pick.level, pick.blow_up));
+        let first = finish(self.instance_moving(
+            flake,
+            p,
+            (rel, rotation, motion),
+            pick.level,
+            pick.blow_up,
+        ));
         let Some((level, w)) = pick.blend else {
             return (first, None);
         };
         let mut finer = first;
         finer.density_scale *= 1.0 - w;
-        let mut coarser = finish(self.instance(flake, p, rel, rotation, level, 1.0));
+        let mut coarser =
+            finish(self.instance_moving(flake, p, (rel, rotation, motion), level, 1.0));
         coarser.density_scale *= w;
         (finer, Some(coarser))
     }
@@ -822,7 +912,13 @@ impl Scene {
     /// far an object has moved) or outside the view. `forced` (`texture.level` or an
     /// object's `level`) replaces the level picked by footprint (see
     /// [`Scene::pick_levels`]). Levels are blended for the volume renderer only.
-    fn visible_level(&self, p: u32, rel: Vec3, forced: Option<u32>) -> Option<LevelPick> {
+    fn visible_level(
+        &self,
+        p: u32,
+        rel: Vec3,
+        forced: Option<u32>,
+        margin: f32,
+    ) -> Option<LevelPick> {
         let cam = &self.desc.camera;
         let distance = rel.length();
         if !(distance >= cam.near && distance <= cam.far) {
@@ -848,7 +944,83 @@ impl Scene {
         if let Some((level, _)) = pick.blend {
             radius = radius.max(radius_m(level));
         }
-        self.camera.sees_sphere(rel, radius).then_some(pick)
+        self.camera
+            .sees_sphere(rel, radius + margin)
+            .then_some(pick)
+    }
+
+    /// The shutter's length in seconds: `camera.shutter / fps`.
+    pub fn shutter_seconds(&self) -> f64 {
+        self.desc.camera.shutter as f64 / self.desc.output.fps as f64
+    }
+
+    /// Flake `path`'s motion over the shutter about time `t`, from its closed-form
+    /// path (unwrapped, so a flake that wraps around the region moves as it falls);
+    /// none without a shutter.
+    pub fn flake_motion(&self, path: &FallPath, t: f64) -> Motion {
+        let h = 0.5 * self.shutter_seconds();
+        if h.is_nan() || h <= 0.0 {
+            return Motion::default();
+        }
+        let open = self.fall.position_unwrapped(path, t - h);
+        let close = self.fall.position_unwrapped(path, t + h);
+        let mid = self.fall.position_unwrapped(path, t);
+        Motion::checked(
+            (close - open).as_vec3(),
+            (mid - 0.5 * (open + close)).length() as f32,
+        )
+    }
+
+    /// Instance `inst`'s pose at `shift` of frame `index`'s shutter, exactly from its
+    /// closed-form path (the fall path's position and tumble, or a placed object's
+    /// velocity and spin): camera-relative world to flake space (mm), and the unit
+    /// direction toward the light in flake space. The frame's own pose at shift 0
+    /// or for a flake that does not move. What the geometry renderer traces.
+    pub fn pose_at(&self, inst: &Instance, index: u32, shift: f32) -> (Affine3A, Vec3) {
+        if shift == 0.0 || inst.sweep == Vec3::ZERO {
+            return (inst.flake_from_world, inst.to_light);
+        }
+        let t = self.time(index);
+        let ts = t + shift as f64 * self.shutter_seconds();
+        let (rel, rotation) = match inst.flake.checked_sub(self.flake_count) {
+            Some(j) => self.object_pose(&self.objects[j as usize].desc, ts),
+            None => {
+                let path = self.flake(inst.flake).path;
+                let moved = self.fall.position_unwrapped(&path, ts)
+                    - self.fall.position_unwrapped(&path, t);
+                (
+                    self.relative_position(&path, t) + moved.as_vec3(),
+                    self.fall.rotation(&path, ts),
+                )
+            }
+        };
+        let flake_from_world =
+            Affine3A::from_scale_rotation_translation(Vec3::splat(1e-3), rotation, rel).inverse();
+        (flake_from_world, rotation.inverse() * self.to_light)
+    }
+
+    /// A placed object's motion over the shutter: its velocity times the shutter.
+    pub fn object_motion(&self, o: &ObjectDesc) -> Motion {
+        let s = self.shutter_seconds();
+        if s.is_nan() || s <= 0.0 {
+            return Motion::default();
+        }
+        Motion::checked((o.velocity.as_dvec3() * s).as_vec3(), 0.0)
+    }
+
+    /// How much farther than its still bound a flake at camera-relative `rel` moving
+    /// by `motion` may reach over the shutter and the lens: a sampled flake half its
+    /// sweep, its bend and the lens's blur radius at its depth; a widened blob drawn
+    /// as a streak and a disc (its hat's support is about 2.6 times its spread) up
+    /// to twice its sweep and 3.5 times that radius.
+    fn blur_margin(&self, rel: Vec3, motion: Motion) -> f32 {
+        let lens = if self.camera.lens_radius > 0.0 {
+            self.camera
+                .blur_radius(rel.dot(self.camera.forward).max(0.0))
+        } else {
+            0.0
+        };
+        BLUR_REACH * (motion.sweep.length() + lens) + motion.bend
     }
 
     /// Camera-relative position and orientation of a placed object at time `t`:
@@ -896,24 +1068,131 @@ impl Scene {
         level: u32,
         k: f32,
     ) -> Instance {
+        self.instance_moving(flake, p, (rel, rotation, Motion::default()), level, k)
+    }
+
+    /// How the volume renderer draws the blur of a flake of prototype `p` at
+    /// camera-relative `rel` moving by `motion`, widened `k` times (docs/method.md
+    /// §18), and its blur over its size: the blur is the larger of its streak (its
+    /// sweep across the view) and its circle of confusion, the size its true
+    /// diameter, at least a pixel, both in pixels. Widened flakes are drawn in
+    /// closed form (with `render.blur_analytic`); a marched flake is sampled when
+    /// its blur is more than half a pixel and more than `render.blur_threshold` of
+    /// its size.
+    pub fn blur_kind(&self, p: u32, rel: Vec3, motion: Motion, k: f32) -> (BlurKind, f32) {
+        if motion.is_still() && self.camera.lens_radius <= 0.0 {
+            return (BlurKind::Still, 0.0);
+        }
+        let distance = rel.length().max(1e-9);
+        let footprint = self.camera.footprint(distance);
+        let view = rel / distance;
+        let across = motion.sweep - view * motion.sweep.dot(view);
+        let streak_px = across.length() / footprint;
+        let coc_px = self.camera.coc_px(rel.dot(self.camera.forward).max(1e-9));
+        let blur_px = streak_px.max(coc_px);
+        let render = &self.desc.render;
+        let size_px = 2.0 * self.cache.frame(p).half_extent * 1e-3 / footprint;
+        let ratio = blur_px / size_px.max(1.0);
+        if self.desc.render.renderer == Renderer::Geometry {
+            return (BlurKind::Sampled, ratio);
+        }
+        if k > 1.0 && render.blur_analytic {
+            return (BlurKind::Analytic, ratio);
+        }
+        if blur_px > 0.5 && blur_px > render.blur_threshold * size_px {
+            (BlurKind::Sampled, ratio)
+        } else {
+            (BlurKind::Still, ratio)
+        }
+    }
+
+    /// [`Scene::instance`] moving by `motion` over the shutter: drawn as
+    /// [`Scene::blur_kind`] says (a widened blob stretched and widened in closed
+    /// form, or its sweep kept for sampling, its bound covering the whole shutter and
+    /// the lens's reach).
+    pub fn instance_moving(
+        &self,
+        flake: u32,
+        p: u32,
+        (rel, rotation, motion): (Vec3, Quat, Motion),
+        level: u32,
+        k: f32,
+    ) -> Instance {
+        let (kind, blur) = self.blur_kind(p, rel, motion, k);
         let frame = self.cache.frame(p);
         let built =
             (self.desc.render.renderer == Renderer::Volume).then(|| self.cache.level(p, level));
         let texture = built.as_ref().map(|l| l.texture.clone());
         let core = frame.level_resolution(level);
         let n = core + 2 * frame.halo(level);
+        // A widened flake's blur in closed form (docs/method.md §18): its blob
+        // widened so that its spread matches the still blob's convolved with the
+        // circle of confusion (second moments: a hat of width w spreads w^2 / 6 per
+        // axis, a disc of diameter C, C^2 / 16), then stretched along its sweep M by
+        // L = sqrt(1 + M^2 / (2 w^2)) (a segment spreads M^2 / 12), no farther than
+        // a third of its distance, as the widening itself.
+        let (k, stretch) = if kind == BlurKind::Analytic {
+            let w = 2.0 * frame.half_extent * 1e-3 * k / core as f32;
+            let z = rel.dot(self.camera.forward).max(1e-9);
+            let coc = 2.0 * self.camera.blur_radius(z);
+            let widest = (rel.length() / (3.0 * 2.6 * w)).max(1.0);
+            let grow = ((w * w + 0.375 * coc * coc).sqrt() / w).clamp(1.0, widest);
+            let w = w * grow;
+            let m = motion.sweep.length();
+            let l = (1.0 + m * m / (2.0 * w * w)).sqrt().clamp(1.0, widest);
+            (k * grow, (l > 1.0).then(|| (motion.sweep / m, l)))
+        } else {
+            (k, None)
+        };
         // Voxel edge in metres; the grid [0, n]^3 is centred on the flake.
         let voxel_m = 2.0 * frame.half_extent * 1e-3 * k / core as f32;
         let half_m = 0.5 * voxel_m * n as f32;
-        // world = rel + R * (voxel_m * (g - n/2)).
-        let world_from_grid = Affine3A::from_scale_rotation_translation(
-            Vec3::splat(voxel_m),
-            rotation,
-            rel - rotation * Vec3::splat(half_m),
-        );
-        let r = Mat3::from_quat(rotation);
+        // world = rel + S R (voxel_m (g - n/2)), S the stretch along the sweep (the
+        // identity unless drawn as a streak).
+        let s_matrix = stretch.map_or(Mat3::IDENTITY, |(axis, l)| {
+            Mat3::IDENTITY
+                + Mat3::from_cols(axis * axis.x, axis * axis.y, axis * axis.z) * (l - 1.0)
+        });
+        let r = s_matrix * Mat3::from_quat(rotation);
+        let world_from_grid = if stretch.is_some() {
+            let linear = r * voxel_m;
+            Affine3A::from_mat3_translation(linear, rel - linear * Vec3::splat(0.5 * n as f32))
+        } else {
+            Affine3A::from_scale_rotation_translation(
+                Vec3::splat(voxel_m),
+                rotation,
+                rel - rotation * Vec3::splat(half_m),
+            )
+        };
         let abs = Mat3::from_cols(r.x_axis.abs(), r.y_axis.abs(), r.z_axis.abs());
-        let ext = abs * Vec3::splat(half_m);
+        let mut ext = abs * Vec3::splat(half_m);
+        // Drawn moving (sampled here, or traced at each sample's time by the
+        // geometry renderer, which also turns it): the bound covers the whole
+        // shutter, and for a sampled flake the lens's reach at its depth, so that the
+        // pixel's own ray finds every flake its lens rays may meet.
+        let (sweep, bounds) = if kind == BlurKind::Sampled {
+            if self.desc.render.renderer == Renderer::Geometry
+                && self.desc.fall.tumble_deg_per_s > 0.0
+            {
+                ext = Vec3::splat(half_m * 3f32.sqrt());
+            }
+            let reach = ext
+                + Vec3::splat(
+                    motion.bend
+                        + self
+                            .camera
+                            .blur_radius(rel.dot(self.camera.forward).max(0.0)),
+                );
+            let half = 0.5 * motion.sweep;
+            let a = Bounds::new(rel - half - reach, rel - half + reach);
+            let b = Bounds::new(rel + half - reach, rel + half + reach);
+            (
+                motion.sweep,
+                Bounds::new(a.min.min(b.min), a.max.max(b.max)),
+            )
+        } else {
+            (Vec3::ZERO, Bounds::new(rel - ext, rel + ext))
+        };
         // A widened flake's density factor, from the optical depths its level shows
         // along the view: the direction from the camera to its centre, in grid space.
         // A calibrated coarse level's factor along the same view (docs/method.md §10),
@@ -933,6 +1212,14 @@ impl Scene {
             });
         let fine_per_voxel = (1u64 << level) as f32;
         let gamma = self.desc.shading.gamma;
+        // The stretch multiplies the area the blob shows the eye by `L |S^-1 v|` (v
+        // the unit view): L across the view, 1 along it. The widening keeps the light
+        // over `k^2` times the area; with the stretch, over `(k area)^2`.
+        let area = stretch.map_or(1.0, |(axis, l)| {
+            let v = rel.normalize_or_zero();
+            let inv_v = v + axis * (axis.dot(v) * (1.0 / l - 1.0));
+            (l * inv_v.length()).max(1.0).sqrt()
+        });
         let (widening, self_light) = match &texture {
             Some(t) if k > 1.0 && crate::texture::blob::is_blob(t) => {
                 // The one-voxel level in closed form (texture::blob): its value along
@@ -943,14 +1230,14 @@ impl Scene {
                 let a = gamma * v * calibration * fine_per_voxel;
                 let table = self.widened_table(p, level);
                 (
-                    crate::texture::blob::widening_table().scale(view, a, k),
+                    crate::texture::blob::widening_table().scale(view, a, k * area),
                     table.get(view, to_light),
                 )
             }
             Some(t) if k > 1.0 => {
                 let mut depths = depths_along(t, fine_per_voxel, view, &mut Vec::new());
                 depths.iter_mut().for_each(|d| *d *= calibration);
-                (widening_scale(&depths, gamma, k), 1.0)
+                (widening_scale(&depths, gamma, k * area), 1.0)
             }
             _ => (1.0, 1.0),
         };
@@ -980,8 +1267,10 @@ impl Scene {
             light_weights: std::sync::OnceLock::new(),
             sky,
             distance: rel.length(),
-            bounds: Bounds::new(rel - ext, rel + ext),
+            bounds,
             twin: None,
+            sweep,
+            blur: if kind == BlurKind::Sampled { blur } else { 0.0 },
         }
     }
 }
@@ -1202,10 +1491,11 @@ impl Instance {
     /// The ray in this instance's grid space and the parameter interval inside the
     /// grid cube, clipped to `[0, t_max]`. Parameters are the world ray's.
     /// Whether the volume renderer splats this instance (with `render.splat`): a
-    /// widened flake at its one-voxel level, not blended.
+    /// widened flake at its one-voxel level, not blended, whose blur is not sampled.
     pub fn splatted(&self) -> bool {
         self.blow_up > 1.0
             && self.twin.is_none()
+            && self.blur == 0.0
             && self
                 .texture
                 .as_ref()
@@ -1213,7 +1503,18 @@ impl Instance {
     }
 
     pub fn enter(&self, ray: &Ray, t_max: f32) -> Option<(Ray, f32, f32)> {
-        let o = self.grid_from_world.transform_point3(ray.origin);
+        self.enter_at(ray, t_max, 0.0)
+    }
+
+    /// [`Instance::enter`] for a camera sample at `shift` of the shutter (the
+    /// flake moved by `shift * sweep`).
+    pub fn enter_at(&self, ray: &Ray, t_max: f32, shift: f32) -> Option<(Ray, f32, f32)> {
+        let origin = if shift != 0.0 && self.sweep != Vec3::ZERO {
+            ray.origin - self.sweep * shift
+        } else {
+            ray.origin
+        };
+        let o = self.grid_from_world.transform_point3(origin);
         let d = self.grid_from_world.transform_vector3(ray.dir);
         let g = Ray::new(o, d);
         let cube = Bounds::new(Vec3::ZERO, Vec3::splat(self.n as f32));
@@ -1288,7 +1589,7 @@ mod tests {
                     .filter(|&id| {
                         let f = scene.flake(id);
                         let rel = scene.relative_position(&f.path, t);
-                        scene.visible_level(f.prototype, rel, None).is_some()
+                        scene.visible_level(f.prototype, rel, None, 0.0).is_some()
                     })
                     .collect();
                 let missing = seen

@@ -251,6 +251,19 @@ pub struct RenderDesc {
     /// A camera ray of the volume renderer stops once its transmittance falls
     /// below this (0: never); the light behind is dropped.
     pub min_transmittance: f32,
+    /// Most time and lens samples a pixel of the volume renderer takes where it
+    /// meets a flake whose motion blur or defocus is sampled (`crate::blur`).
+    pub max_blur_samples: u32,
+    /// `q` of the sample count `ceil(q (1 + r))` of a blurred pixel (`crate::blur`).
+    pub blur_sample_factor: f32,
+    /// A marched flake's blur (its streak or circle of confusion, pixels) is sampled
+    /// when it is larger than this fraction of the flake's own size (and than half a
+    /// pixel); below, the flake is drawn at the frame's time through the pinhole.
+    pub blur_threshold: f32,
+    /// Whether the volume renderer draws the blur of widened (sub-pixel) flakes in
+    /// closed form (a streak and a disc of the same light); `false` samples them as
+    /// the near flakes.
+    pub blur_analytic: bool,
 }
 
 /// How the volume renderer finds the shadows flakes cast on one another.
@@ -292,6 +305,16 @@ pub struct CameraDesc {
     pub near: f32,
     /// Flakes farther than this (metres) are not simulated.
     pub far: f32,
+    /// The fraction of the frame interval the shutter is open, centred on the
+    /// frame's time (0: no motion blur; 0.5: a 180 degree shutter).
+    pub shutter: f32,
+    /// The f-number of a thin lens (0: the pinhole, no depth of field).
+    pub aperture_f: f32,
+    /// The lens's focal length, millimetres (its aperture is `focal_length_mm /
+    /// aperture_f`).
+    pub focal_length_mm: f32,
+    /// The distance in focus, metres along the view axis.
+    pub focus_distance: f32,
 }
 
 #[derive(Debug, Clone, PartialEq)]

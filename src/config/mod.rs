@@ -178,6 +178,10 @@ pub fn pattern_mismatch(output: &OutputDesc) -> Option<String> {
     })
 }
 
+/// Smallest f-number of `camera.aperture_f` but 0 (the pinhole): a lens half as
+/// wide as its focal length.
+pub const MIN_APERTURE_F: f32 = 0.5;
+
 /// Smallest `camera.fov_deg`: below, the frame's rays and the simulated region
 /// (clamped there) lose the precision that tells pixels apart.
 pub const MIN_FOV_DEG: f64 = 0.01;
@@ -467,6 +471,10 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
             DEFAULT_MIN_TRANSMITTANCE,
             &Float::closed(0.0, 0.5),
         )?,
+        max_blur_samples: s.get("max_blur_samples", 16, &Int::range(1, 1024))? as u32,
+        blur_sample_factor: s.get("blur_sample_factor", 3.0, &Float::closed(0.1, 1024.0))?,
+        blur_threshold: s.get("blur_threshold", 0.25, &Float::closed(0.0, 1e6))?,
+        blur_analytic: s.get("blur_analytic", true, &Bool)?,
     };
     s.finish()?;
 
@@ -483,6 +491,33 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         )?,
         near: s.get("near", 0.05, &Float::open(0.0, 1e6).unit("metres"))?,
         far: s.get("far", 10.0, &Float::open_closed(0.0, 1e7).unit("metres"))?,
+        shutter: s.get(
+            "shutter",
+            0.0,
+            &Float::closed(0.0, 1.0).noun("a fraction of the frame interval"),
+        )?,
+        aperture_f: s.get(
+            "aperture_f",
+            0.0,
+            &Float::closed(0.0, 1e4).noun("an f-number"),
+        )?,
+        focal_length_mm: s.get(
+            "focal_length_mm",
+            50.0,
+            &Float::closed(1.0, 1e4).unit("millimetres"),
+        )?,
+        focus_distance: 0.0,
+    };
+    let mut camera = camera;
+    camera.focus_distance = if s.has("focus_distance") {
+        s.get(
+            "focus_distance",
+            1.0,
+            &Float::closed(1e-3, 1e7).unit("metres"),
+        )?
+    } else {
+        // The target's distance along the view, where the eye looks.
+        ((camera.target.as_dvec3() - camera.position.as_dvec3()).length() as f32).clamp(1e-3, 1e7)
     };
     s.finish()?;
     check_camera(&s, &camera)?;
@@ -859,6 +894,15 @@ fn unit_vector(s: &Section, key: &str, v: Vec3) -> Result<Vec3> {
 
 /// The camera frame: target apart from position, up neither zero nor along the view.
 fn check_camera(s: &Section, c: &CameraDesc) -> Result<()> {
+    if c.aperture_f > 0.0 && c.aperture_f < MIN_APERTURE_F {
+        return Err(s.error(
+            "aperture_f",
+            format!(
+                "{} is out of range; allowed: 0 (the pinhole) or an f-number in [{MIN_APERTURE_F}, 10000]",
+                c.aperture_f
+            ),
+        ));
+    }
     let view = c.target.as_dvec3() - c.position.as_dvec3();
     if view == DVec3::ZERO {
         return Err(s.error(

@@ -76,6 +76,10 @@ pub const KEYS: &[KeyText] = &[
     key("render.spp", "", "Samples per pixel of the geometry renderer (stratified, box filter); the volume renderer takes one ray per pixel; `--spp` overrides it"),
     key("render.splat", "", "Whether the volume renderer draws the flakes widened to the pixel footprint (those smaller than a pixel, at their one-voxel level) by projection: each is binned into the screen tiles it covers and its density integrated in closed form along the pixel's ray, composited in depth order with the flakes the BVH returns (docs/method.md §10, \"Splatting\"). The same picture as tracing them (`false`), whose cost grows with the flakes a ray passes; the geometry renderer ignores it"),
     key("render.min_transmittance", "", "The volume renderer stops a camera ray once the light it still lets through falls below this fraction, and drops what lies behind: at most this fraction of the light behind the cut is lost (docs/method.md §12, \"Early termination\"). 0 never stops early"),
+    key("render.max_blur_samples", "", "Most time and lens samples a pixel of the volume renderer takes where its ray meets a flake whose motion blur or defocus is sampled: `ceil(q (1 + r))` samples (`q` = `blur_sample_factor`) for the largest ratio `r` of blur to size (both in pixels) among those flakes, capped here; every other pixel takes one ray (docs/method.md §18, \"Motion blur and depth of field\")"),
+    key("render.blur_sample_factor", "", "`q` of a blurred pixel's sample count `ceil(q (1 + r))` (see `max_blur_samples`): a point of a flake blurred `r` times its size is covered by about `1 / (1 + r)` of the samples, so `q` sets the samples that see it, and so the noise. Larger is smoother and slower"),
+    key("render.blur_threshold", "", "The rule between drawing a marched flake still and sampling its blur: its blur (the larger of its streak over the shutter and its circle of confusion, pixels) is sampled when it is more than this fraction of the flake's own size in pixels and more than half a pixel; otherwise it is drawn at the frame's time through the lens centre. 0 samples every blur of half a pixel or more"),
+    key("render.blur_analytic", "", "Whether the volume renderer draws the blur of widened (sub-pixel) flakes in closed form: their one-voxel blob stretched along its motion over the shutter and widened to its circle of confusion, its density scaled to keep the light it sends (the widening's own rule). `false` samples them in time and on the lens like the near flakes (the check of the closed form)"),
     key("camera.position", "m", "Eye position"),
     key("camera.target", "m", "Point looked at")
         .also("not equal to `position`"),
@@ -85,6 +89,11 @@ pub const KEYS: &[KeyText] = &[
     key("camera.near", "m", "Flakes nearer than this are not simulated"),
     key("camera.far", "m", "Flakes farther than this are not simulated")
         .also("greater than `near`"),
+    key("camera.shutter", "", "The fraction of the frame interval the shutter is open, centred on the frame's time: 0 no motion blur, 0.5 a 180 degree shutter, 1 a 360 degree one"),
+    key("camera.aperture_f", "", "The f-number of a thin lens (aperture `focal_length_mm / aperture_f`): 0 is the pinhole, every depth sharp")
+        .also("0, or from 0.5"),
+    key("camera.focal_length_mm", "mm", "The thin lens's focal length; with `fov_deg` (the field of view when in focus) it sets the aperture's size, and so the circles of confusion"),
+    key("camera.focus_distance", "m", "The distance in focus, along the view axis; if absent, the distance from `position` to `target`"),
     key("sky.top", "radiance", "Linear radiance at the top of the frame"),
     key("sky.bottom", "radiance", "Linear radiance at the bottom of the frame (equal to `top` for a plain sky)"),
     key("light.direction", "", "Direction the light travels in (from the light toward the scene); normalised on load")
@@ -228,6 +237,8 @@ const SECTIONS: &[(&str, &str, &str)] = &[
 /// is asked for only when given, `level` likewise, and each `[[object]]` shape asks
 /// for its own keys.
 const EVERY_BRANCH: &str = r#"
+[camera]
+focus_distance = 1
 [snow]
 count = 0
 [texture]

@@ -189,6 +189,10 @@ fn full_file_sets_every_field() {
             fov_deg: 60.5,
             near: 0.1,
             far: 50.0,
+            shutter: 0.0,
+            aperture_f: 0.0,
+            focal_length_mm: 50.0,
+            focus_distance: 7.0,
         },
         sky: SkyDesc {
             top: Vec3::new(0.1, 0.2, 0.3),
@@ -269,6 +273,10 @@ fn full_file_sets_every_field() {
             spp: 16,
             splat: true,
             min_transmittance: 1e-3,
+            max_blur_samples: 16,
+            blur_sample_factor: 3.0,
+            blur_threshold: 0.25,
+            blur_analytic: true,
         },
         objects: vec![],
     };

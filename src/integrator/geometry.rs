@@ -77,6 +77,15 @@ struct SurfaceHit {
     triangle: u32,
     /// World ray parameter (metres from the camera along the unit ray).
     t: f32,
+    /// The flake's pose at the sample's time ([`Scene::pose_at`]): world to flake
+    /// space, and the light's direction in flake space.
+    pose: (glam::Affine3A, Vec3),
+}
+
+/// Instance `i`'s pose for camera sample `at` (the frame's without one).
+fn pose(scene: &Scene, frame: &Frame, i: u32, at: Option<PixelSample>) -> (glam::Affine3A, Vec3) {
+    let inst = &frame.instances[i as usize];
+    scene.pose_at(inst, frame.index, at.map_or(0.0, |a| a.shift))
 }
 
 /// What a camera ray (unit direction, camera-relative) brings back: the nearest
@@ -178,8 +187,9 @@ fn nearest_hit(
         }
         let inst = &frame.instances[i as usize];
         let geo = scene.geometry(inst.prototype);
-        let o = inst.flake_from_world.transform_point3(ray.at(t0));
-        let d = inst.flake_from_world.transform_vector3(ray.dir);
+        let (flake_from_world, to_light) = pose(scene, frame, i, at);
+        let o = flake_from_world.transform_point3(ray.at(t0));
+        let d = flake_from_world.transform_vector3(ray.dir);
         let end = t1.min(t_best) - t0;
         if let Some((t, tri)) = geo.bvh.closest(o, d, (0.0, end), None) {
             let t = t0 + t;
@@ -188,6 +198,7 @@ fn nearest_hit(
                     instance: i,
                     triangle: tri,
                     t,
+                    pose: (flake_from_world, to_light),
                 });
             }
         }
@@ -211,7 +222,8 @@ fn shade(
     // Step 1: the side seen, in flake space (`inst.to_light` is flake-space too: the
     // grid's axes are the flake's, uniformly scaled).
     let normal = geo.normals[hit.triangle as usize];
-    let to_eye = -inst.flake_from_world.transform_vector3(ray.dir).normalize();
+    let (flake_from_world, to_light) = hit.pose;
+    let to_eye = -flake_from_world.transform_vector3(ray.dir).normalize();
     let (front, back) = geo.sides.of(geo.polygon[hit.triangle as usize]);
     let (n_s, side) = if to_eye.dot(normal) >= 0.0 {
         (normal, front)
@@ -219,7 +231,6 @@ fn shade(
         (-normal, back)
     };
     let side = &geo.sides.sides[side as usize];
-    let to_light = inst.to_light;
     let cos_beta = to_eye.dot(n_s);
     let cos_theta = to_light.dot(n_s);
     // Step 2: the light reaching the point, and the sky it sees.
@@ -265,9 +276,9 @@ fn sky_visibility(
     let inst = &frame.instances[hit.instance as usize];
     let geo = scene.geometry(inst.prototype);
     let world = ray.at(hit.t);
-    let p = inst.flake_from_world.transform_point3(world);
+    let p = hit.pose.0.transform_point3(world);
     let eps = 1e-5 * scene.prototypes[inst.prototype as usize].size_mm.max(1e-3);
-    let world_from_flake = inst.flake_from_world.inverse();
+    let world_from_flake = hit.pose.0.inverse();
     let (t, b) = crate::math::basis(n_s);
     let n = scene.desc.light.occlusion_rays.max(1);
     let mut r = rng(
@@ -322,11 +333,11 @@ fn in_shadow(
     let geo = scene.geometry(inst.prototype);
     // Step 1: the flake itself, from the hit point in flake space (mm).
     let world = ray.at(hit.t);
-    let p = inst.flake_from_world.transform_point3(world);
+    let p = hit.pose.0.transform_point3(world);
     let eps = 1e-5 * scene.prototypes[inst.prototype as usize].size_mm.max(1e-3);
     if geo
         .bvh
-        .occluded(p, inst.to_light, (eps, f32::INFINITY), Some(hit.triangle))
+        .occluded(p, hit.pose.1, (eps, f32::INFINITY), Some(hit.triangle))
     {
         return true;
     }
@@ -369,8 +380,9 @@ fn blocked_by_others(
         let Some((t0, t1)) = other.bounds.intersect(sray, 0.0, f32::INFINITY) else {
             return false;
         };
-        let o = other.flake_from_world.transform_point3(sray.at(t0));
-        let d = other.flake_from_world.transform_vector3(sray.dir);
+        let (flake_from_world, _) = pose(scene, frame, j, at);
+        let o = flake_from_world.transform_point3(sray.at(t0));
+        let d = flake_from_world.transform_vector3(sray.dir);
         scene
             .geometry(other.prototype)
             .bvh

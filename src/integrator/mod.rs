@@ -19,12 +19,15 @@ pub struct Scratch {
 }
 
 /// Which camera sample a ray is: the key of its pixel (from the seed, the frame and
-/// the pixel) and its index among the pixel's samples. The geometry renderer draws
-/// faded flakes stratified over a pixel's samples by it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// the pixel), its index among the pixel's samples and its time in the shutter
+/// (`crate::blur`). The geometry renderer draws faded flakes stratified over a
+/// pixel's samples by it, and every moving flake where it is at that time.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PixelSample {
     pub key: u64,
     pub index: u32,
+    /// The fraction of the open shutter from the frame's time, in `[-0.5, 0.5)`.
+    pub shift: f32,
 }
 
 impl PixelSample {
@@ -33,6 +36,7 @@ impl PixelSample {
         PixelSample {
             key: crate::math::mix_seed(&[seed, 0x5A4D_504C, frame as u64, x as u64, y as u64]),
             index,
+            shift: 0.0,
         }
     }
 }
@@ -73,19 +77,25 @@ impl Integrator {
     /// [`RaySample`] composited over the sky.
     /// A faded flake is drawn as for the first sample of a pixel of key 0.
     pub fn radiance(&self, scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> Vec3 {
-        let at = PixelSample { key: 0, index: 0 };
-        self.sample(scene, frame, ray, at, false, scratch)
+        let at = PixelSample {
+            key: 0,
+            index: 0,
+            shift: 0.0,
+        };
+        self.sample(scene, frame, (ray, None), at, false, scratch)
             .composite()
     }
 
     /// What `ray`, camera sample `at`, brings back, the flakes apart from the sky
     /// behind them; `track` finds [`RaySample::level`] (else -1 for the volume march,
-    /// which must then keep no per-flake opacity).
+    /// which must then keep no per-flake opacity). `pinhole`: the direction of the
+    /// pixel's ray through the lens centre, along which the volume renderer crosses
+    /// its splats (`None`: `ray`'s own if it starts at the camera).
     pub fn sample(
         &self,
         scene: &Scene,
         frame: &Frame,
-        ray: &Ray,
+        (ray, pinhole): (&Ray, Option<Vec3>),
         at: PixelSample,
         track: bool,
         scratch: &mut Scratch,
@@ -97,7 +107,16 @@ impl Integrator {
                 } else {
                     volume::Emit::Shaded
                 };
-                volume::sample(scene, frame, ray, emit, track, &mut scratch.volume)
+                let splat_dir = pinhole.or((ray.origin == Vec3::ZERO).then_some(ray.dir));
+                volume::sample_at(
+                    scene,
+                    frame,
+                    ray,
+                    (splat_dir, at.shift),
+                    emit,
+                    track,
+                    &mut scratch.volume,
+                )
             }
             Integrator::Geometry { level, .. } => {
                 geometry::sample(scene, frame, ray, at, *level, &mut scratch.geometry)

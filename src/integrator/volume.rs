@@ -56,6 +56,20 @@ pub struct Scratch {
     /// each flake's at `Active::weights`.
     weights: Vec<(u32, f32)>,
     facing: Vec<(u32, f32)>,
+    /// The splats a blurred pixel's pinhole ray crosses, nearest first, found once
+    /// for all its samples ([`prime_splats`]), and that ray's direction.
+    crossings: Vec<Primed>,
+    crossings_dir: Option<Vec3>,
+}
+
+/// A splat a blurred pixel's pinhole ray crosses, with what compositing it needs
+/// worked out once: `1 - exp(-x)` over `x` and `exp(-x)`, `x = gamma D`.
+#[derive(Debug, Clone, Copy)]
+struct Primed {
+    splat: u32,
+    crossing: Crossing,
+    over: f32,
+    transmittance: f32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -97,7 +111,7 @@ pub use crate::math::one_minus_exp_over;
 fn collect_hits(
     frame: &Frame,
     bvh: &FlakeBvh,
-    ray: &Ray,
+    (ray, shift): (&Ray, f32),
     t_max: f32,
     exclude: &[u32],
     out: &mut Vec<Hit>,
@@ -107,7 +121,7 @@ fn collect_hits(
         if exclude.contains(&i) {
             return;
         }
-        if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter(ray, t_max) {
+        if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter_at(ray, t_max, shift) {
             if t_out > t_in {
                 out.push(Hit {
                     instance: i,
@@ -159,7 +173,7 @@ fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
 /// appended to `weights`.
 fn activate(
     frame: &Frame,
-    ray: &Ray,
+    (ray, shift): (&Ray, f32),
     h: &Hit,
     weights: &mut Vec<(u32, f32)>,
     facing: &mut Vec<(u32, f32)>,
@@ -174,8 +188,10 @@ fn activate(
     let first = weights.len() as u32;
     weights.extend_from_slice(facing);
     let twin = frame.instances[h.instance as usize].twin.map(|j| {
-        let m = frame.instances[j as usize].grid_from_world;
-        (m.transform_point3(ray.origin), m.transform_vector3(ray.dir))
+        let twin = &frame.instances[j as usize];
+        let m = twin.grid_from_world;
+        let origin = ray.origin - twin.sweep * shift;
+        (m.transform_point3(origin), m.transform_vector3(ray.dir))
     });
     Active {
         instance: h.instance,
@@ -210,23 +226,44 @@ pub fn sample(
     track: bool,
     scratch: &mut Scratch,
 ) -> RaySample {
+    // Camera rays start at the camera, where the splats were binned from.
+    let splat_dir = (ray.origin == Vec3::ZERO).then_some(ray.dir);
+    sample_at(scene, frame, ray, (splat_dir, 0.0), emit, track, scratch)
+}
+
+/// [`sample`] for one camera sample of a blurred pixel (`crate::blur`): `ray` from
+/// its lens point, the sampled flakes where they are at `shift` of the shutter, and
+/// the splats (their blur in closed form already) along the pixel's pinhole ray of
+/// direction `splat_dir` (`None`: no splat is met).
+pub fn sample_at(
+    scene: &Scene,
+    frame: &Frame,
+    ray: &Ray,
+    (splat_dir, shift): (Option<Vec3>, f32),
+    emit: Emit,
+    track: bool,
+    scratch: &mut Scratch,
+) -> RaySample {
     let Scratch {
         hits,
         active,
         shadow_hits,
         weights,
         facing,
+        crossings,
+        crossings_dir,
     } = scratch;
     weights.clear();
-    collect_hits(frame, &frame.bvh, ray, f32::INFINITY, &[], hits);
+    collect_hits(frame, &frame.bvh, (ray, shift), f32::INFINITY, &[], hits);
     let splat_set = splats(scene, frame);
-    // Camera rays start at the camera, where the splats were binned from.
+    let primed = splat_dir.is_some() && *crossings_dir == splat_dir;
     let mut cursor = SplatCursor {
-        list: if ray.origin == Vec3::ZERO {
-            splat_set.along(&scene.camera, ray.dir)
-        } else {
-            &[]
+        list: match splat_dir {
+            Some(d) if !primed => splat_set.along(&scene.camera, d),
+            _ => &[],
         },
+        primed: if primed { crossings.as_slice() } else { &[] },
+        dir: splat_dir.unwrap_or(ray.dir),
         next: 0,
         pending: None,
     };
@@ -235,6 +272,7 @@ pub fn sample(
         scene,
         frame,
         ray,
+        shift,
         emit,
         track,
     };
@@ -248,21 +286,22 @@ pub fn sample(
     active.clear();
     let mut t = 0.0f32;
     let opaque = |acc: &Gathered| acc.transmittance <= 0.0 || acc.transmittance < min_transmittance;
-    'ray: while next_hit < hits.len() || !active.is_empty() || cursor.peek(splat_set, ray).is_some()
-    {
+    'ray: while next_hit < hits.len() || !active.is_empty() || cursor.peek(splat_set).is_some() {
         // Step 1: bring in every flake that starts here, nearest first; composite
         // the splats and blown-up ones.
         loop {
             let hit_t = hits.get(next_hit).map(|h| h.t_in);
-            let splat_t = cursor.peek(splat_set, ray);
+            let splat_t = cursor.peek(splat_set);
             let take_splat = match (hit_t, splat_t) {
                 (_, Some(st)) if st <= t && hit_t.is_none_or(|ht| st <= ht) => true,
                 (Some(ht), _) if ht <= t => false,
                 _ => break,
             };
             if take_splat {
+                let primed = cursor.primed.get(cursor.next.wrapping_sub(1)).copied();
                 let (k, crossing) = cursor.take();
-                composite_splat(cx, &splat_set.splats[k as usize], crossing, &mut acc);
+                let done = primed.map(|p| (p.over, p.transmittance));
+                composite_splat_with(cx, &splat_set.splats[k as usize], crossing, done, &mut acc);
                 if opaque(&acc) {
                     acc.transmittance = 0.0;
                     break 'ray;
@@ -271,7 +310,17 @@ pub fn sample(
             }
             let h = hits[next_hit];
             next_hit += 1;
-            let a = activate(frame, ray, &h, weights, facing);
+            if let Some(blob) = sampled_blob(scene, frame, &h) {
+                // A widened flake whose blur is sampled: crossed in closed form, as
+                // its splat would be, where this sample's ray meets it.
+                composite_splat(cx, &blob.0, blob.1, &mut acc);
+                if opaque(&acc) {
+                    acc.transmittance = 0.0;
+                    break 'ray;
+                }
+                continue;
+            }
+            let a = activate(frame, (ray, shift), &h, weights, facing);
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
                 march(
@@ -293,10 +342,7 @@ pub fn sample(
                 active.push(a);
             }
         }
-        let next_event = match (
-            hits.get(next_hit).map(|h| h.t_in),
-            cursor.peek(splat_set, ray),
-        ) {
+        let next_event = match (hits.get(next_hit).map(|h| h.t_in), cursor.peek(splat_set)) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),
         };
@@ -345,6 +391,8 @@ struct RayContext<'a> {
     scene: &'a Scene,
     frame: &'a Frame,
     ray: &'a Ray,
+    /// The camera sample's time in the shutter (`crate::blur`).
+    shift: f32,
     emit: Emit,
     /// Whether each flake's opacity is kept for the level channel.
     track: bool,
@@ -364,6 +412,7 @@ fn march(
         scene,
         frame,
         ray,
+        shift,
         emit,
         track,
     } = cx;
@@ -415,13 +464,19 @@ fn march(
                                 shadow_transmittance(
                                     scene,
                                     frame,
-                                    a.instance,
+                                    (a.instance, 0.0),
                                     centre,
                                     &mut Vec::new(),
                                 )
                             })
                         } else {
-                            shadow_transmittance(scene, frame, a.instance, ray.at(ts), shadow_hits)
+                            shadow_transmittance(
+                                scene,
+                                frame,
+                                (a.instance, shift),
+                                ray.at(ts),
+                                shadow_hits,
+                            )
                         };
                     }
                     let depth_to_light = match (inst.twin, a.twin) {
@@ -544,7 +599,13 @@ fn splat_of(scene: &Scene, frame: &Frame, i: u32) -> Splat {
                 texture.lookup(centre, to_eye, &weights, inst.to_light, &scene.desc.shading);
             let rho = sample.density() * inst.density_scale;
             let shadow = *inst.shadow.get_or_init(|| {
-                shadow_transmittance(scene, frame, i, inst.bounds.center(), &mut Vec::new())
+                shadow_transmittance(
+                    scene,
+                    frame,
+                    (i, 0.0),
+                    inst.bounds.center(),
+                    &mut Vec::new(),
+                )
             });
             let e = emitted(
                 scene,
@@ -570,10 +631,67 @@ fn splat_of(scene: &Scene, frame: &Frame, i: u32) -> Splat {
     }
 }
 
+/// For a widened flake at its one-voxel level whose blur is sampled, its splat and
+/// how the hit's ray (its grid-space line: this sample's lens point and time)
+/// crosses it: the hat's exact line integral, the same reconstruction as a splat,
+/// so that sampling a blob's blur and drawing it in closed form differ by the blur
+/// alone. `None` for every other flake, or if the ray misses the hat.
+fn sampled_blob(scene: &Scene, frame: &Frame, h: &Hit) -> Option<(Splat, Crossing)> {
+    let inst = &frame.instances[h.instance as usize];
+    let blob = inst.blur > 0.0
+        && inst.blow_up > 1.0
+        && inst.twin.is_none()
+        && inst
+            .texture
+            .as_ref()
+            .is_some_and(|t| crate::texture::blob::is_blob(t));
+    if !blob {
+        return None;
+    }
+    let d = h.grid.dir;
+    let (integral, t_in, t_out) =
+        crate::texture::blob::line_integral_span(h.grid.origin, d, 0.0, f32::INFINITY);
+    let splat = splat_of(scene, frame, h.instance);
+    let depth = splat.peak * d.length() * integral;
+    (depth > 0.0).then_some((splat, Crossing { depth, t_in, t_out }))
+}
+
+/// Finds, once for a blurred pixel's samples, the splats its pinhole ray of
+/// direction `dir` crosses (nearest first): every sample crosses them along that
+/// ray, so they are not crossed again per sample. [`unprime_splats`] after the
+/// pixel.
+pub fn prime_splats(scene: &Scene, frame: &Frame, dir: Vec3, scratch: &mut Scratch) {
+    let set = splats(scene, frame);
+    let gamma = scene.desc.shading.gamma;
+    scratch.crossings.clear();
+    for &k in set.along(&scene.camera, dir) {
+        if let Some(c) = set.splats[k as usize].cross(dir, f32::INFINITY) {
+            let x = gamma * c.depth;
+            scratch.crossings.push(Primed {
+                splat: k,
+                crossing: c,
+                over: one_minus_exp_over(x),
+                transmittance: (-x).exp(),
+            });
+        }
+    }
+    scratch.crossings_dir = Some(dir);
+}
+
+/// Forgets the crossings of [`prime_splats`].
+pub fn unprime_splats(scratch: &mut Scratch) {
+    scratch.crossings.clear();
+    scratch.crossings_dir = None;
+}
+
 /// The splats of one camera ray's tile, nearest first, and the next one the ray
 /// meets.
 struct SplatCursor<'a> {
     list: &'a [u32],
+    /// Or the crossings found once for the pixel ([`prime_splats`]).
+    primed: &'a [Primed],
+    /// The pixel's pinhole direction, along which the splats are crossed.
+    dir: Vec3,
     next: usize,
     pending: Option<(u32, Crossing)>,
 }
@@ -581,11 +699,19 @@ struct SplatCursor<'a> {
 impl SplatCursor<'_> {
     /// Where the next splat the ray meets starts along it.
     #[inline]
-    fn peek(&mut self, set: &SplatSet, ray: &Ray) -> Option<f32> {
+    fn peek(&mut self, set: &SplatSet) -> Option<f32> {
+        if !self.primed.is_empty() {
+            if self.pending.is_none() && self.next < self.primed.len() {
+                let p = self.primed[self.next];
+                self.pending = Some((p.splat, p.crossing));
+                self.next += 1;
+            }
+            return self.pending.map(|(_, c)| c.t_in);
+        }
         while self.pending.is_none() && self.next < self.list.len() {
             let k = self.list[self.next];
             self.next += 1;
-            if let Some(c) = set.splats[k as usize].cross(ray.dir, f32::INFINITY) {
+            if let Some(c) = set.splats[k as usize].cross(self.dir, f32::INFINITY) {
                 self.pending = Some((k, c));
             }
         }
@@ -602,15 +728,28 @@ impl SplatCursor<'_> {
 /// `colour D (1 - exp(-gamma D)) / (gamma D)` through the transmittance so far, the
 /// exact integral of a medium whose emission is proportional to its density.
 fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
+    composite_splat_with(cx, s, c, None, acc);
+}
+
+/// [`composite_splat`], with `(1 - exp(-x)) / x` and `exp(-x)` given when worked
+/// out already ([`prime_splats`]): the same numbers.
+fn composite_splat_with(
+    cx: RayContext,
+    s: &Splat,
+    c: Crossing,
+    done: Option<(f32, f32)>,
+    acc: &mut Gathered,
+) {
     let gamma = cx.scene.desc.shading.gamma;
     let colour = match cx.emit {
         Emit::Shaded => s.colour,
         Emit::Level => level_colour(s.level),
     };
     let x = gamma * c.depth;
+    let (over, transmittance) = done.unwrap_or_else(|| (one_minus_exp_over(x), (-x).exp()));
     let before = acc.transmittance;
-    acc.radiance += colour * (c.depth * before * one_minus_exp_over(x));
-    acc.transmittance *= (-x).exp();
+    acc.radiance += colour * (c.depth * before * over);
+    acc.transmittance *= transmittance;
     if cx.track {
         let cover = before - acc.transmittance;
         if cover > acc.best.0 {
@@ -631,7 +770,7 @@ fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
 fn shadow_transmittance(
     scene: &Scene,
     frame: &Frame,
-    instance: u32,
+    (instance, shift): (u32, f32),
     world: Vec3,
     shadow_hits: &mut Vec<Hit>,
 ) -> f32 {
@@ -658,7 +797,7 @@ fn shadow_transmittance(
         return 0.0;
     }
     let bvh = frame.shadow_bvh.as_ref().unwrap_or(&frame.bvh);
-    collect_hits(frame, bvh, &ray, t_max, &exclude, shadow_hits);
+    collect_hits(frame, bvh, (&ray, shift), t_max, &exclude, shadow_hits);
     for h in shadow_hits.iter() {
         let other = &frame.instances[h.instance as usize];
         if frame.shadow_grid.is_some() && other.blow_up > 1.0 {
@@ -682,6 +821,41 @@ fn shadow_transmittance(
     (-gamma * depth).exp()
 }
 
+/// The largest relative blur ([`Instance::blur`]) among the flakes whose blur
+/// is sampled and whose bound the pixel's pinhole `ray` crosses (their bounds
+/// reach as far as their lens rays do), 0 if none: how many samples the pixel takes
+/// (`crate::blur::count_for`).
+pub fn blur_met(frame: &Frame, ray: &Ray) -> f32 {
+    let mut most = 0.0f32;
+    frame.bvh.candidates(ray, f32::INFINITY, |i| {
+        let inst = &frame.instances[i as usize];
+        if inst.blur > most && meets_swept(inst, ray) {
+            most = inst.blur;
+        }
+    });
+    most
+}
+
+/// Whether the line of `ray` passes within reach of a sampled flake's path over the
+/// shutter: the segment of its sweep about its bound's centre, the reach being the
+/// radius of its bound less the sweep (its still bound, bend and lens blur). Tighter
+/// than its box for a slanted streak.
+fn meets_swept(inst: &Instance, ray: &Ray) -> bool {
+    let half = 0.5 * (inst.bounds.max - inst.bounds.min);
+    let reach = (half - 0.5 * inst.sweep.abs()).max(Vec3::ZERO).length();
+    let c = inst.bounds.center() - ray.origin;
+    let d = ray.dir;
+    let w = c - d * c.dot(d);
+    let u = inst.sweep - d * inst.sweep.dot(d);
+    let uu = u.length_squared();
+    let s = if uu > 0.0 {
+        (-w.dot(u) / uu).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    (w + u * s).length_squared() <= reach * reach
+}
+
 /// The transmittance `exp(-gamma sum rho)` from the camera along `ray` to parameter
 /// `t` through every flake of `frame`: each flake's density sampled at the middle of
 /// one-voxel steps from its entry (the steps do not depend on `t`; the last one
@@ -690,7 +864,7 @@ fn shadow_transmittance(
 pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 {
     let gamma = scene.desc.shading.gamma;
     let mut hits = Vec::new();
-    collect_hits(frame, &frame.bvh, ray, f32::INFINITY, &[], &mut hits);
+    collect_hits(frame, &frame.bvh, (ray, 0.0), f32::INFINITY, &[], &mut hits);
     let mut weights = Vec::new();
     let mut depth = 0.0f32;
     for h in &hits {

@@ -136,6 +136,9 @@ pub enum Stream {
     /// Sky-visibility rays at a surface hit (geometry renderer, `light.ambient_occlusion`),
     /// keyed by (frame, instance, triangle, hit distance bits).
     Occlusion = 8,
+    /// Shutter times and lens points of a pixel's samples (`crate::blur`), keyed by
+    /// (frame, x, y).
+    Blur = 9,
 }
 
 /// A random generator for `(seed, purpose, ids...)`; the same key always gives the
