@@ -343,8 +343,39 @@ fn geometry_rays(c: &mut Criterion) {
     g.finish();
 }
 
+/// Motion blur and depth of field (docs/method.md §18): quickstart frame 0 on 2
+/// threads without blur, with a 180 degree shutter, and with the shutter and a
+/// 50 mm lens at f/2.8 focused on the target; the goal is at most twice the time
+/// of the still frame.
+fn blur(c: &mut Criterion) {
+    let mut g = c.benchmark_group("quickstart_frame0_blur");
+    g.sample_size(10);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("thread pool");
+    for (name, shutter, aperture) in [
+        ("still", 0.0, 0.0),
+        ("shutter_0.5", 0.5, 0.0),
+        ("shutter_0.5_f2.8", 0.5, 2.8),
+    ] {
+        let mut desc =
+            config::load(Path::new("configs/quickstart.toml")).expect("quickstart config");
+        desc.camera.shutter = shutter;
+        desc.camera.aperture_f = aperture;
+        let scene = Scene::new(&desc).unwrap();
+        let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
+        let integrator = Integrator::for_scene(&desc);
+        g.bench_function(name, |b| {
+            b.iter(|| pool.install(|| render_frame(&scene, &frame, integrator)))
+        });
+    }
+    g.finish();
+}
+
 criterion_group!(
     benches,
+    blur,
     geometry_rays,
     voxelization,
     texture_build,
