@@ -265,12 +265,12 @@ fn render_pixels(
                         blurs.resize(n as usize, crate::blur::BlurSample::STILL);
                     }
                     if volume_blur {
-                        // The splats are crossed along the pinhole ray by every sample:
-                        // once for the pixel.
-                        crate::integrator::volume::prime_splats(
+                        // The splats and the BVH's candidates along the pinhole ray:
+                        // once for the pixel's samples.
+                        crate::integrator::volume::prime(
                             scene,
                             frame,
-                            centre.dir,
+                            &centre,
                             &mut scratch.volume,
                         );
                     }
@@ -309,7 +309,7 @@ fn render_pixels(
                         }
                     }
                     if volume_blur {
-                        crate::integrator::volume::unprime_splats(&mut scratch.volume);
+                        crate::integrator::volume::unprime(&mut scratch.volume);
                     }
                     *px = sum / n as f32;
                     if variance {

@@ -57,9 +57,14 @@ pub struct Scratch {
     weights: Vec<(u32, f32)>,
     facing: Vec<(u32, f32)>,
     /// The splats a blurred pixel's pinhole ray crosses, nearest first, found once
-    /// for all its samples ([`prime_splats`]), and that ray's direction.
+    /// for all its samples ([`prime`]), and that ray's direction.
     crossings: Vec<Primed>,
     crossings_dir: Option<Vec3>,
+    /// The flakes whose bounds a blurred pixel's ray crosses, found once for all
+    /// its samples when they share that ray (no lens: they differ in time alone),
+    /// and that ray (origin, direction).
+    candidates: Vec<u32>,
+    candidates_ray: Option<(Vec3, Vec3)>,
 }
 
 /// A splat a blurred pixel's pinhole ray crosses, with what compositing it needs
@@ -79,6 +84,35 @@ struct Hit {
     t_out: f32,
     /// The ray in the instance's grid space (same parameter as the world ray).
     grid: Ray,
+    /// Met by the pixel's pinhole ray instead of the sample's lens ray (a flake
+    /// drawn still, [`CameraRays`]).
+    pinhole: bool,
+}
+
+/// The rays of one camera sample: its own ray (from its lens point) and time, and
+/// with a lens the pixel's pinhole ray, which draws every flake whose blur is not
+/// sampled (they are drawn through the lens centre at the frame's time).
+#[derive(Debug, Clone, Copy)]
+struct CameraRays<'a> {
+    ray: &'a Ray,
+    shift: f32,
+    pinhole: Option<Ray>,
+}
+
+impl CameraRays<'_> {
+    /// The ray and time that meet instance `inst`, and whether that is the pinhole.
+    fn for_instance(&self, inst: &Instance) -> (&Ray, f32, bool) {
+        match &self.pinhole {
+            Some(p) if inst.blur == 0.0 => (p, 0.0, true),
+            _ => (self.ray, self.shift, false),
+        }
+    }
+
+    /// The ray whose BVH candidates hold every flake either ray meets: the pinhole
+    /// with a lens (sampled flakes' bounds reach as far as their lens rays).
+    fn walked(&self) -> &Ray {
+        self.pinhole.as_ref().unwrap_or(self.ray)
+    }
 }
 
 /// A flake the ray is inside of, with its grid-space ray.
@@ -102,6 +136,8 @@ struct Active {
     sample_depth: f32,
     /// The opacity this flake added to the ray so far (with `RayContext::track`).
     cover: f32,
+    /// Met by the pixel's pinhole ray, not the sample's own ([`Hit::pinhole`]).
+    pinhole: bool,
 }
 
 pub use crate::math::one_minus_exp_over;
@@ -118,20 +154,44 @@ fn collect_hits(
 ) {
     out.clear();
     bvh.candidates(ray, t_max, |i| {
-        if exclude.contains(&i) {
-            return;
-        }
-        if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter_at(ray, t_max, shift) {
-            if t_out > t_in {
-                out.push(Hit {
-                    instance: i,
-                    t_in,
-                    t_out,
-                    grid,
-                });
-            }
+        if !exclude.contains(&i) {
+            push_hit(frame, (ray, shift, false), t_max, i, out);
         }
     });
+    sort_hits(out);
+}
+
+/// Instance `i`'s hit by `ray` at `shift` of the shutter, if the ray enters it
+/// (`pinhole`: that ray is the pixel's pinhole ray).
+fn push_hit(
+    frame: &Frame,
+    (ray, shift, pinhole): (&Ray, f32, bool),
+    t_max: f32,
+    i: u32,
+    out: &mut Vec<Hit>,
+) {
+    if let Some((grid, t_in, t_out)) = frame.instances[i as usize].enter_at(ray, t_max, shift) {
+        if t_out > t_in {
+            out.push(Hit {
+                instance: i,
+                t_in,
+                t_out,
+                grid,
+                pinhole,
+            });
+        }
+    }
+}
+
+/// Instance `i`'s hit by the camera sample's rays ([`CameraRays::for_instance`]).
+fn push_camera_hit(frame: &Frame, rays: &CameraRays, i: u32, out: &mut Vec<Hit>) {
+    let inst = &frame.instances[i as usize];
+    push_hit(frame, rays.for_instance(inst), f32::INFINITY, i, out);
+}
+
+/// Nearest entry first, then by instance: the same order whichever order the
+/// candidates came in.
+fn sort_hits(out: &mut [Hit]) {
     out.sort_by(|a, b| a.t_in.total_cmp(&b.t_in).then(a.instance.cmp(&b.instance)));
 }
 
@@ -173,7 +233,7 @@ fn background(scene: &Scene, ray: &Ray, emit: Emit) -> Vec3 {
 /// appended to `weights`.
 fn activate(
     frame: &Frame,
-    (ray, shift): (&Ray, f32),
+    rays: &CameraRays,
     h: &Hit,
     weights: &mut Vec<(u32, f32)>,
     facing: &mut Vec<(u32, f32)>,
@@ -187,6 +247,7 @@ fn activate(
     }
     let first = weights.len() as u32;
     weights.extend_from_slice(facing);
+    let (ray, shift, _) = rays.for_instance(&frame.instances[h.instance as usize]);
     let twin = frame.instances[h.instance as usize].twin.map(|j| {
         let twin = &frame.instances[j as usize];
         let m = twin.grid_from_world;
@@ -205,6 +266,7 @@ fn activate(
         twin,
         sample_depth: 0.0,
         cover: 0.0,
+        pinhole: h.pinhole,
     }
 }
 
@@ -252,9 +314,31 @@ pub fn sample_at(
         facing,
         crossings,
         crossings_dir,
+        candidates,
+        candidates_ray,
     } = scratch;
     weights.clear();
-    collect_hits(frame, &frame.bvh, (ray, shift), f32::INFINITY, &[], hits);
+    // A lens sample: the flakes drawn still are met by the pixel's pinhole ray.
+    let pinhole = splat_dir
+        .map(|d| Ray::new(Vec3::ZERO, d))
+        .filter(|p| p.origin != ray.origin || p.dir != ray.dir);
+    let rays = CameraRays {
+        ray,
+        shift,
+        pinhole,
+    };
+    let walked = rays.walked();
+    hits.clear();
+    if *candidates_ray == Some((walked.origin, walked.dir)) {
+        for &i in candidates.iter() {
+            push_camera_hit(frame, &rays, i, hits);
+        }
+    } else {
+        frame.bvh.candidates(walked, f32::INFINITY, |i| {
+            push_camera_hit(frame, &rays, i, hits)
+        });
+    }
+    sort_hits(hits);
     let splat_set = splats(scene, frame);
     let primed = splat_dir.is_some() && *crossings_dir == splat_dir;
     let mut cursor = SplatCursor {
@@ -272,6 +356,7 @@ pub fn sample_at(
         scene,
         frame,
         ray,
+        pinhole: rays.pinhole,
         shift,
         emit,
         track,
@@ -320,7 +405,7 @@ pub fn sample_at(
                 }
                 continue;
             }
-            let a = activate(frame, (ray, shift), &h, weights, facing);
+            let a = activate(frame, &rays, &h, weights, facing);
             if frame.instances[h.instance as usize].blow_up > 1.0 {
                 let mut alone = [a];
                 march(
@@ -391,6 +476,8 @@ struct RayContext<'a> {
     scene: &'a Scene,
     frame: &'a Frame,
     ray: &'a Ray,
+    /// With a lens, the pixel's pinhole ray, which meets the flakes drawn still.
+    pinhole: Option<Ray>,
     /// The camera sample's time in the shutter (`crate::blur`).
     shift: f32,
     emit: Emit,
@@ -412,6 +499,7 @@ fn march(
         scene,
         frame,
         ray,
+        pinhole,
         shift,
         emit,
         track,
@@ -470,11 +558,15 @@ fn march(
                                 )
                             })
                         } else {
+                            let own = match pinhole {
+                                Some(p) if a.pinhole => p,
+                                _ => *ray,
+                            };
                             shadow_transmittance(
                                 scene,
                                 frame,
                                 (a.instance, shift),
-                                ray.at(ts),
+                                own.at(ts),
                                 shadow_hits,
                             )
                         };
@@ -656,11 +748,28 @@ fn sampled_blob(scene: &Scene, frame: &Frame, h: &Hit) -> Option<(Splat, Crossin
     (depth > 0.0).then_some((splat, Crossing { depth, t_in, t_out }))
 }
 
-/// Finds, once for a blurred pixel's samples, the splats its pinhole ray of
-/// direction `dir` crosses (nearest first): every sample crosses them along that
-/// ray, so they are not crossed again per sample. [`unprime_splats`] after the
-/// pixel.
-pub fn prime_splats(scene: &Scene, frame: &Frame, dir: Vec3, scratch: &mut Scratch) {
+/// Finds, once for a blurred pixel's samples, the splats its pinhole `ray` crosses
+/// (nearest first): every sample crosses them along that ray, so they are not
+/// crossed again per sample; and the flakes whose bounds it crosses, of which every
+/// sample meets its own (a sampled flake's bound reaches as far as its lens rays,
+/// and flakes drawn still are met by the pinhole ray), so that the BVH is walked
+/// once for the pixel. [`unprime`] after the pixel.
+pub fn prime(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) {
+    scratch.candidates.clear();
+    scratch.candidates_ray = None;
+    {
+        // A sampled flake whose path over the shutter passes out of the ray's reach
+        // is met by none of the samples.
+        let candidates = &mut scratch.candidates;
+        frame.bvh.candidates(ray, f32::INFINITY, |i| {
+            let inst = &frame.instances[i as usize];
+            if inst.blur == 0.0 || meets_swept(inst, ray) {
+                candidates.push(i);
+            }
+        });
+        scratch.candidates_ray = Some((ray.origin, ray.dir));
+    }
+    let dir = ray.dir;
     let set = splats(scene, frame);
     let gamma = scene.desc.shading.gamma;
     scratch.crossings.clear();
@@ -678,17 +787,19 @@ pub fn prime_splats(scene: &Scene, frame: &Frame, dir: Vec3, scratch: &mut Scrat
     scratch.crossings_dir = Some(dir);
 }
 
-/// Forgets the crossings of [`prime_splats`].
-pub fn unprime_splats(scratch: &mut Scratch) {
+/// Forgets what [`prime`] found.
+pub fn unprime(scratch: &mut Scratch) {
     scratch.crossings.clear();
     scratch.crossings_dir = None;
+    scratch.candidates.clear();
+    scratch.candidates_ray = None;
 }
 
 /// The splats of one camera ray's tile, nearest first, and the next one the ray
 /// meets.
 struct SplatCursor<'a> {
     list: &'a [u32],
-    /// Or the crossings found once for the pixel ([`prime_splats`]).
+    /// Or the crossings found once for the pixel ([`prime`]).
     primed: &'a [Primed],
     /// The pixel's pinhole direction, along which the splats are crossed.
     dir: Vec3,
@@ -732,7 +843,7 @@ fn composite_splat(cx: RayContext, s: &Splat, c: Crossing, acc: &mut Gathered) {
 }
 
 /// [`composite_splat`], with `(1 - exp(-x)) / x` and `exp(-x)` given when worked
-/// out already ([`prime_splats`]): the same numbers.
+/// out already ([`prime`]): the same numbers.
 fn composite_splat_with(
     cx: RayContext,
     s: &Splat,
