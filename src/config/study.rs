@@ -160,7 +160,49 @@ pub const AXES: &[Axis] = &[
         applies: Applies::Volume,
         meaning: "the early-termination threshold",
     },
+    Axis {
+        name: "shutter",
+        key: "camera.shutter",
+        applies: Applies::Both,
+        meaning: "the open shutter (motion blur)",
+    },
+    Axis {
+        name: "aperture_f",
+        key: "camera.aperture_f",
+        applies: Applies::Both,
+        meaning: "the lens's f-number (depth of field)",
+    },
+    Axis {
+        name: "max_blur_samples",
+        key: "render.max_blur_samples",
+        applies: Applies::Volume,
+        meaning: "the most blur samples per pixel",
+    },
+    Axis {
+        name: "blur_threshold",
+        key: "render.blur_threshold",
+        applies: Applies::Volume,
+        meaning: "the analytic/sampled blur threshold",
+    },
+    Axis {
+        name: "blur_sample_factor",
+        key: "render.blur_sample_factor",
+        applies: Applies::Volume,
+        meaning: "the blur samples per pixel of blur",
+    },
+    Axis {
+        name: "blur_analytic",
+        key: "render.blur_analytic",
+        applies: Applies::Volume,
+        meaning: "the closed-form blur of widened flakes",
+    },
 ];
+
+/// The axes that change the scene itself, not only how the texture renderer draws
+/// it: a point's reference (and its geometry points) take the point's values of
+/// these, so that no point is compared with a reference of other shadows or another
+/// blur.
+pub const SCENE_AXES: &[&str] = &["shadows", "shutter", "aperture_f"];
 
 /// An error a study plots against time and bytes (its Pareto fronts).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -583,6 +625,10 @@ impl Stored {
             "gamma",
             "step",
             "min_transmittance",
+            "shutter",
+            "aperture_f",
+            "blur_threshold",
+            "blur_sample_factor",
         ];
         const LIST_AXES: &[&str] = &["method", "orientations", "max_entries"];
         let float = FLOAT_AXES.contains(&axis);
@@ -704,23 +750,37 @@ impl StudyDesc {
             }
             total = total.saturating_add(n);
         }
-        let shadows = self
-            .sweep
+        let scenes = self
+            .scene_axes()
             .iter()
-            .find(|(a, _)| a.name == "shadows")
-            .map_or(1, |(_, v)| v.len());
-        total.saturating_add(self.geometry_spp.len().saturating_mul(shadows))
+            .fold(1usize, |n, &i| n.saturating_mul(self.sweep[i].1.len()));
+        total.saturating_add(self.geometry_spp.len().saturating_mul(scenes))
+    }
+
+    /// The sweep indices of the swept scene axes ([`SCENE_AXES`]), in sweep order.
+    pub fn scene_axes(&self) -> Vec<usize> {
+        (0..self.sweep.len())
+            .filter(|&i| SCENE_AXES.contains(&self.sweep[i].0.name))
+            .collect()
+    }
+
+    /// Whether the study sweeps a blur axis of the scene (`shutter` or
+    /// `aperture_f`): its references are then listed with their blur too.
+    pub fn sweeps_blur(&self) -> bool {
+        self.sweep
+            .iter()
+            .any(|(a, _)| SCENE_AXES.contains(&a.name) && a.name != "shadows")
     }
 
     /// The study's own scene for the level-of-detail tables and the gamma fit: the
-    /// scene file with `[base]` and every axis that has one value, or (shadows) its
-    /// first value; a texture scene.
+    /// scene file with `[base]` and every axis that has one value, or (the scene
+    /// axes: shadows, shutter, aperture) its first value; a texture scene.
     pub fn base_point(&self) -> Point {
         let settings = self
             .sweep
             .iter()
             .enumerate()
-            .filter(|(_, (a, v))| v.len() == 1 || a.name == "shadows")
+            .filter(|(_, (a, v))| v.len() == 1 || SCENE_AXES.contains(&a.name))
             .filter(|(_, (a, _))| a.name != "method")
             .map(|(i, _)| (i, 0))
             .collect();
@@ -731,7 +791,8 @@ impl StudyDesc {
     }
 
     /// Every point, in a fixed order: per method, the product of the axes that apply
-    /// to it (last axis fastest); then the geometry points (spp, by shadows).
+    /// to it (last axis fastest); then the geometry points (spp, then the product of
+    /// the scene axes: shadows, shutter, aperture, last fastest).
     pub fn points(&self) -> Vec<Point> {
         use crate::config::Method;
         let mut points = Vec::new();
@@ -764,12 +825,12 @@ impl StudyDesc {
                 });
             }
         }
-        let shadows = self.sweep.iter().position(|(a, _)| a.name == "shadows");
+        let scene = self.scene_axes();
+        let sizes: Vec<usize> = scene.iter().map(|&i| self.sweep[i].1.len()).collect();
         for &spp in &self.geometry_spp {
-            let n = shadows.map_or(1, |i| self.sweep[i].1.len());
-            for v in 0..n {
+            for combo in product(&sizes) {
                 points.push(Point {
-                    settings: shadows.map(|i| vec![(i, v)]).unwrap_or_default(),
+                    settings: scene.iter().copied().zip(combo).collect(),
                     geometry_spp: Some(spp),
                 });
             }
@@ -820,15 +881,15 @@ impl StudyDesc {
     }
 
     /// The reference scene for `point` (geometry, `reference.spp`, the point's
-    /// shadow setting).
+    /// values of the scene axes: its shadows, shutter and aperture).
     pub fn reference_desc(&self, point: &Point) -> Result<crate::config::SceneDesc> {
-        let shadows = point
-            .settings
-            .iter()
-            .find(|&&(a, _)| self.sweep[a].0.name == "shadows")
-            .copied();
         let p = Point {
-            settings: shadows.into_iter().collect(),
+            settings: point
+                .settings
+                .iter()
+                .filter(|&&(a, _)| SCENE_AXES.contains(&self.sweep[a].0.name))
+                .copied()
+                .collect(),
             geometry_spp: Some(self.reference_spp),
         };
         self.point_desc(&p)
@@ -937,6 +998,83 @@ shadows = [false, true]
         assert_eq!(r.render.spp, DEFAULT_REFERENCE_SPP);
         assert!(r.light.shadows);
         assert!(!s.reference_auto && s.standard_error_fraction == 0.25);
+    }
+
+    #[test]
+    fn references_and_geometry_points_take_the_points_blur() {
+        let s = study(
+            r#"
+[study]
+scene = "scene.toml"
+[sweep]
+method = "isotropic"
+shutter = [0, 0.5]
+aperture_f = [0, 8]
+max_blur_samples = [4, 16]
+blur_threshold = 0.5
+blur_sample_factor = 2
+blur_analytic = [true, false]
+shadows = [false, true]
+geometry_spp = 4
+"#,
+        )
+        .unwrap();
+        assert!(s.sweeps_blur());
+        let points = s.points();
+        // Texture: 2 shutters x 2 apertures x 2 max samples x 2 analytic x 2 shadows;
+        // geometry: 2 shadows x 2 shutters x 2 apertures.
+        assert_eq!(points.len(), 32 + 8);
+        assert_eq!(s.point_count(), points.len());
+        let geometry: Vec<String> = points[32..].iter().map(|p| s.label(p)).collect();
+        assert_eq!(
+            geometry[..3],
+            [
+                "geometry spp=4 shadows=false shutter=0 aperture_f=0",
+                "geometry spp=4 shadows=false shutter=0 aperture_f=8",
+                "geometry spp=4 shadows=false shutter=0.5 aperture_f=0",
+            ]
+        );
+        for p in &points {
+            let d = s.point_desc(p).unwrap();
+            let r = s.reference_desc(p).unwrap();
+            assert_eq!(r.render.renderer, crate::config::Renderer::Geometry);
+            assert_eq!(
+                (r.light.shadows, r.camera.shutter, r.camera.aperture_f),
+                (d.light.shadows, d.camera.shutter, d.camera.aperture_f),
+                "{}",
+                s.label(p)
+            );
+            // The texture renderer's own blur settings stay the base's.
+            assert_eq!(r.render.max_blur_samples, 16);
+            assert!(r.render.blur_analytic);
+        }
+        let d = s.point_desc(&points[0]).unwrap();
+        assert_eq!(
+            (d.render.blur_threshold, d.render.blur_sample_factor),
+            (0.5, 2.0)
+        );
+        let b = s.point_desc(&s.base_point()).unwrap();
+        assert_eq!((b.camera.shutter, b.camera.aperture_f), (0.0, 0.0));
+        // Without a blur axis the plan is what it was: geometry per shadows only.
+        let s = study("[study]\nscene = \"scene.toml\"\n[sweep]\nshadows = [false, true]\ngeometry_spp = [1, 2]\n").unwrap();
+        assert!(!s.sweeps_blur());
+        let labels: Vec<String> = s.points().iter().map(|p| s.label(p)).collect();
+        assert_eq!(
+            labels[2..],
+            [
+                "geometry spp=1 shadows=false",
+                "geometry spp=1 shadows=true",
+                "geometry spp=2 shadows=false",
+                "geometry spp=2 shadows=true"
+            ]
+        );
+        // Blur values are compared as stored.
+        let e = study("[study]\nscene = \"scene.toml\"\n[sweep]\nshutter = [0.5, 0.50000001]\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("twice"), "{e}");
+        let e =
+            study("[study]\nscene = \"scene.toml\"\n[sweep]\naperture_f = [8, 8.0]\n").unwrap_err();
+        assert!(e.to_string().contains("twice"), "{e}");
     }
 
     #[test]

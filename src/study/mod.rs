@@ -171,7 +171,81 @@ impl PointResult {
     }
 }
 
-/// The reference of one shadow setting: films and backgrounds per frame.
+/// What a point shares with its reference besides the study's base scene: its values
+/// of the scene axes (`shadows`, `shutter`, `aperture_f`), by which the references
+/// are made and kept, one per key in use.
+#[derive(Debug, Clone, Copy)]
+pub struct ReferenceKey {
+    /// `light.shadows`.
+    pub shadows: bool,
+    /// `camera.shutter`.
+    pub shutter: f32,
+    /// `camera.aperture_f`.
+    pub aperture_f: f32,
+}
+
+impl ReferenceKey {
+    /// The key of the scene `desc`.
+    pub fn of(desc: &SceneDesc) -> ReferenceKey {
+        ReferenceKey {
+            shadows: desc.light.shadows,
+            shutter: desc.camera.shutter,
+            aperture_f: desc.camera.aperture_f,
+        }
+    }
+
+    /// The values as `points.csv` writes them in the axes' columns, in the order of
+    /// `SCENE_AXES`.
+    pub fn values(&self) -> [String; 3] {
+        [
+            self.shadows.to_string(),
+            self.shutter.to_string(),
+            self.aperture_f.to_string(),
+        ]
+    }
+
+    /// `shadows true`, and with `blur` also `, shutter 0.5, aperture_f 0`.
+    pub fn describe(&self, blur: bool) -> String {
+        if blur {
+            format!(
+                "shadows {}, shutter {}, aperture_f {}",
+                self.shadows, self.shutter, self.aperture_f
+            )
+        } else {
+            format!("shadows {}", self.shadows)
+        }
+    }
+
+    /// The order of keys: shadows, then shutter, then aperture.
+    fn order(&self, other: &ReferenceKey) -> std::cmp::Ordering {
+        self.shadows
+            .cmp(&other.shadows)
+            .then(self.shutter.total_cmp(&other.shutter))
+            .then(self.aperture_f.total_cmp(&other.aperture_f))
+    }
+}
+
+impl PartialEq for ReferenceKey {
+    fn eq(&self, other: &ReferenceKey) -> bool {
+        self.order(other).is_eq()
+    }
+}
+
+impl Eq for ReferenceKey {}
+
+impl PartialOrd for ReferenceKey {
+    fn partial_cmp(&self, other: &ReferenceKey) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for ReferenceKey {
+    fn cmp(&self, other: &ReferenceKey) -> std::cmp::Ordering {
+        self.order(other)
+    }
+}
+
+/// The reference of one [`ReferenceKey`]: films and backgrounds per frame.
 struct Reference {
     films: Vec<Film>,
     backgrounds: Vec<Film>,
@@ -194,7 +268,8 @@ pub const REFERENCE_STREAM: u64 = 1;
 /// What a study records of a reference (`references.csv`, the report, the summary).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceRecord {
-    pub shadows: bool,
+    /// The scene-axis values its points share with it.
+    pub scene: ReferenceKey,
     /// Prepare plus render, ms per frame.
     pub frame_ms: f64,
     pub spp: u32,
@@ -208,10 +283,10 @@ pub struct ReferenceRecord {
 }
 
 impl Reference {
-    fn record(&self, shadows: bool) -> ReferenceRecord {
+    fn record(&self, scene: ReferenceKey) -> ReferenceRecord {
         let c = canonical;
         ReferenceRecord {
-            shadows,
+            scene,
             frame_ms: self.frame_ms,
             spp: self.spp,
             rms_se: c(self.error.rms()),
@@ -716,25 +791,27 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     } else {
         Some(study.point_desc(&study.base_point())?)
     };
-    let mut shadow_modes: Vec<bool> = descs.iter().map(|d| d.light.shadows).collect();
+    // One reference per scene (shadows, shutter, aperture) in use.
+    let mut scene_modes: Vec<ReferenceKey> = descs.iter().map(ReferenceKey::of).collect();
     if let (Some(b), true) = (
         &base,
         study.lod_blend.is_some() || study.gamma_range.is_some(),
     ) {
-        shadow_modes.push(b.light.shadows);
+        scene_modes.push(ReferenceKey::of(b));
     }
-    shadow_modes.sort_unstable();
-    shadow_modes.dedup();
-    let reference_of = |shadows: bool| -> Result<SceneDesc> {
+    scene_modes.sort_unstable();
+    scene_modes.dedup();
+    let reference_of = |scene: ReferenceKey| -> Result<SceneDesc> {
         let p = points
             .iter()
             .zip(&descs)
-            .find(|(_, d)| d.light.shadows == shadows)
+            .find(|(_, d)| ReferenceKey::of(d) == scene)
             .map(|(p, _)| p.clone())
             .unwrap_or_else(|| study.base_point());
         study.reference_desc(&p)
     };
-    let reference_keys: Vec<(bool, String)> = shadow_modes
+    let blur = study.sweeps_blur();
+    let reference_keys: Vec<(ReferenceKey, String)> = scene_modes
         .iter()
         .map(|&s| Ok((s, run_key(study, &reference_of(s)?))))
         .collect::<Result<_>>()?;
@@ -744,16 +821,16 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let recorded = if opts.fresh {
         Vec::new()
     } else {
-        report::read_references(&out.join("references.csv"), &reference_keys)
+        report::read_references(&out.join("references.csv"), &reference_keys, blur)
     };
     let recorded_spp =
-        |s: bool| -> Option<u32> { recorded.iter().find(|r| r.shadows == s).map(|r| r.spp) };
+        |s: ReferenceKey| -> Option<u32> { recorded.iter().find(|r| r.scene == s).map(|r| r.spp) };
     let done_before = |i: usize| {
         previous.iter().any(|r| r.key == keys[i])
             && ["images", "heat"]
                 .iter()
                 .all(|d| out.join(d).join(format!("{}.png", names[i])).is_file())
-            && (!study.reference_auto || recorded_spp(descs[i].light.shadows).is_some())
+            && (!study.reference_auto || recorded_spp(ReferenceKey::of(&descs[i])).is_some())
     };
     let todo: Vec<usize> = (0..points.len()).filter(|&i| !done_before(i)).collect();
     // On a farm, this worker's share of what is left: by position in the study's
@@ -820,7 +897,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         !farm && study.gamma_range.is_some() && base.is_some() && gamma_cached.is_none();
     let need_references = !todo.is_empty() || lod_todo || gamma_todo;
     let total = if need_references {
-        shadow_modes.len() as u64 * nframes
+        scene_modes.len() as u64 * nframes
     } else {
         0
     } + todo
@@ -842,8 +919,8 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         check(&descs[i])?;
     }
     if need_references {
-        for &shadows in &shadow_modes {
-            check(&reference_of(shadows)?)?;
+        for &scene in &scene_modes {
+            check(&reference_of(scene)?)?;
         }
     }
     if let (Some(b), true) = (&base, lod_todo || gamma_todo) {
@@ -864,26 +941,26 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     let bar = bar(total, opts.progress);
     bar.set_prefix(study.name.clone());
     let start = Instant::now();
-    let mut references: BTreeMap<bool, Reference> = BTreeMap::new();
-    for &shadows in shadow_modes.iter().filter(|_| need_references) {
-        let spp = match recorded_spp(shadows) {
+    let mut references: BTreeMap<ReferenceKey, Reference> = BTreeMap::new();
+    for &scene in scene_modes.iter().filter(|_| need_references) {
+        let spp = match recorded_spp(scene) {
             Some(n) if study.reference_auto => n,
             _ => study.reference_spp,
         };
         bar.set_message(format!("reference ({spp} spp)"));
         let t = Instant::now();
-        let r = render_reference(study, &reference_of(shadows)?, spp, exposure)?;
+        let r = render_reference(study, &reference_of(scene)?, spp, exposure)?;
         bar.inc(nframes);
         log_line(
             opts.progress,
             &format!("reference ({spp} spp) {:.2} s", t.elapsed().as_secs_f64()),
         );
-        references.insert(shadows, r);
+        references.insert(scene, r);
     }
     phases.push(("references", start.elapsed()));
-    let write_references = |references: &BTreeMap<bool, Reference>| -> Result<()> {
+    let write_references = |references: &BTreeMap<ReferenceKey, Reference>| -> Result<()> {
         let records: Vec<ReferenceRecord> = references.iter().map(|(&s, r)| r.record(s)).collect();
-        report::write_references(&out.join("references.csv"), &reference_keys, &records)?;
+        report::write_references(&out.join("references.csv"), &reference_keys, &records, blur)?;
         report::write_reference_error(
             &out.join("reference_error.csv"),
             references.iter().map(|(&s, r)| {
@@ -897,6 +974,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             }),
             study.frames.start,
             exposure,
+            blur,
         )?;
         if let Some(r) = references.values().next() {
             let first = &r.films[0];
@@ -912,7 +990,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
     }
     // The heat maps share one scale: a quarter of the brightest flake pixel of the
     // first reference frame above its background.
-    let heat_scale = |references: &BTreeMap<bool, Reference>| {
+    let heat_scale = |references: &BTreeMap<ReferenceKey, Reference>| {
         references
             .values()
             .next()
@@ -1033,7 +1111,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             .clone()
             .map(|k| background(&scene, k, integrator))
             .collect();
-        let reference = &references[&desc.light.shadows];
+        let reference = &references[&ReferenceKey::of(desc)];
         let (metrics, fl) = sequence_metrics(&last.films, &backgrounds, reference, exposure);
         write_images(i, &last.films[0], reference, heat_max)?;
         results[i] = Some(
@@ -1119,7 +1197,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
             let smallest = results
                 .iter()
                 .zip(&descs)
-                .filter(|(p, d)| p.is_some() && d.light.shadows == s)
+                .filter(|(p, d)| p.is_some() && ReferenceKey::of(d) == s)
                 .filter_map(|(p, _)| p.as_ref().map(|p| p.metrics.rmse_flake))
                 .fold(f64::INFINITY, f64::min);
             if !smallest.is_finite() || r.spp >= study.reference_max_spp {
@@ -1153,7 +1231,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
         heat_max = heat_scale(&references);
         for i in 0..points.len() {
             let desc = &descs[i];
-            if results[i].is_none() || !grow.iter().any(|&(s, _)| s == desc.light.shadows) {
+            if results[i].is_none() || !grow.iter().any(|&(s, _)| s == ReferenceKey::of(desc)) {
                 continue;
             }
             bar.set_message(format!("again: {}", labels[i]));
@@ -1166,7 +1244,7 @@ pub fn run(study: &StudyDesc, opts: &StudyOptions) -> Result<StudyOutcome> {
                 .clone()
                 .map(|k| background(&scene, k, integrator))
                 .collect();
-            let reference = &references[&desc.light.shadows];
+            let reference = &references[&ReferenceKey::of(desc)];
             let (metrics, fl) = sequence_metrics(&run.films, &backgrounds, reference, exposure);
             write_images(i, &run.films[0], reference, heat_max)?;
             if let Some(r) = results[i].take() {
@@ -1277,7 +1355,7 @@ fn study_methods(descs: &[SceneDesc]) -> Vec<Method> {
 fn per_frame(
     study: &StudyDesc,
     desc: &SceneDesc,
-    references: &BTreeMap<bool, Reference>,
+    references: &BTreeMap<ReferenceKey, Reference>,
     exposure: f32,
     tracked: Option<u32>,
 ) -> Result<PerFrame> {
@@ -1285,7 +1363,7 @@ fn per_frame(
     // Warm: textures built outside the timed run.
     let _ = run_once(&scene, study.frames.clone());
     let integrator = Integrator::for_scene(desc);
-    let reference = &references[&desc.light.shadows];
+    let reference = &references[&ReferenceKey::of(desc)];
     let mut rows = Vec::new();
     let mut levels = Vec::new();
     let mut times = PrepareTimes::default();
@@ -1356,7 +1434,7 @@ fn lod_tables(
     base: &SceneDesc,
     methods: &[Method],
     blends: &[f32],
-    references: &BTreeMap<bool, Reference>,
+    references: &BTreeMap<ReferenceKey, Reference>,
     exposure: f32,
     bar: &indicatif::ProgressBar,
 ) -> Result<report::LodTables> {
@@ -1408,12 +1486,12 @@ fn gamma_fit(
     base: &SceneDesc,
     methods: &[Method],
     (lo, hi): (f32, f32),
-    references: &BTreeMap<bool, Reference>,
+    references: &BTreeMap<ReferenceKey, Reference>,
     exposure: f32,
     bar: &indicatif::ProgressBar,
 ) -> Result<Vec<report::GammaRow>> {
     let levels = base.texture.resolution.trailing_zeros() + 1;
-    let reference = &references[&base.light.shadows];
+    let reference = &references[&ReferenceKey::of(base)];
     let mut rows = Vec::new();
     for &method in methods {
         // One scene per level; its gamma changed between evaluations (the textures do

@@ -6,8 +6,8 @@ use std::path::Path;
 
 use super::chart::{Axis, Figure, Line, Marker, Panel, Series, Unit};
 use super::plot;
-use super::{PointResult, ReferenceRecord, StudyOutcome};
-use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES};
+use super::{PointResult, ReferenceKey, ReferenceRecord, StudyOutcome};
+use crate::config::study::{Applies, ErrorMeasure, Point, StudyDesc, AXES, SCENE_AXES};
 use crate::config::{method_name, Method, Renderer, SceneDesc, METHODS};
 use crate::error::Result;
 use crate::film::{write_atomically, Film};
@@ -98,6 +98,12 @@ pub fn axis_values(_study: &StudyDesc, point: &Point, desc: &SceneDesc) -> Vec<S
                 "shadows" => desc.light.shadows.to_string(),
                 "splat" => desc.render.splat.to_string(),
                 "min_transmittance" => desc.render.min_transmittance.to_string(),
+                "shutter" => desc.camera.shutter.to_string(),
+                "aperture_f" => desc.camera.aperture_f.to_string(),
+                "max_blur_samples" => desc.render.max_blur_samples.to_string(),
+                "blur_threshold" => desc.render.blur_threshold.to_string(),
+                "blur_sample_factor" => desc.render.blur_sample_factor.to_string(),
+                "blur_analytic" => desc.render.blur_analytic.to_string(),
                 _ => "-".to_string(),
             }
         })
@@ -499,10 +505,11 @@ const MARKERS: &[Marker] = &[
 /// The Pareto front's dashed line.
 const FRONT_COLOUR: [u8; 3] = [90, 90, 90];
 
-/// The series name of a point: its method, or `geometry`.
-fn family(r: &PointResult, split_shadows: bool) -> String {
+/// The series name of a point: its method, or `geometry` (with its scene-axis values
+/// when they vary: `geometry, shadows true`).
+fn family(r: &PointResult, split: &[usize]) -> String {
     match r.renderer {
-        Renderer::Geometry if split_shadows => format!("geometry, shadows {}", shadows_of(r)),
+        Renderer::Geometry if !split.is_empty() => format!("geometry, {}", scene_of(r, split)),
         Renderer::Geometry => "geometry".into(),
         Renderer::Volume => method_name(r.method).into(),
     }
@@ -568,7 +575,12 @@ fn error_figure(
     x_title: &str,
     x_unit: Unit,
 ) -> Figure {
-    let split = shadow_values(results).len() > 1;
+    let varying = varying_scene(results);
+    let split: &[usize] = if scene_values(results).len() > 1 {
+        &varying
+    } else {
+        &[]
+    };
     let family = |r: &PointResult| family(r, split);
     let mut families: Vec<String> = Vec::new();
     for r in results {
@@ -935,12 +947,14 @@ pub fn no_value_words(text: &str) -> String {
 /// Textures against supersampled geometry at equal error and at equal time.
 fn write_geometry_comparison(md: &mut String, results: &[PointResult]) {
     // Points with shadows are compared with geometry with shadows, and without with
-    // without: one section per shadow setting in the study.
-    let groups = shadow_values(results);
+    // without (and so for the shutter and the aperture): one section per scene in
+    // the study.
+    let varying = varying_scene(results);
+    let groups = scene_values(results);
     for g in &groups {
         let subset: Vec<PointResult> = results
             .iter()
-            .filter(|r| &shadows_of(r) == g)
+            .filter(|r| &scene_of(r, &varying) == g)
             .cloned()
             .collect();
         let xy: Vec<(f64, f64)> = subset
@@ -948,7 +962,7 @@ fn write_geometry_comparison(md: &mut String, results: &[PointResult]) {
             .map(|r| (r.frame_ms(), r.metrics.rmse_flake))
             .collect();
         let title = if groups.len() > 1 {
-            format!(" (shadows {g})")
+            format!(" ({g})")
         } else {
             String::new()
         };
@@ -956,21 +970,57 @@ fn write_geometry_comparison(md: &mut String, results: &[PointResult]) {
     }
 }
 
-/// The `shadows` value of a point as the CSV writes it.
-fn shadows_of(r: &PointResult) -> String {
-    let i = AXES
-        .iter()
+/// The columns of the scene axes (`SCENE_AXES`: shadows, shutter, aperture) in
+/// [`PointResult::axes`].
+pub(super) fn scene_columns() -> Vec<usize> {
+    AXES.iter()
         .filter(|a| a.name != "method")
-        .position(|a| a.name == "shadows")
-        .unwrap_or(0);
-    r.axes.get(i).cloned().unwrap_or_default()
+        .enumerate()
+        .filter(|(_, a)| SCENE_AXES.contains(&a.name))
+        .map(|(i, _)| i)
+        .collect()
 }
 
-/// The distinct `shadows` values of the points, in first-seen order.
-fn shadow_values(results: &[PointResult]) -> Vec<String> {
+/// The scene-axis columns whose values differ between the points.
+fn varying_scene(results: &[PointResult]) -> Vec<usize> {
+    scene_columns()
+        .into_iter()
+        .filter(|&c| {
+            results
+                .iter()
+                .any(|r| r.axes.get(c) != results.first().and_then(|f| f.axes.get(c)))
+        })
+        .collect()
+}
+
+/// A point's values of the scene axes in `columns` as `shadows true, shutter 0.5`
+/// (the CSV's values; empty for no column).
+fn scene_of(r: &PointResult, columns: &[usize]) -> String {
+    let names: Vec<&str> = AXES
+        .iter()
+        .filter(|a| a.name != "method")
+        .map(|a| a.name)
+        .collect();
+    columns
+        .iter()
+        .map(|&c| {
+            format!(
+                "{} {}",
+                names.get(c).copied().unwrap_or("-"),
+                r.axes.get(c).map_or("", |v| v.as_str())
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The distinct scenes of the points ([`scene_of`] over the scene axes whose values
+/// differ), in first-seen order: one value (empty) when all share one reference.
+fn scene_values(results: &[PointResult]) -> Vec<String> {
+    let varying = varying_scene(results);
     let mut v: Vec<String> = Vec::new();
     for r in results {
-        let s = shadows_of(r);
+        let s = scene_of(r, &varying);
         if !v.contains(&s) {
             v.push(s);
         }
@@ -1206,8 +1256,8 @@ fn write_reference(md: &mut String, study: &StudyDesc, o: &StudyOutcome) {
         };
         let _ = writeln!(
             md,
-            "| shadows {} | {} | {} | {:.3e} | {:.2e} / {:.2e} | {} / {} / {} | {smallest} | {bound} | {holds} |",
-            r.shadows,
+            "| {} | {} | {} | {:.3e} | {:.2e} / {:.2e} | {} / {} / {} | {smallest} | {bound} | {holds} |",
+            r.scene.describe(study.sweeps_blur()),
             r.spp,
             fmt_ms(r.frame_ms),
             r.rms_se,
@@ -1266,15 +1316,16 @@ fn write_found(md: &mut String, results: &[PointResult]) {
         let _ = writeln!(md, "No point was measured.\n");
         return;
     }
-    let groups = shadow_values(results);
+    let varying = varying_scene(results);
+    let groups = scene_values(results);
     for g in &groups {
-        let subset: Vec<&PointResult> = results.iter().filter(|r| &shadows_of(r) == g).collect();
+        let subset: Vec<&PointResult> = results
+            .iter()
+            .filter(|r| &scene_of(r, &varying) == g)
+            .collect();
         // Each finding a sentence: "With shadows true, the ..." or "The ...".
         let (the, geometry_) = if groups.len() > 1 {
-            (
-                format!("With shadows {g}, the"),
-                format!("With shadows {g}, geometry"),
-            )
+            (format!("With {g}, the"), format!("With {g}, geometry"))
         } else {
             ("The".to_string(), "Geometry".to_string())
         };
@@ -1365,7 +1416,7 @@ fn write_found(md: &mut String, results: &[PointResult]) {
                         md,
                         "- No texture point{} reaches geometry's {}-spp error ({:.3e}).",
                         if groups.len() > 1 {
-                            format!(" with shadows {g}")
+                            format!(" with {g}")
                         } else {
                             String::new()
                         },
@@ -2039,24 +2090,46 @@ pub fn read_gamma(path: &Path, key: &str) -> Option<Vec<GammaRow>> {
 const REFERENCE_HEADER: &str =
     "key,shadows,spp,frame_ms,rms_se,mean_se,max_se,se_near,se_mid,se_far";
 
-/// `references.csv`: per reference its key, shadow setting, spp, time per frame and
-/// its own standard error ([`ReferenceRecord`]).
+/// [`REFERENCE_HEADER`] of a study that sweeps the shutter or the aperture.
+const REFERENCE_HEADER_BLUR: &str =
+    "key,shadows,shutter,aperture_f,spp,frame_ms,rms_se,mean_se,max_se,se_near,se_mid,se_far";
+
+/// The scene columns of a reference's row: its shadow setting, and with `blur` its
+/// shutter and aperture.
+fn scene_fields(scene: &ReferenceKey, blur: bool) -> String {
+    let [shadows, shutter, aperture] = scene.values();
+    if blur {
+        format!("{shadows},{shutter},{aperture}")
+    } else {
+        shadows
+    }
+}
+
+/// `references.csv`: per reference its key, shadow setting (with `blur`, a study
+/// sweeping the shutter or the aperture: also its shutter and aperture), spp, time
+/// per frame and its own standard error ([`ReferenceRecord`]).
 pub fn write_references(
     path: &Path,
-    keys: &[(bool, String)],
+    keys: &[(ReferenceKey, String)],
     records: &[ReferenceRecord],
+    blur: bool,
 ) -> Result<()> {
-    let mut csv = format!("{REFERENCE_HEADER}\n");
+    let header = if blur {
+        REFERENCE_HEADER_BLUR
+    } else {
+        REFERENCE_HEADER
+    };
+    let mut csv = format!("{header}\n");
     for r in records {
         let key = keys
             .iter()
-            .find(|(s, _)| *s == r.shadows)
+            .find(|(s, _)| *s == r.scene)
             .map_or("", |(_, k)| k.as_str());
         let buckets = r.bucket_se.map(|b| b.map_or("-".to_string(), g));
         let _ = writeln!(
             csv,
             "{key},{},{},{},{},{},{},{}",
-            r.shadows,
+            scene_fields(&r.scene, blur),
             r.spp,
             g(r.frame_ms),
             g(r.rms_se),
@@ -2068,28 +2141,52 @@ pub fn write_references(
     write_atomically(path, csv.as_bytes())
 }
 
-/// The references a previous run recorded, for the references still planned.
-pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<ReferenceRecord> {
+/// The references a previous run recorded, for the references still planned
+/// (`blur`: as [`write_references`] writes them for a study sweeping the shutter or
+/// the aperture).
+pub fn read_references(
+    path: &Path,
+    keys: &[(ReferenceKey, String)],
+    blur: bool,
+) -> Vec<ReferenceRecord> {
     let Ok(text) = crate::files::read_text_capped(path, crate::files::MAX_RESULT_BYTES) else {
         return Vec::new();
     };
     let mut lines = text.lines();
-    if lines.next() != Some(REFERENCE_HEADER) {
+    let (header, extra) = if blur {
+        (REFERENCE_HEADER_BLUR, 2)
+    } else {
+        (REFERENCE_HEADER, 0)
+    };
+    if lines.next() != Some(header) {
         return Vec::new();
     }
     lines
         .filter_map(|l| {
-            let f = split_csv(l);
-            if f.len() != 10 {
+            let mut f = split_csv(l);
+            if f.len() != 10 + extra {
                 return None;
             }
-            let shadows = f[1] == "true";
-            keys.iter()
-                .any(|(s, k)| *s == shadows && *k == f[0])
-                .then_some(())?;
+            // The scene's own columns out, the rest as without blur.
+            let blur_fields: Vec<String> = f.drain(2..2 + extra).collect();
+            let (shutter, aperture_f) = match blur_fields.as_slice() {
+                [s, a] => (s.parse().ok()?, a.parse().ok()?),
+                _ => (0.0, 0.0),
+            };
+            let scene = ReferenceKey {
+                shadows: f[1] == "true",
+                shutter,
+                aperture_f,
+            };
+            // A planned reference of the same key and scene (without blur columns,
+            // its shutter and aperture are the planned one's: the key covers them).
+            let scene = keys
+                .iter()
+                .find(|(s, k)| *k == f[0] && s.shadows == scene.shadows && (!blur || *s == scene))
+                .map(|(s, _)| *s)?;
             let num = |i: usize| f[i].parse::<f64>().ok();
             Some(ReferenceRecord {
-                shadows,
+                scene,
                 spp: f[2].parse().ok()?,
                 frame_ms: num(3)?,
                 rms_se: value(&f[4])?,
@@ -2101,20 +2198,33 @@ pub fn read_references(path: &Path, keys: &[(bool, String)]) -> Vec<ReferenceRec
         .collect()
 }
 
-/// One reference's frames for [`write_reference_error`]: (shadows, films,
+/// One reference's frames for [`write_reference_error`]: (its scene, films,
 /// backgrounds, variance of each pixel's mean, buckets), per frame.
-pub type ReferenceFrames<'a> = (bool, &'a [Film], &'a [Film], &'a [Vec<Vec3>], &'a [Vec<u8>]);
+pub type ReferenceFrames<'a> = (
+    ReferenceKey,
+    &'a [Film],
+    &'a [Film],
+    &'a [Vec<Vec3>],
+    &'a [Vec<u8>],
+);
 
 /// `reference_error.csv`: every flake pixel of every reference frame with its
-/// bucket and its standard error per channel (after the exposure).
+/// bucket and its standard error per channel (after the exposure); with `blur`, each
+/// row names the reference's shutter and aperture after its shadow setting.
 pub fn write_reference_error<'a>(
     path: &Path,
     references: impl Iterator<Item = ReferenceFrames<'a>>,
     first_frame: u32,
     exposure: f32,
+    blur: bool,
 ) -> Result<()> {
-    let mut csv = String::from("shadows,frame,x,y,bucket,se_r,se_g,se_b\n");
-    for (shadows, films, backgrounds, variance, buckets) in references {
+    let mut csv = if blur {
+        String::from("shadows,shutter,aperture_f,frame,x,y,bucket,se_r,se_g,se_b\n")
+    } else {
+        String::from("shadows,frame,x,y,bucket,se_r,se_g,se_b\n")
+    };
+    for (scene, films, backgrounds, variance, buckets) in references {
+        let shadows = scene_fields(&scene, blur);
         for (j, ((f, b), (v, bk))) in films
             .iter()
             .zip(backgrounds)
@@ -2161,10 +2271,17 @@ pub fn reference_bound<'a>(
     results: &'a [PointResult],
     r: &ReferenceRecord,
 ) -> Option<(f64, &'a PointResult, f64, bool)> {
-    let shadows = r.shadows.to_string();
+    let columns = scene_columns();
+    let values = r.scene.values();
     let smallest = results
         .iter()
-        .filter(|p| shadows_of(p) == shadows && p.metrics.rmse_flake.is_finite())
+        .filter(|p| {
+            columns
+                .iter()
+                .zip(&values)
+                .all(|(&c, v)| p.axes.get(c) == Some(v))
+        })
+        .filter(|p| p.metrics.rmse_flake.is_finite())
         .min_by(|a, b| a.metrics.rmse_flake.total_cmp(&b.metrics.rmse_flake))?;
     let bound = study.standard_error_fraction * smallest.metrics.rmse_flake;
     Some((
@@ -2194,15 +2311,15 @@ pub fn reference_lines(
             };
             if r.rms_se.is_nan() {
                 return format!(
-                    "reference (shadows {}): {} spp, {} per frame; its standard error: none (no flake pixels){bound}",
-                    r.shadows,
+                    "reference ({}): {} spp, {} per frame; its standard error: none (no flake pixels){bound}",
+                    r.scene.describe(study.sweeps_blur()),
                     r.spp,
                     fmt_ms(r.frame_ms),
                 );
             }
             format!(
-                "reference (shadows {}): {} spp, {} per frame; its standard error over flake pixels: RMS {:.3e} (mean {:.3e}, max {:.3e}){bound}",
-                r.shadows,
+                "reference ({}): {} spp, {} per frame; its standard error over flake pixels: RMS {:.3e} (mean {:.3e}, max {:.3e}){bound}",
+                r.scene.describe(study.sweeps_blur()),
                 r.spp,
                 fmt_ms(r.frame_ms),
                 r.rms_se,

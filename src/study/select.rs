@@ -205,16 +205,9 @@ fn methods_of(results: &[PointResult]) -> Vec<Method> {
         .collect()
 }
 
-/// Column of the `shadows` axis in [`PointResult::axes`].
-fn shadows_column() -> usize {
-    AXES.iter()
-        .filter(|a| a.name != "method")
-        .position(|a| a.name == "shadows")
-        .unwrap_or(0)
-}
-
 /// `(error ratio or error, time ratio)` of `r` in one study, against the geometry
-/// point at `baseline` spp with the same shadow setting.
+/// point at `baseline` spp with the same scene (shadow setting, shutter and
+/// aperture).
 fn sample(
     e: ErrorMeasure,
     r: &PointResult,
@@ -225,9 +218,11 @@ fn sample(
     let Some(spp) = baseline else {
         return (err, f64::NAN);
     };
-    let col = shadows_column();
+    let columns = super::report::scene_columns();
     let base = results.iter().find(|b| {
-        b.renderer == Renderer::Geometry && b.spp == spp && b.axes.get(col) == r.axes.get(col)
+        b.renderer == Renderer::Geometry
+            && b.spp == spp
+            && columns.iter().all(|&c| b.axes.get(c) == r.axes.get(c))
     });
     match base {
         Some(b) => (err / error_of(e, b), r.frame_ms() / b.frame_ms()),
