@@ -3,6 +3,7 @@
 //! with another shutter's: the references are made per shutter, recorded with it in
 //! `references.csv`, and the error each point's row holds is its error against the
 //! reference of its shutter, well below what the other shutter's reference would give.
+//! A rerun keeps the points and reads the references back with their shutters.
 
 mod common;
 
@@ -92,19 +93,22 @@ fn rmse_flake(a: &(Film, Film), r: &(Film, Film), exposure: f32) -> f64 {
 fn each_point_is_compared_with_the_reference_of_its_shutter() {
     let (dir, path) = write_study("shutter");
     let out = dir.join("out");
-    let run = Command::new(env!("CARGO_BIN_EXE_snowfall"))
-        .arg("study")
-        .arg(&path)
-        .arg("--out")
-        .arg(&out)
-        .arg("--quiet")
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    let run = || {
+        let run = Command::new(env!("CARGO_BIN_EXE_snowfall"))
+            .arg("study")
+            .arg(&path)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet")
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    };
+    run();
 
     // Every point's shutter in the CSV: a texture and a geometry point per shutter.
     let (header, rows) = read_csv(&out.join("points.csv"));
@@ -164,6 +168,19 @@ fn each_point_is_compared_with_the_reference_of_its_shutter() {
     shutters.sort();
     assert_eq!(shutters, ["0", "0.5"], "{refs:?}");
     assert_ne!(refs[0][0], refs[1][0], "one key for two references");
+
+    // A rerun keeps every point and reads the references back with their shutters.
+    run();
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("0 measured in this run, 4 kept"),
+        "{report}"
+    );
+    for s in ["0", "0.5"] {
+        let row = format!("| shadows false, shutter {s}, aperture_f 0 | 1024 |");
+        assert!(report.contains(&row), "no {row} in {report}");
+    }
+    assert_eq!(read_csv(&out.join("references.csv")).1, refs);
 
     // The references again, as the study renders them, and every point: each row's
     // error is its error against the reference of its own shutter.
