@@ -501,6 +501,27 @@ impl FallModel {
         }
     }
 
+    /// A bound (m/s^2) on any flake's acceleration: the gusts' (amplitude times
+    /// angular frequency, both axes) and the fastest sway's (amplitude times the
+    /// square of its angular frequency). Over an interval of `T` seconds a path
+    /// departs from its chord by at most this times `T^2 / 8`.
+    pub fn acceleration_bound(&self) -> f64 {
+        let gusts: f64 = self
+            .gusts
+            .iter()
+            .flatten()
+            .map(|g| (g.amplitude * g.omega).abs())
+            .sum();
+        let omega = TAU / (0.8 * f64::from(positive_or(self.desc.sway_period, 1.0)));
+        let sway = f64::from(finite_or(self.desc.sway, 0.0)).abs() * omega * omega;
+        let bound = gusts + sway;
+        if bound.is_finite() {
+            bound
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// The steady drift (m/s) of a flake of terminal velocity `speed` (before
     /// `speed_scale`): the wind plus its fall.
     pub fn drift(&self, speed: f32) -> DVec3 {

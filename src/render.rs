@@ -216,11 +216,11 @@ fn render_pixels(
                     let n = if spp > 1 {
                         spp
                     } else if volume_blur {
-                        crate::blur::count_for(
-                            crate::integrator::volume::blur_met(frame, &centre),
-                            scene.desc.render.blur_sample_factor,
-                            cap,
-                        )
+                        // One walk of the BVH for the pixel: its candidates, kept for
+                        // its samples, and the largest blur among them.
+                        let most =
+                            crate::integrator::volume::prime(frame, &centre, &mut scratch.volume);
+                        crate::blur::count_for(most, scene.desc.render.blur_sample_factor, cap)
                     } else {
                         1
                     };
@@ -241,6 +241,9 @@ fn render_pixels(
                                 depth: s.depth,
                                 level: s.level,
                             };
+                        }
+                        if volume_blur {
+                            crate::integrator::volume::unprime(&mut scratch.volume);
                         }
                         continue;
                     }
@@ -265,9 +268,9 @@ fn render_pixels(
                         blurs.resize(n as usize, crate::blur::BlurSample::STILL);
                     }
                     if volume_blur {
-                        // The splats and the BVH's candidates along the pinhole ray:
-                        // once for the pixel's samples.
-                        crate::integrator::volume::prime(
+                        // The splats along the pinhole ray: once for the pixel's
+                        // samples.
+                        crate::integrator::volume::prime_splats(
                             scene,
                             frame,
                             &centre,

@@ -244,20 +244,27 @@ pub struct Instance {
 pub struct Motion {
     pub sweep: Vec3,
     pub bend: f32,
+    /// A placed object that spins (the geometry renderer turns it over the
+    /// shutter; the volume renderer does not turn flakes).
+    pub turns: bool,
 }
 
 impl Motion {
     /// A motion with every component finite (a non-finite one is no motion).
     fn checked(sweep: Vec3, bend: f32) -> Motion {
         if sweep.is_finite() && bend.is_finite() {
-            Motion { sweep, bend }
+            Motion {
+                sweep,
+                bend,
+                turns: false,
+            }
         } else {
             Motion::default()
         }
     }
 
     fn is_still(&self) -> bool {
-        self.sweep == Vec3::ZERO && self.bend == 0.0
+        self.sweep == Vec3::ZERO && self.bend == 0.0 && !self.turns
     }
 }
 
@@ -965,10 +972,12 @@ impl Scene {
         let open = self.fall.position_unwrapped(path, t - h);
         let close = self.fall.position_unwrapped(path, t + h);
         let mid = self.fall.position_unwrapped(path, t);
-        Motion::checked(
-            (close - open).as_vec3(),
-            (mid - 0.5 * (open + close)).length() as f32,
-        )
+        // Anywhere in the shutter, not only at its middle: the path stays within
+        // a T^2 / 8 of the chord, a the acceleration's bound, T the shutter.
+        let bend = (mid - 0.5 * (open + close))
+            .length()
+            .max(self.fall.acceleration_bound() * (2.0 * h) * (2.0 * h) / 8.0);
+        Motion::checked((close - open).as_vec3(), bend as f32)
     }
 
     /// Instance `inst`'s pose at `shift` of frame `index`'s shutter, exactly from its
@@ -977,7 +986,7 @@ impl Scene {
     /// direction toward the light in flake space. The frame's own pose at shift 0
     /// or for a flake that does not move. What the geometry renderer traces.
     pub fn pose_at(&self, inst: &Instance, index: u32, shift: f32) -> (Affine3A, Vec3) {
-        if shift == 0.0 || inst.sweep == Vec3::ZERO {
+        if shift == 0.0 || inst.sweep == Vec3::ZERO && !self.spins(inst) {
             return (inst.flake_from_world, inst.to_light);
         }
         let t = self.time(index);
@@ -999,13 +1008,23 @@ impl Scene {
         (flake_from_world, rotation.inverse() * self.to_light)
     }
 
-    /// A placed object's motion over the shutter: its velocity times the shutter.
+    /// A placed object's motion over the shutter: its velocity times the shutter,
+    /// and whether it spins (the geometry renderer turns it sample by sample).
     pub fn object_motion(&self, o: &ObjectDesc) -> Motion {
         let s = self.shutter_seconds();
         if s.is_nan() || s <= 0.0 {
             return Motion::default();
         }
-        Motion::checked((o.velocity.as_dvec3() * s).as_vec3(), 0.0)
+        let mut motion = Motion::checked((o.velocity.as_dvec3() * s).as_vec3(), 0.0);
+        motion.turns = o.spin_deg_per_s != Vec3::ZERO;
+        motion
+    }
+
+    /// Whether instance `inst` is a placed object that spins.
+    fn spins(&self, inst: &Instance) -> bool {
+        inst.flake
+            .checked_sub(self.flake_count)
+            .is_some_and(|j| self.objects[j as usize].desc.spin_deg_per_s != Vec3::ZERO)
     }
 
     /// How much farther than its still bound a flake at camera-relative `rel` moving
@@ -1139,7 +1158,10 @@ impl Scene {
             let grow = ((w * w + 0.375 * coc * coc).sqrt() / w).clamp(1.0, widest);
             let w = w * grow;
             let m = motion.sweep.length();
-            let l = (1.0 + m * m / (2.0 * w * w)).sqrt().clamp(1.0, widest);
+            // The cap is on the grown blob: together no farther than `widest`.
+            let l = (1.0 + m * m / (2.0 * w * w))
+                .sqrt()
+                .clamp(1.0, (widest / grow).max(1.0));
             (k * grow, (l > 1.0).then(|| (motion.sweep / m, l)))
         } else {
             (k, None)
@@ -1171,18 +1193,22 @@ impl Scene {
         // shutter, and for a sampled flake the lens's reach at its depth, so that the
         // pixel's own ray finds every flake its lens rays may meet.
         let (sweep, bounds) = if kind == BlurKind::Sampled {
-            if self.desc.render.renderer == Renderer::Geometry
-                && self.desc.fall.tumble_deg_per_s > 0.0
-            {
+            // The geometry renderer turns flakes and spinning objects over the
+            // shutter: a bound for every orientation.
+            if self.desc.render.renderer == Renderer::Geometry {
                 ext = Vec3::splat(half_m * 3f32.sqrt());
             }
-            let reach = ext
-                + Vec3::splat(
-                    motion.bend
-                        + self
-                            .camera
-                            .blur_radius(rel.dot(self.camera.forward).max(0.0)),
-                );
+            // The lens's reach over the whole depth the flake spans in the shutter
+            // (R |z - f| / f grows by R / f per metre of depth).
+            let z = rel.dot(self.camera.forward).max(0.0);
+            let depth_span = ext.length() + 0.5 * motion.sweep.length();
+            let lens = if self.camera.lens_radius > 0.0 {
+                self.camera.blur_radius(z)
+                    + self.camera.lens_radius * depth_span / self.camera.focus
+            } else {
+                0.0
+            };
+            let reach = ext + Vec3::splat(motion.bend + lens);
             let half = 0.5 * motion.sweep;
             let a = Bounds::new(rel - half - reach, rel - half + reach);
             let b = Bounds::new(rel + half - reach, rel + half + reach);

@@ -90,7 +90,8 @@ impl Integrator {
     /// behind them; `track` finds [`RaySample::level`] (else -1 for the volume march,
     /// which must then keep no per-flake opacity). `pinhole`: the direction of the
     /// pixel's ray through the lens centre, along which the volume renderer crosses
-    /// its splats (`None`: `ray`'s own if it starts at the camera).
+    /// its splats and meets every flake it draws still (`None`: `ray`'s own if it
+    /// starts at the camera).
     pub fn sample(
         &self,
         scene: &Scene,

@@ -57,12 +57,11 @@ pub struct Scratch {
     weights: Vec<(u32, f32)>,
     facing: Vec<(u32, f32)>,
     /// The splats a blurred pixel's pinhole ray crosses, nearest first, found once
-    /// for all its samples ([`prime`]), and that ray's direction.
+    /// for all its samples ([`prime_splats`]), and that ray's direction.
     crossings: Vec<Primed>,
     crossings_dir: Option<Vec3>,
-    /// The flakes whose bounds a blurred pixel's ray crosses, found once for all
-    /// its samples when they share that ray (no lens: they differ in time alone),
-    /// and that ray (origin, direction).
+    /// The flakes whose bounds a blurred pixel's pinhole ray crosses, found once
+    /// for all its samples ([`prime`]), and that ray (origin, direction).
     candidates: Vec<u32>,
     candidates_ray: Option<(Vec3, Vec3)>,
 }
@@ -748,27 +747,35 @@ fn sampled_blob(scene: &Scene, frame: &Frame, h: &Hit) -> Option<(Splat, Crossin
     (depth > 0.0).then_some((splat, Crossing { depth, t_in, t_out }))
 }
 
-/// Finds, once for a blurred pixel's samples, the splats its pinhole `ray` crosses
-/// (nearest first): every sample crosses them along that ray, so they are not
-/// crossed again per sample; and the flakes whose bounds it crosses, of which every
-/// sample meets its own (a sampled flake's bound reaches as far as its lens rays,
-/// and flakes drawn still are met by the pinhole ray), so that the BVH is walked
-/// once for the pixel. [`unprime`] after the pixel.
-pub fn prime(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) {
+/// Walks the BVH once for a pixel of a frame with sampled blur, along its pinhole
+/// `ray`: keeps the flakes whose bounds it crosses, of which every sample of the
+/// pixel meets its own (a sampled flake's bound reaches as far as its lens rays,
+/// and flakes drawn still are met by the pinhole ray), and returns the largest
+/// relative blur ([`Instance::blur`]) among the sampled flakes whose path passes
+/// within reach of the ray (0 if none), which sets the pixel's sample count
+/// (`crate::blur::count_for`). A sampled flake out of reach is met by no sample
+/// and is dropped. [`unprime`] after the pixel.
+pub fn prime(frame: &Frame, ray: &Ray, scratch: &mut Scratch) -> f32 {
     scratch.candidates.clear();
-    scratch.candidates_ray = None;
-    {
-        // A sampled flake whose path over the shutter passes out of the ray's reach
-        // is met by none of the samples.
-        let candidates = &mut scratch.candidates;
-        frame.bvh.candidates(ray, f32::INFINITY, |i| {
-            let inst = &frame.instances[i as usize];
-            if inst.blur == 0.0 || meets_swept(inst, ray) {
-                candidates.push(i);
-            }
-        });
-        scratch.candidates_ray = Some((ray.origin, ray.dir));
-    }
+    let candidates = &mut scratch.candidates;
+    let mut most = 0.0f32;
+    frame.bvh.candidates(ray, f32::INFINITY, |i| {
+        let inst = &frame.instances[i as usize];
+        if inst.blur == 0.0 {
+            candidates.push(i);
+        } else if meets_swept(inst, ray) {
+            candidates.push(i);
+            most = most.max(inst.blur);
+        }
+    });
+    scratch.candidates_ray = Some((ray.origin, ray.dir));
+    most
+}
+
+/// With [`prime`], for a pixel that takes several samples: the splats its pinhole
+/// `ray` crosses (nearest first), which every sample crosses along that ray, found
+/// once for all of them.
+pub fn prime_splats(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) {
     let dir = ray.dir;
     let set = splats(scene, frame);
     let gamma = scene.desc.shading.gamma;
@@ -787,7 +794,7 @@ pub fn prime(scene: &Scene, frame: &Frame, ray: &Ray, scratch: &mut Scratch) {
     scratch.crossings_dir = Some(dir);
 }
 
-/// Forgets what [`prime`] found.
+/// Forgets what [`prime`] and [`prime_splats`] found.
 pub fn unprime(scratch: &mut Scratch) {
     scratch.crossings.clear();
     scratch.crossings_dir = None;
@@ -930,21 +937,6 @@ fn shadow_transmittance(
         }
     }
     (-gamma * depth).exp()
-}
-
-/// The largest relative blur ([`Instance::blur`]) among the flakes whose blur
-/// is sampled and whose bound the pixel's pinhole `ray` crosses (their bounds
-/// reach as far as their lens rays do), 0 if none: how many samples the pixel takes
-/// (`crate::blur::count_for`).
-pub fn blur_met(frame: &Frame, ray: &Ray) -> f32 {
-    let mut most = 0.0f32;
-    frame.bvh.candidates(ray, f32::INFINITY, |i| {
-        let inst = &frame.instances[i as usize];
-        if inst.blur > most && meets_swept(inst, ray) {
-            most = inst.blur;
-        }
-    });
-    most
 }
 
 /// Whether the line of `ray` passes within reach of a sampled flake's path over the
