@@ -93,7 +93,8 @@ pub const KEYS: &[KeyText] = &[
     key("camera.aperture_f", "", "The f-number of a thin lens (aperture `focal_length_mm / aperture_f`): 0 is the pinhole, every depth sharp")
         .also("0, or from 0.5"),
     key("camera.focal_length_mm", "mm", "The thin lens's focal length; with `fov_deg` (the field of view when in focus) it sets the aperture's size, and so the circles of confusion"),
-    key("camera.focus_distance", "m", "The distance in focus, along the view axis; if absent, the distance from `position` to `target`"),
+    key("camera.focus_distance", "m", "The distance in focus, along the view axis")
+        .default("the distance from `position` to `target`"),
     key("sky.top", "radiance", "Linear radiance at the top of the frame"),
     key("sky.bottom", "radiance", "Linear radiance at the bottom of the frame (equal to `top` for a plain sky)"),
     key("light.direction", "", "Direction the light travels in (from the light toward the scene); normalised on load")
