@@ -75,11 +75,11 @@ impl Camera {
         }
     }
 
-    /// The ray through image point `(x, y)` from the point `lens` of the unit disc
-    /// (scaled to the aperture): toward where the pinhole ray meets the plane in
-    /// focus. The pinhole ray itself without a lens or at the disc's centre.
-    pub fn lens_ray(&self, x: f32, y: f32, lens: glam::Vec2) -> Ray {
-        let pinhole = self.ray(x, y);
+    /// The ray of `pinhole` (a primary ray, [`Camera::ray`]) from the point `lens`
+    /// of the unit disc (scaled to the aperture): toward where the pinhole ray
+    /// meets the plane in focus. The pinhole ray itself without a lens or at the
+    /// disc's centre.
+    pub fn lens_ray(&self, pinhole: Ray, lens: glam::Vec2) -> Ray {
         if self.lens_radius <= 0.0 || lens == glam::Vec2::ZERO {
             return pinhole;
         }
@@ -92,6 +92,12 @@ impl Camera {
     /// pixel's lens rays cover about its pinhole ray: `R |z - f| / f`.
     pub fn blur_radius(&self, z: f32) -> f32 {
         self.lens_radius * (z - self.focus).abs() / self.focus
+    }
+
+    /// [`Camera::blur_radius`] at the depth of camera-relative point `p` (0 behind
+    /// the camera's plane counts as depth 0; 0 everywhere without a lens).
+    pub fn blur_radius_at(&self, p: Vec3) -> f32 {
+        self.blur_radius(p.dot(self.forward).max(0.0))
     }
 
     /// The circle of confusion's diameter in pixels of a point at depth `z`.

@@ -290,8 +290,9 @@ fn render_pixels(
                             .filter(|_| spp > 1)
                             .unwrap_or((0.5, 0.5));
                         let (fx, fy) = (x as f32 + u, y as f32 + v);
-                        let ray = scene.camera.lens_ray(fx, fy, b.lens);
-                        let pinhole = scene.camera.ray(fx, fy).dir;
+                        let through = scene.camera.ray(fx, fy);
+                        let ray = scene.camera.lens_ray(through, b.lens);
+                        let pinhole = through.dir;
                         let mut at = PixelSample::new(seed, frame.index, pixel, i as u32);
                         at.shift = b.shift;
                         let s = integrator.sample(

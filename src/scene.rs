@@ -750,7 +750,9 @@ impl Scene {
         // Only the flakes that may be in view (crate::cull), in parallel; the order
         // stays the flakes' own.
         let candidates = self.candidates(t);
-        let placed: Vec<(u32, u32, Vec3, LevelPick)> = candidates
+        // Each flake's motion over the shutter is found here once, for its
+        // visibility and its instance.
+        let placed: Vec<(u32, u32, Vec3, LevelPick, Motion)> = candidates
             .par_iter()
             .with_min_len(1024)
             .filter_map(|&id| {
@@ -758,7 +760,7 @@ impl Scene {
                 let rel = self.relative_position(&flake.path, t);
                 let motion = self.flake_motion(&flake.path, t);
                 self.visible_level(flake.prototype, rel, forced, self.blur_margin(rel, motion))
-                    .map(|pick| (id, flake.prototype, rel, pick))
+                    .map(|pick| (id, flake.prototype, rel, pick, motion))
             })
             .collect();
         drop(candidates);
@@ -782,7 +784,7 @@ impl Scene {
         };
         let mut needed: Vec<(u32, u32)> = placed
             .iter()
-            .flat_map(|(_, p, _, pick)| levels_of(*p, pick))
+            .flat_map(|(_, p, _, pick, _)| levels_of(*p, pick))
             .chain(
                 placed_objects
                     .iter()
@@ -798,8 +800,8 @@ impl Scene {
             // took an instance's task while building must not wait on its own build.
             let mut widened: Vec<u32> = placed
                 .iter()
-                .filter(|(_, _, _, pick)| pick.blow_up > 1.0)
-                .map(|(_, p, _, _)| *p)
+                .filter(|(_, _, _, pick, _)| pick.blow_up > 1.0)
+                .map(|(_, p, _, _, _)| *p)
                 .chain(
                     placed_objects
                         .iter()
@@ -837,10 +839,9 @@ impl Scene {
         let mut instances: Vec<Instance> = placed
             .par_iter()
             .with_min_len(1024)
-            .flat_map_iter(|&(id, p, rel, pick)| {
+            .flat_map_iter(|&(id, p, rel, pick, motion)| {
                 let flake = self.flake(id);
                 let rotation: Quat = self.fall.rotation(&flake.path, t);
-                let motion = self.flake_motion(&flake.path, t);
                 pair(self.make_instances((id, p), (rel, rotation, motion), pick, fade))
             })
             .collect();
@@ -1033,13 +1034,7 @@ impl Scene {
     /// as a streak and a disc (its hat's support is about 2.6 times its spread) up
     /// to twice its sweep and 3.5 times that radius.
     fn blur_margin(&self, rel: Vec3, motion: Motion) -> f32 {
-        let lens = if self.camera.lens_radius > 0.0 {
-            self.camera
-                .blur_radius(rel.dot(self.camera.forward).max(0.0))
-        } else {
-            0.0
-        };
-        BLUR_REACH * (motion.sweep.length() + lens) + motion.bend
+        BLUR_REACH * (motion.sweep.length() + self.camera.blur_radius_at(rel)) + motion.bend
     }
 
     /// Camera-relative position and orientation of a placed object at time `t`:
@@ -1152,8 +1147,7 @@ impl Scene {
         // a third of its distance, as the widening itself.
         let (k, stretch) = if kind == BlurKind::Analytic {
             let w = 2.0 * frame.half_extent * 1e-3 * k / core as f32;
-            let z = rel.dot(self.camera.forward).max(1e-9);
-            let coc = 2.0 * self.camera.blur_radius(z);
+            let coc = 2.0 * self.camera.blur_radius_at(rel);
             let widest = (rel.length() / (3.0 * 2.6 * w)).max(1.0);
             let grow = ((w * w + 0.375 * coc * coc).sqrt() / w).clamp(1.0, widest);
             let w = w * grow;
@@ -1200,14 +1194,9 @@ impl Scene {
             }
             // The lens's reach over the whole depth the flake spans in the shutter
             // (R |z - f| / f grows by R / f per metre of depth).
-            let z = rel.dot(self.camera.forward).max(0.0);
             let depth_span = ext.length() + 0.5 * motion.sweep.length();
-            let lens = if self.camera.lens_radius > 0.0 {
-                self.camera.blur_radius(z)
-                    + self.camera.lens_radius * depth_span / self.camera.focus
-            } else {
-                0.0
-            };
+            let lens = self.camera.blur_radius_at(rel)
+                + self.camera.lens_radius * depth_span / self.camera.focus;
             let reach = ext + Vec3::splat(motion.bend + lens);
             let half = 0.5 * motion.sweep;
             let a = Bounds::new(rel - half - reach, rel - half + reach);
@@ -1519,9 +1508,15 @@ impl Instance {
     /// Whether the volume renderer splats this instance (with `render.splat`): a
     /// widened flake at its one-voxel level, not blended, whose blur is not sampled.
     pub fn splatted(&self) -> bool {
+        self.widened_blob() && self.blur == 0.0
+    }
+
+    /// Whether this instance is a widened flake at its one-voxel level (the hat of
+    /// [`crate::texture::blob`]), not blended: splatted, or with its blur sampled,
+    /// crossed in closed form by each sample.
+    pub fn widened_blob(&self) -> bool {
         self.blow_up > 1.0
             && self.twin.is_none()
-            && self.blur == 0.0
             && self
                 .texture
                 .as_ref()

@@ -729,14 +729,7 @@ fn splat_of(scene: &Scene, frame: &Frame, i: u32) -> Splat {
 /// alone. `None` for every other flake, or if the ray misses the hat.
 fn sampled_blob(scene: &Scene, frame: &Frame, h: &Hit) -> Option<(Splat, Crossing)> {
     let inst = &frame.instances[h.instance as usize];
-    let blob = inst.blur > 0.0
-        && inst.blow_up > 1.0
-        && inst.twin.is_none()
-        && inst
-            .texture
-            .as_ref()
-            .is_some_and(|t| crate::texture::blob::is_blob(t));
-    if !blob {
+    if !(inst.blur > 0.0 && inst.widened_blob()) {
         return None;
     }
     let d = h.grid.dir;
