@@ -207,6 +207,8 @@ fn heavy_snow(c: &mut Criterion) {
     desc.output.width = 640;
     desc.output.height = 360;
     desc.snow.density = 14.6;
+    // The explicit flakes, every one (the far medium would take those past 35 m).
+    desc.render.far_medium = false;
     let scene = Scene::new(&desc).unwrap();
     let frame = scene.prepare(0, FlakeBvh::new(), &mut PrepareTimes::default());
     let integrator = Integrator::for_scene(&desc);
@@ -237,6 +239,41 @@ fn heavy_snow(c: &mut Criterion) {
     g.bench_function("render_2_threads", |b| {
         b.iter(|| render_frame(&scene, &frame, integrator))
     });
+    g.finish();
+}
+
+/// A whole frame (placing and rendering, 2 threads) of `configs/blizzard.toml` at
+/// 640 x 360, 938,000 flakes in view, with its far medium (docs/method.md §19) and
+/// with every flake explicit: the medium's speed-up, as a ratio of one run.
+fn blizzard_far_medium(c: &mut Criterion) {
+    let mut g = c.benchmark_group("blizzard_640_far_medium");
+    g.sample_size(10);
+    for medium in [true, false] {
+        let mut desc = config::load(Path::new("configs/blizzard.toml")).expect("blizzard config");
+        desc.output.width = 640;
+        desc.output.height = 360;
+        desc.render.far_medium = medium;
+        let scene = Scene::new(&desc).unwrap();
+        let integrator = Integrator::for_scene(&desc);
+        let name = if medium {
+            "frame_medium"
+        } else {
+            "frame_explicit"
+        };
+        g.bench_function(name, |b| {
+            let mut bvh = Some(FlakeBvh::new());
+            b.iter(|| {
+                let f = scene.prepare(
+                    12,
+                    bvh.take().unwrap_or_default(),
+                    &mut PrepareTimes::default(),
+                );
+                let film = render_frame(&scene, &f, integrator);
+                bvh = Some(f.bvh);
+                film
+            })
+        });
+    }
     g.finish();
 }
 
@@ -384,6 +421,7 @@ criterion_group!(
     bvh,
     bvh_refit_or_rebuild,
     quickstart_frame,
-    heavy_snow
+    heavy_snow,
+    blizzard_far_medium
 );
 criterion_main!(benches);

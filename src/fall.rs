@@ -614,7 +614,7 @@ fn positive_or(x: f32, fallback: f32) -> f32 {
 }
 
 /// A uniform random rotation (Shoemake 1992, Graphics Gems III).
-fn uniform_rotation([u1, a, b]: [f64; 3]) -> Quat {
+pub(crate) fn uniform_rotation([u1, a, b]: [f64; 3]) -> Quat {
     let (s1, s2) = ((1.0 - u1).sqrt(), u1.sqrt());
     Quat::from_xyzw(
         (s1 * a.sin()) as f32,

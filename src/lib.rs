@@ -62,6 +62,7 @@ pub(crate) mod inspect;
 pub mod integrator;
 #[doc(hidden)]
 pub mod math;
+pub mod medium;
 pub mod metrics;
 pub mod output;
 pub mod preview;

@@ -62,6 +62,9 @@ pub struct RunSummary {
     pub others: Vec<u32>,
     /// Whether this run claimed its frames (`--claim`).
     pub claimed: bool,
+    /// The far medium (`render.far_medium`): where it starts and where the flakes
+    /// end (m), its extinction (1/m); `None` without one.
+    pub medium: Option<(f32, f32, f32)>,
 }
 
 /// What the frames of `output` need beyond the colour.
@@ -445,6 +448,7 @@ pub fn render_sequence(scene: &Scene, opts: &SequenceOptions) -> Result<RunSumma
         first_frame: scene.desc.output.first_frame,
         out_dir: opts.out_dir.to_path_buf(),
         resumed: opts.resume.is_some(),
+        medium: scene.medium.as_ref().map(|m| (m.start, m.full, m.sigma)),
         ..Default::default()
     };
     let mut bvh = FlakeBvh::new();
@@ -634,6 +638,11 @@ impl RunSummary {
             "flakes: {} simulated; in view per frame min {} / mean {:.0} / max {}\n",
             self.flakes_total, min, mean, max
         );
+        if let Some((start, full, sigma)) = self.medium {
+            s += &format!(
+                "far medium: from {start:.1} m, the flakes gone past {full:.1} m (extinction {sigma:.2e} per m)\n"
+            );
+        }
         let vox_bytes: usize = self.voxelizations.iter().map(|v| v.2).sum();
         let vox_time: Duration = self.voxelizations.iter().map(|v| v.3).sum();
         s += &format!(

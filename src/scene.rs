@@ -123,6 +123,10 @@ pub struct Scene {
     /// shadow grid ([`crate::shadow::AreaTable`]), built by the first frame that
     /// needs it.
     shadow_areas: Vec<Vec<std::sync::OnceLock<crate::shadow::AreaTable>>>,
+    /// With `render.far_medium` (volume renderer), the medium that replaces the far
+    /// flakes ([`crate::medium`]); `None` without, or when its rule puts its start
+    /// at `far` or beyond.
+    pub medium: Option<crate::medium::FarMedium>,
 }
 
 /// One prototype's triangles in flake space (mm), for the geometry reference
@@ -313,10 +317,14 @@ pub struct Frame {
     /// With `light.shadows` and `light.shadow_method = "grid"` (volume renderer):
     /// the grid of optical depth toward the light over every instance.
     pub shadow_grid: Option<crate::shadow::ShadowGrid>,
+    /// Whether the scene's far medium ([`Scene::medium`]) is drawn in this frame:
+    /// in every prepared frame, not in an empty one (what lies behind the snow).
+    pub far_medium: bool,
 }
 
 impl Frame {
-    /// Frame `index` with no flake in it: what each pixel shows behind the flakes.
+    /// Frame `index` with no flake in it (nor a far medium): what each pixel shows
+    /// behind the snow.
     pub fn empty(index: u32) -> Frame {
         let mut bvh = FlakeBvh::new();
         bvh.build(&[]);
@@ -328,6 +336,7 @@ impl Frame {
             splat_ids: Vec::new(),
             splats: std::sync::OnceLock::new(),
             shadow_grid: None,
+            far_medium: false,
         }
     }
 
@@ -445,7 +454,7 @@ impl Scene {
                 fall.start(id),
             )
         });
-        Ok(Scene {
+        let mut scene = Scene {
             desc: desc.clone(),
             camera,
             prototypes,
@@ -459,7 +468,137 @@ impl Scene {
             geometry,
             widened,
             shadow_areas,
-        })
+            medium: None,
+        };
+        // Step 3: the far medium, from the textures of the levels its flakes use.
+        if volume && desc.render.far_medium {
+            scene.medium = scene.far_medium();
+        }
+        Ok(scene)
+    }
+
+    /// The far medium by its rule ([`crate::medium`]), `None` if it starts at
+    /// `far` or beyond (or there is no snow). Builds the textures and tables of the
+    /// levels the far flakes are drawn at, which the first frame needs anyway.
+    fn far_medium(&self) -> Option<crate::medium::FarMedium> {
+        use crate::medium::{self, FarMedium, FlakeLight};
+        let cam = &self.desc.camera;
+        if self.snow_prototypes == 0 || self.flake_count == 0 {
+            return None;
+        }
+        let n = self.flake_count as f64 / self.fall.region().volume() as f64;
+        let start = medium::start_distance(
+            n,
+            self.camera.footprint(1.0) as f64,
+            self.desc.render.far_medium_flakes as f64,
+        )
+        .max(1.5 * cam.near as f64) as f32;
+        if start.is_nan() || start >= cam.far {
+            return None;
+        }
+        let far = cam.far;
+        let reference = (0.5 * (start.powi(3) + far.powi(3))).cbrt();
+        // Each snow prototype as its one-voxel level (the mean field of the flake, which
+        // the widening keeps the light of) with the widening it has there, at least
+        // a little (so drawn as a blob, lit through its own table), its texture and
+        // tables.
+        let picks: Vec<(u32, f32)> = (0..self.snow_prototypes)
+            .map(|p| {
+                let frame = self.cache.frame(p);
+                let (_, k) = self.pick_level(frame.fine_voxel() * 1e-3, frame.levels(), reference);
+                (frame.levels() - 1, k.max(1.001))
+            })
+            .collect();
+        let needed: Vec<(u32, u32)> = picks
+            .iter()
+            .enumerate()
+            .map(|(p, &(level, _))| (p as u32, level))
+            .collect();
+        self.cache.ensure(&needed);
+        crate::texture::blob::widening_table();
+        for (p, &(level, _)) in picks.iter().enumerate() {
+            self.widened_table(p as u32, level);
+        }
+        // Absorbed areas at the scene's gamma (a small one for gamma 0, where only
+        // the area over gamma, the projected mass, is used).
+        let gamma = self.desc.shading.gamma;
+        let gamma_area = gamma.max(1e-4);
+        let textures: Vec<Arc<crate::texture::Texture>> = needed
+            .iter()
+            .map(|&(p, level)| self.cache.level(p, level).texture)
+            .collect();
+        let flakes = medium::samples(self.snow_prototypes);
+        // Each prototype's share of the simulated flakes.
+        let mut shares = vec![0u64; self.snow_prototypes as usize];
+        for id in 0..self.flake_count {
+            shares[flake_prototype(self.desc.seed, self.snow_prototypes, id) as usize] += 1;
+        }
+        let dirs = FarMedium::node_directions(&self.camera);
+        let light = medium::gather(&dirs, &flakes, |d, (id, p, rotation)| {
+            let (level, k) = picks[p as usize];
+            let rel = d * reference;
+            let inst = self.instance(id, p, rel, rotation, level, k);
+            // The hat's absorbed area at true size along the view, as the widening
+            // keeps it: depth scale gamma v c f (value along the view, calibration,
+            // finest voxels per voxel).
+            let view = (rotation.inverse() * rel).normalize_or_zero();
+            let v = crate::texture::blob::value_along(&textures[p as usize], view, &mut Vec::new());
+            let calibration = inst.density_scale / inst.widening;
+            let a = gamma_area * v * calibration * inst.fine_per_voxel;
+            let voxel_m = self.cache.frame(p).fine_voxel() * 1e-3 * inst.fine_per_voxel;
+            let area =
+                crate::texture::blob::widening_table().absorbed_area(view, a) * voxel_m * voxel_m;
+            let (direct, ambient) = inst.blob_light(self).unwrap_or_default();
+            FlakeLight {
+                weight: shares[p as usize] as f64,
+                area_over_gamma: (area / gamma_area) as f64,
+                direct,
+                ambient,
+            }
+        });
+        Some(FarMedium::new(
+            (start, cam.near, far),
+            n,
+            &light,
+            gamma,
+            &self.camera,
+        ))
+    }
+
+    /// The share of its light flake `flake` keeps at `distance`: [`Scene::fade`]
+    /// for a falling flake, 1 for a placed object (which does not fade).
+    pub fn light_share(&self, flake: u32, distance: f32) -> f32 {
+        if flake < self.flake_count {
+            self.fade(distance)
+        } else {
+            1.0
+        }
+    }
+
+    /// The density factor that fades instance `inst` of a flake: [`Scene::fade`];
+    /// for a flake widened by the volume renderer its widening holds the fade
+    /// already ([`Scene::light_share`]), and only a flake faded out altogether is
+    /// zeroed. (The geometry renderer reads the factor as the share of samples that
+    /// see the flake.)
+    fn fade_of(&self, inst: &Instance) -> f32 {
+        let fade = self.fade(inst.distance);
+        if inst.blow_up > 1.0 && inst.texture.is_some() {
+            if fade > 0.0 {
+                1.0
+            } else {
+                0.0
+            }
+        } else {
+            fade
+        }
+    }
+
+    /// Where the explicit flakes end: `camera.far`, or with a far medium the end of
+    /// its band.
+    pub fn explicit_far(&self) -> f32 {
+        self.medium
+            .as_ref()
+            .map_or(self.desc.camera.far, |m| m.full)
     }
 
     /// Flakes simulated (ids `0..flake_count()`).
@@ -510,7 +649,7 @@ impl Scene {
             &self.fall,
             &self.camera,
             self.desc.camera.position.as_dvec3(),
-            self.desc.camera.far,
+            self.explicit_far(),
             t,
             |p, d| {
                 let (half, coarsest, moving) = sizes[p];
@@ -677,6 +816,7 @@ impl Scene {
             splat_ids,
             splats: std::sync::OnceLock::new(),
             shadow_grid,
+            far_medium: true,
         }
     }
 
@@ -719,7 +859,13 @@ impl Scene {
             .par_iter()
             .map(|i| {
                 let fine_m = self.cache.frame(i.prototype).fine_voxel() * 1e-3;
-                let scale = i.density_scale / i.widening;
+                // A widened flake's fade is in its widening: its share, here.
+                let share = if i.blow_up > 1.0 && i.texture.is_some() {
+                    self.light_share(i.flake, i.distance)
+                } else {
+                    1.0
+                };
+                let scale = i.density_scale / i.widening * share;
                 table(i.prototype, i.level).get(i.to_light) * scale * fine_m * fine_m
             })
             .collect();
@@ -758,6 +904,11 @@ impl Scene {
             .filter_map(|&id| {
                 let flake = self.flake(id);
                 let rel = self.relative_position(&flake.path, t);
+                // Past a far medium's band the flakes are gone (placed objects stay).
+                let d = rel.length();
+                if self.medium.is_some() && (d.is_nan() || d >= self.explicit_far()) {
+                    return None;
+                }
                 let motion = self.flake_motion(&flake.path, t);
                 self.visible_level(flake.prototype, rel, forced, self.blur_margin(rel, motion))
                     .map(|pick| (id, flake.prototype, rel, pick, motion))
@@ -826,7 +977,7 @@ impl Scene {
         // straight into the frame's list; a pair's twin links are set once they have
         // their places (the finer twin is marked by TWIN_NEXT until then).
         let fade = |mut inst: Instance| {
-            inst.density_scale *= self.fade(inst.distance);
+            inst.density_scale *= self.fade_of(&inst);
             inst
         };
         let pair = |(first, second): (Instance, Option<Instance>)| {
@@ -932,6 +1083,7 @@ impl Scene {
         if !(distance >= cam.near && distance <= cam.far) {
             return None;
         }
+
         let frame = self.cache.frame(p);
         let volume = self.desc.render.renderer == Renderer::Volume;
         let pick = self.pick_levels(
@@ -1059,16 +1211,16 @@ impl Scene {
 
     /// Density factor that fades flakes in and out at the ends of the simulated
     /// distance range, so none pops in or out at `near` or `far`: a smoothstep over
-    /// `[near, 1.5 near]` and over the last 10 % before `far`.
+    /// `[near, 1.5 near]` and over the last 10 % before `far`
+    /// ([`crate::medium::range_fade`]); with a far medium, times the flakes' share
+    /// across its band ([`crate::medium::FarMedium::flake_weight`]).
     pub fn fade(&self, distance: f32) -> f32 {
-        let smooth = |x: f32| {
-            let x = x.clamp(0.0, 1.0);
-            x * x * (3.0 - 2.0 * x)
-        };
         let (near, far) = (self.desc.camera.near, self.desc.camera.far);
-        let fade_in = smooth((distance - near) / (0.5 * near));
-        let fade_out = smooth((far - distance) / (0.1 * (far - near)));
-        fade_in * fade_out
+        let fade = crate::medium::range_fade(near, far, distance);
+        match &self.medium {
+            Some(m) => fade * m.flake_weight(distance),
+            None => fade,
+        }
     }
 
     /// An instance of prototype `p` at camera-relative `rel` with `rotation`
@@ -1235,6 +1387,12 @@ impl Scene {
             let inv_v = v + axis * (axis.dot(v) * (1.0 / l - 1.0));
             (l * inv_v.length()).max(1.0).sqrt()
         });
+        // A widened flake fading out (at `far`, or in a far medium's band) keeps its
+        // share `b` of its light: the widening keeps `b` of it over its area, as over
+        // `1 / b` times the area. A density factor would keep more of an opaque
+        // flake's light than its share (the geometry reference draws it present for
+        // `b` of the samples), and the medium fades in by the share.
+        let area = area / self.light_share(flake, rel.length()).max(1e-12).sqrt();
         let (widening, self_light) = match &texture {
             Some(t) if k > 1.0 && crate::texture::blob::is_blob(t) => {
                 // The one-voxel level in closed form (texture::blob): its value along
@@ -1477,6 +1635,54 @@ fn sparse_bytes_bound(p: &Prototype, texture: &TextureDesc) -> u64 {
 }
 
 impl Instance {
+    /// The direct light's intensity at a sample of this instance at grid point `g`
+    /// (times `light_in`, the transmittance toward it) and the ambient light's, each
+    /// with the level's calibration; the ambient one seen from the side facing the
+    /// eye (docs/method.md §12).
+    pub fn light_terms(
+        &self,
+        scene: &Scene,
+        texture: &Texture,
+        g: Vec3,
+        to_eye: Vec3,
+        light_in: f32,
+    ) -> (f32, f32) {
+        let light = &scene.desc.light;
+        let lit = light.intensity * light_in * self.light_calibration;
+        let ambient = match &self.sky {
+            Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, to_eye)),
+            None => light.ambient,
+        } * self.ambient_calibration;
+        (lit, ambient)
+    }
+
+    /// What this widened instance sends per unit density, as its splat finds it at
+    /// its centre (`integrator::volume`), without the other flakes' shadow: the
+    /// direct light's part (through the flake itself) and the ambient part; `None`
+    /// where its centre holds no density. The far medium's light ([`crate::medium`]).
+    pub fn blob_light(&self, scene: &Scene) -> Option<(Vec3, Vec3)> {
+        let texture = self.texture.as_ref()?;
+        let shading = &scene.desc.shading;
+        let origin: Vec3 = self.grid_from_world.translation.into();
+        let centre = Vec3::splat(0.5 * self.n as f32);
+        let to_eye = (origin - centre).normalize_or_zero();
+        let mut weights = Vec::new();
+        texture.facing(to_eye, &mut weights);
+        let sample = texture.lookup(centre, to_eye, &weights, self.to_light, shading);
+        let rho = sample.density() * self.density_scale;
+        if rho.is_nan() || rho <= 0.0 {
+            return None;
+        }
+        let (lit, ambient) = self.light_terms(scene, texture, centre, to_eye, self.self_light);
+        let part = |lit: f32, ambient: f32| {
+            texture.shade(&sample, self.to_light, to_eye, lit, ambient, shading)
+                * shading.albedo
+                * self.density_scale
+                / rho
+        };
+        Some((part(lit, 0.0), part(0.0, ambient)))
+    }
+
     /// Calls `f` with the texture's [`Texture::facing`] weights toward the light: kept
     /// with the instance for the frame, except for widened sub-pixel flakes (there can
     /// be millions of them, each met by a ray or two), whose weights are made in a
@@ -1610,7 +1816,9 @@ mod tests {
                     .filter(|&id| {
                         let f = scene.flake(id);
                         let rel = scene.relative_position(&f.path, t);
-                        scene.visible_level(f.prototype, rel, None, 0.0).is_some()
+                        // As a frame places them: none past a far medium's band.
+                        rel.length() < scene.explicit_far()
+                            && scene.visible_level(f.prototype, rel, None, 0.0).is_some()
                     })
                     .collect();
                 let missing = seen

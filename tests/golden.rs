@@ -17,21 +17,21 @@ use std::process::Command;
 type Golden = (&'static str, &'static [(&'static str, &'static str)], u64);
 
 const GOLDEN: &[Golden] = &[
-    ("isotropic", &[], 0x80ec29856380d103),
+    ("isotropic", &[], 0xff82bff18773193c),
     (
         "improved",
         &[("texture", "method = \"improved\"")],
-        0x2b72081d0975e25b,
+        0x583511ca5aca7713,
     ),
     (
         "basic",
         &[("texture", "method = \"basic\"\norientations = 24")],
-        0xc2b297a5deec0a73,
+        0xdba37c15b8551afc,
     ),
     (
         "shadows",
         &[("light", "shadows = true"), ("shading", "gamma = 0.8")],
-        0x82443c318dfa8cfb,
+        0xd0803b7309486eed,
     ),
     (
         "geometry",
@@ -46,12 +46,12 @@ const GOLDEN: &[Golden] = &[
             ("texture", "method = \"improved\"\nlod_bias = -1"),
             ("shading", "gamma = 0.3"),
         ],
-        0x8be6236d1c3f145a,
+        0x4dfed92d34230192,
     ),
     (
         "blend",
         &[("texture", "lod_blend = 1.0\nlod_bias = -1.0")],
-        0x489a5c8e6f1015a5,
+        0x1334572f194dff57,
     ),
 ];
 

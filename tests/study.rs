@@ -684,3 +684,53 @@ fn splat_and_min_transmittance_are_study_axes() {
         );
     }
 }
+
+/// The far medium is a study axis: each value gets its point and its CSV columns,
+/// and on deep snow the medium's light against the geometry reference is the
+/// explicit flakes' within 3 %.
+#[test]
+fn far_medium_is_a_study_axis() {
+    let dir = temp("far-medium-axis");
+    let scene = "[output]\nwidth = 48\nheight = 27\nframes = 2\n[camera]\nposition = [0.0, 1.6, 0.0]\ntarget = [0.2, 1.65, 1.0]\nfov_deg = 24\nnear = 4.0\nfar = 12.0\n[snow]\ndensity = 146\nprototypes = 4\nsize_mm = [3.0, 9.0]\n[texture]\nresolution = 16\nmethod = \"isotropic\"\n";
+    std::fs::write(dir.join("scene.toml"), scene).unwrap();
+    let path = dir.join("study.toml");
+    std::fs::write(
+        &path,
+        "[study]\nscene = \"scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"isotropic\"\nfar_medium = [true, false]\nfar_medium_flakes = 1\ngeometry_spp = 1\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let run = study(&[
+        path.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let (header, rows) = read_points(&out);
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
+    };
+    let (medium, k, light) = (
+        col("far_medium"),
+        col("far_medium_flakes"),
+        col("light_ratio"),
+    );
+    let texture: Vec<&Vec<String>> = rows.iter().filter(|r| r[medium] != "-").collect();
+    assert_eq!(texture.len(), 2, "{rows:?}");
+    let ratio = |m: &str| -> f64 {
+        let row = texture.iter().find(|r| r[medium] == m).unwrap();
+        assert_eq!(row[k], "1");
+        row[light].parse().unwrap()
+    };
+    let (with, without) = (ratio("true"), ratio("false"));
+    println!("light against the reference: medium {with:.4}, flakes {without:.4}");
+    assert!((with / without - 1.0).abs() < 0.03, "{with} {without}");
+}

@@ -264,6 +264,13 @@ pub struct RenderDesc {
     /// closed form (a streak and a disc of the same light); `false` samples them as
     /// the near flakes.
     pub blur_analytic: bool,
+    /// Whether the volume renderer draws the far snow as a homogeneous medium
+    /// (`crate::medium`) beyond where a pixel holds `far_medium_flakes` flakes.
+    pub far_medium: bool,
+    /// `K` of the far medium's rule: it starts at the distance where a pixel's
+    /// footprint, over the depth slab from there to twice as far, holds `K` flakes
+    /// on average.
+    pub far_medium_flakes: f32,
 }
 
 /// How the volume renderer finds the shadows flakes cast on one another.

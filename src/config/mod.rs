@@ -75,6 +75,9 @@ pub const DEFAULT_GAMMA: f32 = 0.3;
 /// Default `render.min_transmittance`: a camera ray of the volume renderer stops
 /// once it lets less than this fraction of the light behind through.
 pub const DEFAULT_MIN_TRANSMITTANCE: f32 = 1e-3;
+/// Default `render.far_medium_flakes`: the far medium starts where a pixel's
+/// footprint holds this many flakes, expected, over one octave of depth.
+pub const DEFAULT_FAR_MEDIUM_FLAKES: f32 = 2.0;
 
 /// The volume renderer's shadow methods by name (`light.shadow_method`).
 pub const SHADOW_METHODS: &[(&str, ShadowMethod)] =
@@ -475,6 +478,12 @@ fn build_from(mut root: Section, default_name: &str, base: &Path) -> Result<Scen
         blur_sample_factor: s.get("blur_sample_factor", 3.0, &Float::closed(0.1, 1024.0))?,
         blur_threshold: s.get("blur_threshold", 0.25, &Float::closed(0.0, 1e6))?,
         blur_analytic: s.get("blur_analytic", true, &Bool)?,
+        far_medium: s.get("far_medium", true, &Bool)?,
+        far_medium_flakes: s.get(
+            "far_medium_flakes",
+            DEFAULT_FAR_MEDIUM_FLAKES,
+            &Float::closed(0.01, 1e6).unit("flakes per pixel"),
+        )?,
     };
     s.finish()?;
 

@@ -196,6 +196,18 @@ pub const AXES: &[Axis] = &[
         applies: Applies::Volume,
         meaning: "the closed-form blur of widened flakes",
     },
+    Axis {
+        name: "far_medium",
+        key: "render.far_medium",
+        applies: Applies::Volume,
+        meaning: "the far snow drawn as a medium",
+    },
+    Axis {
+        name: "far_medium_flakes",
+        key: "render.far_medium_flakes",
+        applies: Applies::Volume,
+        meaning: "the flakes per pixel where the far medium starts",
+    },
 ];
 
 /// The axes that change the scene itself, not only how the texture renderer draws
@@ -629,6 +641,7 @@ impl Stored {
             "aperture_f",
             "blur_threshold",
             "blur_sample_factor",
+            "far_medium_flakes",
         ];
         const LIST_AXES: &[&str] = &["method", "orientations", "max_entries"];
         let float = FLOAT_AXES.contains(&axis);

@@ -36,6 +36,7 @@ use rayon::prelude::*;
 use super::{level_colour, RaySample};
 use crate::accel::FlakeBvh;
 use crate::math::Ray;
+use crate::medium::{FarMedium, STRETCHES};
 use crate::scene::{Frame, Instance, Scene};
 use crate::splat::{Crossing, Splat, SplatSet};
 
@@ -370,6 +371,12 @@ pub fn sample_at(
     active.clear();
     let mut t = 0.0f32;
     let opaque = |acc: &Gathered| acc.transmittance <= 0.0 || acc.transmittance < min_transmittance;
+    // The far medium, composited up to each flake or splat as the ray reaches it.
+    let mut medium = scene
+        .medium
+        .as_ref()
+        .filter(|_| frame.far_medium)
+        .map(|m| MediumRay::new(m, ray));
     'ray: while next_hit < hits.len() || !active.is_empty() || cursor.peek(splat_set).is_some() {
         // Step 1: bring in every flake that starts here, nearest first; composite
         // the splats and blown-up ones.
@@ -381,6 +388,14 @@ pub fn sample_at(
                 (Some(ht), _) if ht <= t => false,
                 _ => break,
             };
+            if let Some(m) = medium.as_mut() {
+                let at = if take_splat { splat_t } else { hit_t };
+                m.advance(cx, at.unwrap_or(t), &mut acc, shadow_hits);
+                if opaque(&acc) {
+                    acc.transmittance = 0.0;
+                    break 'ray;
+                }
+            }
             if take_splat {
                 let primed = cursor.primed.get(cursor.next.wrapping_sub(1)).copied();
                 let (k, crossing) = cursor.take();
@@ -445,6 +460,9 @@ pub fn sample_at(
             .map(|a| a.t_out)
             .fold(f32::INFINITY, f32::min)
             .min(next_event.unwrap_or(f32::INFINITY));
+        if let Some(m) = medium.as_mut() {
+            m.advance(cx, t, &mut acc, shadow_hits);
+        }
         march(cx, active, (t, piece_end), &mut acc, weights, shadow_hits);
         if opaque(&acc) {
             acc.transmittance = 0.0;
@@ -460,12 +478,99 @@ pub fn sample_at(
     for a in active.iter() {
         acc.settle(frame, a);
     }
+    if let Some(m) = medium.as_mut() {
+        if acc.transmittance > 0.0 {
+            m.advance(cx, f32::INFINITY, &mut acc, shadow_hits);
+            if opaque(&acc) {
+                acc.transmittance = 0.0;
+            }
+        }
+    }
     RaySample {
         light: acc.radiance,
         transmittance: acc.transmittance,
         background: background(scene, ray, emit),
         depth: acc.depth,
         level: acc.best.1,
+    }
+}
+
+/// The far medium along one camera ray ([`crate::medium`]): how far it is
+/// composited so far, the light it sends per metre toward this ray's eye, and the
+/// light's transmittance at each of its stretches (negative: not found yet).
+struct MediumRay<'a> {
+    medium: &'a FarMedium,
+    t: f32,
+    direct: Vec3,
+    ambient: Vec3,
+    light: [f32; STRETCHES],
+}
+
+impl<'a> MediumRay<'a> {
+    fn new(medium: &'a FarMedium, ray: &Ray) -> MediumRay<'a> {
+        let (direct, ambient) = medium.emission(ray.dir);
+        MediumRay {
+            medium,
+            t: 0.0,
+            direct,
+            ambient,
+            light: [-1.0; STRETCHES],
+        }
+    }
+
+    /// The light's transmittance at the middle of stretch `k` along the ray: through
+    /// the explicit flakes and the medium itself (1 without shadows).
+    fn light_at(&mut self, cx: RayContext, k: usize, hits: &mut Vec<Hit>) -> f32 {
+        if self.light[k] < 0.0 {
+            let scene = cx.scene;
+            self.light[k] = if scene.desc.light.shadows && scene.desc.shading.gamma > 0.0 {
+                let (a, b) = self.medium.stretch_bounds(k);
+                let p = cx.ray.at(0.5 * (a + b));
+                let none = [u32::MAX; 2];
+                shadow_through(scene, cx.frame, (none, true, 0.0), p, hits)
+                    * self.medium.light_through(&scene.camera, p, scene.to_light)
+            } else {
+                1.0
+            };
+        }
+        self.light[k]
+    }
+
+    /// Composites the medium from where it stopped to `to` onto `acc`, stretch by
+    /// stretch: a slab of optical depth `x = sigma dW` whose emission is
+    /// proportional to its extinction, as a splat.
+    fn advance(&mut self, cx: RayContext, to: f32, acc: &mut Gathered, hits: &mut Vec<Hit>) {
+        let m = self.medium;
+        let end = to.min(m.far());
+        let mut a = self.t.max(m.start);
+        self.t = self.t.max(to);
+        while a < end && acc.transmittance > 0.0 {
+            let k = m.stretch(a);
+            let mut b = m.stretch_bounds(k).1.min(end);
+            if b <= a {
+                // At a stretch's end by rounding: the next one.
+                b = m.stretch_bounds((k + 1).min(STRETCHES - 1)).1.min(end);
+                if b <= a {
+                    break;
+                }
+            }
+            let dw = (m.at(b) - m.at(a)) as f32;
+            if dw > 0.0 {
+                let colour = match cx.emit {
+                    Emit::Shaded => self.ambient + self.direct * self.light_at(cx, k, hits),
+                    Emit::Level => level_colour(u32::MAX) * m.mass(),
+                };
+                let x = m.sigma * dw;
+                let before = acc.transmittance;
+                acc.radiance += colour * (dw * before * one_minus_exp_over(x));
+                acc.transmittance *= (-x).exp();
+                if before > 0.5 && acc.transmittance <= 0.5 && x > 0.0 {
+                    let f = ((2.0 * before).ln() / x).clamp(0.0, 1.0);
+                    acc.depth = a + f * (b - a);
+                }
+            }
+            a = b;
+        }
     }
 }
 
@@ -640,16 +745,10 @@ fn emitted(
     light_in: f32,
 ) -> Vec3 {
     let shading = &scene.desc.shading;
-    let light = &scene.desc.light;
     let Some(texture) = &inst.texture else {
         return Vec3::ZERO;
     };
-    let lit = light.intensity * light_in * inst.light_calibration;
-    // The sky seen from the side facing the eye (docs/method.md §12).
-    let ambient = match &inst.sky {
-        Some(sky) => light.ambient * sky.visibility(g, texture.normal(g, to_eye)),
-        None => light.ambient,
-    } * inst.ambient_calibration;
+    let (lit, ambient) = inst.light_terms(scene, texture, g, to_eye, light_in);
     texture.shade(sample, inst.to_light, to_eye, lit, ambient, shading)
         * shading.albedo
         * inst.density_scale
@@ -889,16 +988,33 @@ fn shadow_transmittance(
     if gamma == 0.0 || !scene.desc.light.shadows {
         return 1.0;
     }
-    let ray = Ray::new(world, scene.to_light);
     let exclude = match frame.instances[instance as usize].twin {
         Some(twin) => [instance, twin],
         None => [instance, instance],
     };
+    let widened = frame.instances[instance as usize].blow_up > 1.0;
+    shadow_through(scene, frame, (exclude, widened, shift), world, shadow_hits)
+}
+
+/// [`shadow_transmittance`] from `world` through every flake but those of
+/// `exclude`, for a sample of a flake drawn `widened` or not, at `shift` of the
+/// shutter (1 when `light.shadows` is off).
+fn shadow_through(
+    scene: &Scene,
+    frame: &Frame,
+    (exclude, widened, shift): ([u32; 2], bool, f32),
+    world: Vec3,
+    shadow_hits: &mut Vec<Hit>,
+) -> f32 {
+    let gamma = scene.desc.shading.gamma;
+    if gamma == 0.0 || !scene.desc.light.shadows {
+        return 1.0;
+    }
+    let ray = Ray::new(world, scene.to_light);
     // With the shadow grid (src/shadow.rs): the widened flakes from the grid, and
     // for a widened sample the marched ones too; the rest marched as below.
     let (t_max, mut depth) = match &frame.shadow_grid {
         Some(grid) => {
-            let widened = frame.instances[instance as usize].blow_up > 1.0;
             let (split, beyond) = grid.beyond(world, widened);
             (split, beyond / gamma)
         }
@@ -998,7 +1114,16 @@ pub fn transmittance_to(scene: &Scene, frame: &Frame, ray: &Ray, t: f32) -> f32 
         let (integral, _, _) = crate::texture::blob::line_integral_span(o, d, 0.0, t);
         depth += s.peak * d.length() * integral;
     }
-    (-gamma * depth).exp()
+    // And the far medium's optical depth up to t.
+    let medium = scene
+        .medium
+        .as_ref()
+        .filter(|_| frame.far_medium)
+        .map_or(0.0, |m| {
+            let s = if t.is_finite() { t } else { m.far() };
+            m.sigma * m.at(s) as f32
+        });
+    (-gamma * depth - medium).exp()
 }
 
 /// Summed `rho * length` (finest-voxel edges) from `g` to the grid's exit along `dir`,

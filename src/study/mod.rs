@@ -1503,6 +1503,9 @@ fn gamma_fit(
             desc.texture.methods = vec![method];
             desc.texture.level = Some(l);
             desc.texture.lod_blend = 0.0;
+            // Every flake at the level, none replaced by the far medium (whose
+            // extinction is gamma's, fixed when the scene is built).
+            desc.render.far_medium = false;
             scenes.push(Scene::new(&desc).map_err(|e| e.in_file(&study.scene_file))?);
         }
         let backgrounds: Vec<Film> = {

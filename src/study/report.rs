@@ -104,6 +104,8 @@ pub fn axis_values(_study: &StudyDesc, point: &Point, desc: &SceneDesc) -> Vec<S
                 "blur_threshold" => desc.render.blur_threshold.to_string(),
                 "blur_sample_factor" => desc.render.blur_sample_factor.to_string(),
                 "blur_analytic" => desc.render.blur_analytic.to_string(),
+                "far_medium" => desc.render.far_medium.to_string(),
+                "far_medium_flakes" => desc.render.far_medium_flakes.to_string(),
                 _ => "-".to_string(),
             }
         })

@@ -335,20 +335,8 @@ impl WideningTable {
                 .sum()
         };
         let last = Y_COUNT - 1;
-        // The absorption at `a`, read in (log y, log G).
-        let x = (a.log2() - Y_FIRST) * Y_PER_OCTAVE;
-        let at_a = if x <= 0.0 {
-            // Below the first sample the curve is linear in y.
-            g(0) * (a / y_at(0))
-        } else if x >= last as f32 {
-            g(last)
-        } else {
-            let j = x as usize;
-            let (g0, g1) = (g(j), g(j + 1));
-            if g0 <= 0.0 || g1 <= 0.0 {
-                return thin;
-            }
-            (g0.ln() + (x - j as f32) * (g1.ln() - g0.ln())).exp()
+        let Some(at_a) = self.absorbed_at(&g, a) else {
+            return thin;
         };
         let target = at_a / k2;
         let g0 = g(0);
@@ -380,6 +368,44 @@ impl WideningTable {
             (Y_FIRST + (lo as f32 + t) / Y_PER_OCTAVE).exp2()
         };
         (y / a).clamp(0.0, 1.0)
+    }
+
+    /// The absorption `G_d(a)` read in `(log y, log G)` from the curve `g` of one
+    /// direction (`None` where the curve has no absorption to read).
+    fn absorbed_at(&self, g: &impl Fn(usize) -> f32, a: f32) -> Option<f32> {
+        let last = Y_COUNT - 1;
+        let x = (a.log2() - Y_FIRST) * Y_PER_OCTAVE;
+        Some(if x <= 0.0 {
+            // Below the first sample the curve is linear in y.
+            g(0) * (a / y_at(0))
+        } else if x >= last as f32 {
+            g(last)
+        } else {
+            let j = x as usize;
+            let (g0, g1) = (g(j), g(j + 1));
+            if g0 <= 0.0 || g1 <= 0.0 {
+                return None;
+            }
+            (g0.ln() + (x - j as f32) * (g1.ln() - g0.ln())).exp()
+        })
+    }
+
+    /// The absorbed area of the hat at its true size seen along unit `view` (grid
+    /// space), its depth scale `a = gamma v c f` (see [`WideningTable::scale`]), in
+    /// square voxels of its level: `G_d(a)` times the area of one of its parallel
+    /// rays. What a widened flake's splat absorbs, whatever its widening.
+    pub fn absorbed_area(&self, view: Vec3, a: f32) -> f32 {
+        if !(a > 0.0 && a.is_finite()) {
+            return 0.0;
+        }
+        let taps = octahedral::taps(WIDEN_SIDE, view);
+        let g = |j: usize| -> f32 {
+            taps.iter()
+                .map(|&(n, w)| w * self.absorbed[j + Y_COUNT * n])
+                .sum()
+        };
+        let cell = 2.0 * super::profile::HALF / WIDEN_RAYS as f32;
+        self.absorbed_at(&g, a).unwrap_or(0.0) * cell * cell
     }
 
     pub fn bytes(&self) -> usize {
