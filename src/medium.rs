@@ -44,7 +44,9 @@
 //! (docs/method.md §19). With `light.shadows`, the direct part of `eta` is
 //! scaled at the middle of each of 8 stretches of `[start, far]` by the light's
 //! transmittance there: through the explicit flakes (the shadow grid, or shadow rays)
-//! and through the medium itself within the view ([`FarMedium::light_through`]).
+//! and through the medium itself within the view ([`FarMedium::light_through`]),
+//! both tabulated once per frame over a grid of view directions 16 pixels apart
+//! and the 8 stretches ([`FarMedium::light_table`]), read bilinearly.
 //! The medium casts no shadow on the explicit flakes.
 //!
 //! Every value depends on the scene alone, so frames are the same bytes whatever the
@@ -69,6 +71,9 @@ pub const NODES: usize = 3;
 const ENTRIES: usize = 1025;
 /// Steps of the medium's own shadow toward the light.
 const LIGHT_STEPS: u32 = 8;
+/// Pixels per cell of the per-frame grid of view directions the light's
+/// transmittance at the stretches is tabulated at.
+pub const LIGHT_CELL_PX: u32 = 16;
 
 /// The smoothstep of `x` clamped to `[0, 1]`.
 pub fn smooth(x: f32) -> f32 {
@@ -105,6 +110,16 @@ pub struct FlakeLight {
     pub area_over_gamma: f64,
     pub direct: Vec3,
     pub ambient: Vec3,
+}
+
+/// A frame's light transmittance at the medium's stretches over a grid of view
+/// directions ([`FarMedium::light_table`]).
+#[derive(Debug, Clone)]
+pub struct LightTable {
+    nx: usize,
+    ny: usize,
+    /// Per node (row by row from the top left) and stretch.
+    values: Vec<f32>,
 }
 
 /// The far medium of a scene (see the module notes).
@@ -242,20 +257,28 @@ impl FarMedium {
         self.far
     }
 
-    /// The light the medium sends per metre at full weight along unit view direction `dir`:
-    /// `(direct, ambient)`, bilinear over the view nodes.
-    pub fn emission(&self, dir: Vec3) -> (Vec3, Vec3) {
+    /// Where unit `dir` falls on a grid of `nodes x nodes` across the frame: the
+    /// cell's corner node `(i, j)` and the fractions across it.
+    fn cell(&self, dir: Vec3, (nx, ny): (usize, usize)) -> (usize, usize, f32, f32) {
         let (forward, right, up) = self.axes;
         let z = dir.dot(forward).max(1e-6);
         let u = (dir.dot(right) / (z * self.tan_half.0)).clamp(-1.0, 1.0);
         let v = (-dir.dot(up) / (z * self.tan_half.1)).clamp(-1.0, 1.0);
-        let last = (NODES - 1) as f32;
-        let (x, y) = ((u + 1.0) * 0.5 * last, (v + 1.0) * 0.5 * last);
-        let (i, j) = (
-            (x.floor() as usize).min(NODES - 2),
-            (y.floor() as usize).min(NODES - 2),
+        let (x, y) = (
+            (u + 1.0) * 0.5 * (nx - 1) as f32,
+            (v + 1.0) * 0.5 * (ny - 1) as f32,
         );
-        let (fx, fy) = (x - i as f32, y - j as f32);
+        let (i, j) = (
+            (x.floor() as usize).min(nx - 2),
+            (y.floor() as usize).min(ny - 2),
+        );
+        (i, j, x - i as f32, y - j as f32)
+    }
+
+    /// The light the medium sends per metre at full weight along unit view direction `dir`:
+    /// `(direct, ambient)`, bilinear over the view nodes.
+    pub fn emission(&self, dir: Vec3) -> (Vec3, Vec3) {
+        let (i, j, fx, fy) = self.cell(dir, (NODES, NODES));
         let at = |i: usize, j: usize| self.emission[j * NODES + i];
         let mix = |a: (Vec3, Vec3), b: (Vec3, Vec3), t: f32| (a.0.lerp(b.0, t), a.1.lerp(b.1, t));
         let top = mix(at(i, j), at(i + 1, j), fx);
@@ -270,15 +293,57 @@ impl FarMedium {
 
     /// The unit view directions of the nodes, row by row from the top left.
     pub fn node_directions(camera: &Camera) -> Vec<Vec3> {
-        let last = (NODES - 1) as f32;
-        (0..NODES * NODES)
+        Self::grid_directions(camera, (NODES, NODES))
+    }
+
+    /// The unit view directions of an `nx x ny` grid across the frame, row by row
+    /// from the top left.
+    fn grid_directions(camera: &Camera, (nx, ny): (usize, usize)) -> Vec<Vec3> {
+        let (lx, ly) = ((nx - 1) as f32, (ny - 1) as f32);
+        (0..nx * ny)
             .map(|k| {
-                let (i, j) = ((k % NODES) as f32, (k / NODES) as f32);
-                let sx = (2.0 * i / last - 1.0) * camera.tan_half * camera.aspect();
-                let sy = (1.0 - 2.0 * j / last) * camera.tan_half;
+                let (i, j) = ((k % nx) as f32, (k / nx) as f32);
+                let sx = (2.0 * i / lx - 1.0) * camera.tan_half * camera.aspect();
+                let sy = (1.0 - 2.0 * j / ly) * camera.tan_half;
                 (camera.forward + camera.right * sx + camera.up * sy).normalize()
             })
             .collect()
+    }
+
+    /// The light's transmittance at the middle of each stretch along the view
+    /// directions of an `nx x ny` grid across the frame (row by row from the top
+    /// left): `shadow(p)` (through the explicit flakes) times the medium's own
+    /// ([`FarMedium::light_through`]) toward unit `to_light`, in parallel over the
+    /// nodes. [`FarMedium::light_at`] reads it bilinearly.
+    pub fn light_table(
+        &self,
+        camera: &Camera,
+        (nx, ny): (usize, usize),
+        to_light: Vec3,
+        shadow: impl Fn(Vec3) -> f32 + Sync,
+    ) -> LightTable {
+        let (nx, ny) = (nx.max(2), ny.max(2));
+        let values = Self::grid_directions(camera, (nx, ny))
+            .par_iter()
+            .flat_map_iter(|&d| {
+                let shadow = &shadow;
+                (0..STRETCHES).map(move |k| {
+                    let (a, b) = self.stretch_bounds(k);
+                    let p = d * (0.5 * (a + b));
+                    shadow(p) * self.light_through(camera, p, to_light)
+                })
+            })
+            .collect();
+        LightTable { nx, ny, values }
+    }
+
+    /// `table`'s transmittance at stretch `k` along unit view direction `dir`.
+    pub fn light_at(&self, table: &LightTable, dir: Vec3, k: usize) -> f32 {
+        let (i, j, fx, fy) = self.cell(dir, (table.nx, table.ny));
+        let at = |i: usize, j: usize| table.values[(j * table.nx + i) * STRETCHES + k];
+        let top = at(i, j) + (at(i + 1, j) - at(i, j)) * fx;
+        let bottom = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fx;
+        top + (bottom - top) * fy
     }
 
     /// The light's transmittance through the medium itself from camera-relative `p`

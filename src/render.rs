@@ -165,6 +165,8 @@ fn render_pixels(
         // The splats are binned (in parallel) before the pixels run, for the same
         // reason.
         crate::integrator::volume::splats(scene, frame);
+        // And the far medium's light table (in parallel too).
+        crate::integrator::volume::medium_light(scene, frame);
     }
     let spp = integrator.samples_per_pixel();
     let seed = if stream == 0 {

@@ -320,6 +320,10 @@ pub struct Frame {
     /// Whether the scene's far medium ([`Scene::medium`]) is drawn in this frame:
     /// in every prepared frame, not in an empty one (what lies behind the snow).
     pub far_medium: bool,
+    /// With shadows, the light's transmittance at the far medium's stretches
+    /// ([`crate::medium::FarMedium::light_table`]), made by the volume integrator
+    /// before the pixels run.
+    pub medium_light: std::sync::OnceLock<Option<crate::medium::LightTable>>,
 }
 
 impl Frame {
@@ -337,6 +341,7 @@ impl Frame {
             splats: std::sync::OnceLock::new(),
             shadow_grid: None,
             far_medium: false,
+            medium_light: std::sync::OnceLock::new(),
         }
     }
 
@@ -817,6 +822,7 @@ impl Scene {
             splats: std::sync::OnceLock::new(),
             shadow_grid,
             far_medium: true,
+            medium_light: std::sync::OnceLock::new(),
         }
     }
 

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use super::{level_colour, RaySample};
 use crate::accel::FlakeBvh;
 use crate::math::Ray;
-use crate::medium::{FarMedium, STRETCHES};
+use crate::medium::{FarMedium, LightTable, STRETCHES};
 use crate::scene::{Frame, Instance, Scene};
 use crate::splat::{Crossing, Splat, SplatSet};
 
@@ -390,7 +390,7 @@ pub fn sample_at(
             };
             if let Some(m) = medium.as_mut() {
                 let at = if take_splat { splat_t } else { hit_t };
-                m.advance(cx, at.unwrap_or(t), &mut acc, shadow_hits);
+                m.advance(cx, at.unwrap_or(t), &mut acc);
                 if opaque(&acc) {
                     acc.transmittance = 0.0;
                     break 'ray;
@@ -461,7 +461,7 @@ pub fn sample_at(
             .fold(f32::INFINITY, f32::min)
             .min(next_event.unwrap_or(f32::INFINITY));
         if let Some(m) = medium.as_mut() {
-            m.advance(cx, t, &mut acc, shadow_hits);
+            m.advance(cx, t, &mut acc);
         }
         march(cx, active, (t, piece_end), &mut acc, weights, shadow_hits);
         if opaque(&acc) {
@@ -480,7 +480,7 @@ pub fn sample_at(
     }
     if let Some(m) = medium.as_mut() {
         if acc.transmittance > 0.0 {
-            m.advance(cx, f32::INFINITY, &mut acc, shadow_hits);
+            m.advance(cx, f32::INFINITY, &mut acc);
             if opaque(&acc) {
                 acc.transmittance = 0.0;
             }
@@ -519,18 +519,13 @@ impl<'a> MediumRay<'a> {
     }
 
     /// The light's transmittance at the middle of stretch `k` along the ray: through
-    /// the explicit flakes and the medium itself (1 without shadows).
-    fn light_at(&mut self, cx: RayContext, k: usize, hits: &mut Vec<Hit>) -> f32 {
+    /// the explicit flakes and the medium itself, from the frame's table (1 without
+    /// shadows).
+    fn light_at(&mut self, cx: RayContext, k: usize) -> f32 {
         if self.light[k] < 0.0 {
-            let scene = cx.scene;
-            self.light[k] = if scene.desc.light.shadows && scene.desc.shading.gamma > 0.0 {
-                let (a, b) = self.medium.stretch_bounds(k);
-                let p = cx.ray.at(0.5 * (a + b));
-                let none = [u32::MAX; 2];
-                shadow_through(scene, cx.frame, (none, true, 0.0), p, hits)
-                    * self.medium.light_through(&scene.camera, p, scene.to_light)
-            } else {
-                1.0
+            self.light[k] = match medium_light(cx.scene, cx.frame) {
+                Some(table) => self.medium.light_at(table, cx.ray.dir, k),
+                None => 1.0,
             };
         }
         self.light[k]
@@ -539,7 +534,7 @@ impl<'a> MediumRay<'a> {
     /// Composites the medium from where it stopped to `to` onto `acc`, stretch by
     /// stretch: a slab of optical depth `x = sigma dW` whose emission is
     /// proportional to its extinction, as a splat.
-    fn advance(&mut self, cx: RayContext, to: f32, acc: &mut Gathered, hits: &mut Vec<Hit>) {
+    fn advance(&mut self, cx: RayContext, to: f32, acc: &mut Gathered) {
         let m = self.medium;
         let end = to.min(m.far());
         let mut a = self.t.max(m.start);
@@ -557,7 +552,7 @@ impl<'a> MediumRay<'a> {
             let dw = (m.at(b) - m.at(a)) as f32;
             if dw > 0.0 {
                 let colour = match cx.emit {
-                    Emit::Shaded => self.ambient + self.direct * self.light_at(cx, k, hits),
+                    Emit::Shaded => self.ambient + self.direct * self.light_at(cx, k),
                     Emit::Level => level_colour(u32::MAX) * m.mass(),
                 };
                 let x = m.sigma * dw;
@@ -752,6 +747,30 @@ fn emitted(
     texture.shade(sample, inst.to_light, to_eye, lit, ambient, shading)
         * shading.albedo
         * inst.density_scale
+}
+
+/// The frame's table of the light's transmittance at the far medium's stretches
+/// (through the explicit flakes, as a widened sample sees them, and the medium
+/// itself), made by the first caller; `None` without a medium or without shadows.
+pub fn medium_light<'f>(scene: &Scene, frame: &'f Frame) -> Option<&'f LightTable> {
+    frame
+        .medium_light
+        .get_or_init(|| {
+            let medium = scene.medium.as_ref().filter(|_| frame.far_medium)?;
+            if !(scene.desc.light.shadows && scene.desc.shading.gamma > 0.0) {
+                return None;
+            }
+            let cam = &scene.camera;
+            let nodes = |px: u32| (px.div_ceil(crate::medium::LIGHT_CELL_PX) + 1) as usize;
+            let none = [u32::MAX; 2];
+            Some(medium.light_table(
+                cam,
+                (nodes(cam.width), nodes(cam.height)),
+                scene.to_light,
+                |p| shadow_through(scene, frame, (none, true, 0.0), p, &mut Vec::new()),
+            ))
+        })
+        .as_ref()
 }
 
 /// The frame's splats ([`crate::splat`]), made and binned by the first caller: each
