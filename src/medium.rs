@@ -28,7 +28,7 @@
 //! read bilinearly. The means are over every snow prototype, weighted by its share
 //! of the simulated flakes (each flake draws one at random: with a few prototypes
 //! the shares differ from equal by a few per cent, and a large prototype carries
-//! much of the light), at 128 rotations spread evenly over the rotations (flakes
+//! much of the light), at 2048 rotations spread evenly over the rotations (flakes
 //! are oriented uniformly), each at the distance below which half of the medium's depth range lies by volume
 //! (`((start^3 + far^3) / 2)^(1/3)`), drawn as far flakes are: their one-voxel level
 //! widened to the pixel footprint there (at least a little).
@@ -45,7 +45,7 @@
 //! scaled at the middle of each of 8 stretches of `[start, far]` by the light's
 //! transmittance there: through the explicit flakes (the shadow grid, or shadow rays)
 //! and through the medium itself within the view ([`FarMedium::light_through`]),
-//! both tabulated once per frame over a grid of view directions 16 pixels apart
+//! the mean of 4 points along the stretch, tabulated once per frame over a grid of view directions 16 pixels apart
 //! and the 8 stretches ([`FarMedium::light_table`]), read bilinearly.
 //! The medium casts no shadow on the explicit flakes.
 //!
@@ -310,8 +310,8 @@ impl FarMedium {
             .collect()
     }
 
-    /// The light's transmittance at the middle of each stretch along the view
-    /// directions of an `nx x ny` grid across the frame (row by row from the top
+    /// The light's transmittance over each stretch (the mean of 4 points along it)
+    /// along the view directions of an `nx x ny` grid across the frame (row by row from the top
     /// left): `shadow(p)` (through the explicit flakes) times the medium's own
     /// ([`FarMedium::light_through`]) toward unit `to_light`, in parallel over the
     /// nodes. [`FarMedium::light_at`] reads it bilinearly.
@@ -328,9 +328,15 @@ impl FarMedium {
             .flat_map_iter(|&d| {
                 let shadow = &shadow;
                 (0..STRETCHES).map(move |k| {
+                    // The mean of 4 points spread along the stretch.
                     let (a, b) = self.stretch_bounds(k);
-                    let p = d * (0.5 * (a + b));
-                    shadow(p) * self.light_through(camera, p, to_light)
+                    (0..4)
+                        .map(|i| {
+                            let p = d * (a + (b - a) * (i as f32 + 0.5) / 4.0);
+                            shadow(p) * self.light_through(camera, p, to_light)
+                        })
+                        .sum::<f32>()
+                        / 4.0
                 })
             })
             .collect();

@@ -165,8 +165,11 @@ fn render_pixels(
         // The splats are binned (in parallel) before the pixels run, for the same
         // reason.
         crate::integrator::volume::splats(scene, frame);
-        // And the far medium's light table (in parallel too).
-        crate::integrator::volume::medium_light(scene, frame);
+        // And the far medium's light table (in parallel too; the level view reads
+        // none).
+        if integrator == Integrator::Volume {
+            crate::integrator::volume::medium_light(scene, frame);
+        }
     }
     let spp = integrator.samples_per_pixel();
     let seed = if stream == 0 {

@@ -540,11 +540,12 @@ impl<'a> MediumRay<'a> {
         let mut a = self.t.max(m.start);
         self.t = self.t.max(to);
         while a < end && acc.transmittance > 0.0 {
-            let k = m.stretch(a);
+            let mut k = m.stretch(a);
             let mut b = m.stretch_bounds(k).1.min(end);
             if b <= a {
                 // At a stretch's end by rounding: the next one.
-                b = m.stretch_bounds((k + 1).min(STRETCHES - 1)).1.min(end);
+                k = (k + 1).min(STRETCHES - 1);
+                b = m.stretch_bounds(k).1.min(end);
                 if b <= a {
                     break;
                 }
@@ -1087,8 +1088,9 @@ fn meets_swept(inst: &Instance, ray: &Ray) -> bool {
     (w + u * s).length_squared() <= reach * reach
 }
 
-/// The transmittance `exp(-gamma sum rho)` from the camera along `ray` to parameter
-/// `t` through every flake of `frame`: each flake's density sampled at the middle of
+/// The transmittance `exp(-gamma sum rho)` from the camera along `ray` (a camera
+/// ray: from the camera, unit direction, so `t` is the distance, as the far medium
+/// reads it) to parameter `t` through every flake of `frame` and the far medium: each flake's density sampled at the middle of
 /// one-voxel steps from its entry (the steps do not depend on `t`; the last one
 /// counts the part before `t`), so it is non-increasing in `t` by construction. For
 /// the property tests and tools; the renderer's march composites as it goes.
