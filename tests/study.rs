@@ -633,17 +633,16 @@ fn the_standard_error_estimate_bounds_the_spread_of_independent_references() {
     assert!((0.3..1.15).contains(&ratio), "{ratio}");
 }
 
-/// The speed-accuracy knobs of heavy snow are study axes: splatting and the
-/// early-termination threshold each get their points, their CSV columns, and splatting
-/// gives the error that tracing the same flakes gives.
-#[test]
-fn splat_and_min_transmittance_are_study_axes() {
-    let dir = temp("splat-axes");
-    std::fs::write(dir.join("scene.toml"), TINY_SCENE).unwrap();
+/// Runs a study of `scene` over frames 0..2 (reference at 4 spp, one geometry point,
+/// isotropic textures) sweeping `sweep` (lines of `[sweep]`), in its own folder
+/// `name`; its points.csv header and rows.
+fn sweep_points(name: &str, scene: &str, sweep: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let dir = temp(name);
+    std::fs::write(dir.join("scene.toml"), scene).unwrap();
     let path = dir.join("study.toml");
     std::fs::write(
         &path,
-        "[study]\nscene = \"scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"isotropic\"\nsplat = [true, false]\nmin_transmittance = [0, 0.3]\ngeometry_spp = 1\n",
+        format!("[study]\nscene = \"scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"isotropic\"\n{sweep}geometry_spp = 1\n"),
     )
     .unwrap();
     let out = dir.join("out");
@@ -658,13 +657,28 @@ fn splat_and_min_transmittance_are_study_axes() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let (header, rows) = read_points(&out);
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
-    };
+    read_points(&out)
+}
+
+/// The index of column `name` in `header`.
+fn column(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
+}
+
+/// The speed-accuracy knobs of heavy snow are study axes: splatting and the
+/// early-termination threshold each get their points, their CSV columns, and splatting
+/// gives the error that tracing the same flakes gives.
+#[test]
+fn splat_and_min_transmittance_are_study_axes() {
+    let (header, rows) = sweep_points(
+        "splat-axes",
+        TINY_SCENE,
+        "splat = [true, false]\nmin_transmittance = [0, 0.3]\n",
+    );
+    let col = |name: &str| column(&header, name);
     let (splat, min_t, rmse) = (col("splat"), col("min_transmittance"), col("rmse_flake"));
     let texture: Vec<&Vec<String>> = rows.iter().filter(|r| r[splat] != "-").collect();
     assert_eq!(texture.len(), 4, "{rows:?}");
@@ -690,34 +704,13 @@ fn splat_and_min_transmittance_are_study_axes() {
 /// explicit flakes' within 3 %.
 #[test]
 fn far_medium_is_a_study_axis() {
-    let dir = temp("far-medium-axis");
     let scene = "[output]\nwidth = 48\nheight = 27\nframes = 2\n[camera]\nposition = [0.0, 1.6, 0.0]\ntarget = [0.2, 1.65, 1.0]\nfov_deg = 24\nnear = 4.0\nfar = 12.0\n[snow]\ndensity = 146\nprototypes = 4\nsize_mm = [3.0, 9.0]\n[texture]\nresolution = 16\nmethod = \"isotropic\"\n";
-    std::fs::write(dir.join("scene.toml"), scene).unwrap();
-    let path = dir.join("study.toml");
-    std::fs::write(
-        &path,
-        "[study]\nscene = \"scene.toml\"\nframes = \"0..2\"\nrepeats = 1\n[reference]\nspp = 4\n[sweep]\nmethod = \"isotropic\"\nfar_medium = [true, false]\nfar_medium_flakes = 1\ngeometry_spp = 1\n",
-    )
-    .unwrap();
-    let out = dir.join("out");
-    let run = study(&[
-        path.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--quiet".as_ref(),
-    ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
+    let (header, rows) = sweep_points(
+        "far-medium-axis",
+        scene,
+        "far_medium = [true, false]\nfar_medium_flakes = 1\n",
     );
-    let (header, rows) = read_points(&out);
-    let col = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
-    };
+    let col = |name: &str| column(&header, name);
     let (medium, k, light) = (
         col("far_medium"),
         col("far_medium_flakes"),

@@ -1004,10 +1004,6 @@ fn shadow_transmittance(
     world: Vec3,
     shadow_hits: &mut Vec<Hit>,
 ) -> f32 {
-    let gamma = scene.desc.shading.gamma;
-    if gamma == 0.0 || !scene.desc.light.shadows {
-        return 1.0;
-    }
     let exclude = match frame.instances[instance as usize].twin {
         Some(twin) => [instance, twin],
         None => [instance, instance],
