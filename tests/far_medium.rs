@@ -143,6 +143,25 @@ fn frames_with_the_medium_are_the_same_bytes_on_1_and_2_threads_and_alone() {
     let one = render(1, &[2]);
     let two = render(2, &[0, 1, 2]);
     assert_eq!(one[0], two[2]);
+    // With motion blur and a lens too (the medium is drawn along each sample's ray):
+    // the same bytes, and the light of the still frame.
+    let blurred = deep(&[(
+        "camera",
+        "shutter = 0.5\naperture_f = 2.8\nfocal_length_mm = 50\nfocus_distance = 5",
+    )]);
+    let render_blurred = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| films(&blurred, &[2]).0)
+    };
+    let (a, b) = (render_blurred(1), render_blurred(2));
+    assert_eq!(a, b);
+    assert!(a[0].iter().all(|p| p.is_finite()));
+    let ratio = light(&blurred, &a) / light(&desc, &one);
+    println!("blurred over still light: {ratio:.4}");
+    assert!((ratio - 1.0).abs() < 0.02, "{ratio}");
 }
 
 #[test]
