@@ -60,8 +60,8 @@ use crate::camera::Camera;
 /// The band over which the flakes fade out and the medium fades in, as a fraction of
 /// the start distance.
 pub const BAND: f32 = 0.25;
-/// Stretches of `[start, far]` over which the light's transmittance is taken once
-/// per camera ray (with shadows).
+/// Stretches of `[start, far]`, each lit by one transmittance toward the light along
+/// a ray (with shadows; tabulated per frame, [`FarMedium::light_table`]).
 pub const STRETCHES: usize = 8;
 /// Rotations of each prototype averaged for the medium's extinction and light.
 pub const ROTATIONS: u32 = 2048;
@@ -104,8 +104,8 @@ pub fn start_distance(n: f64, pixel: f64, k: f64) -> f64 {
 /// (m^2) and its light per unit density, direct (before any shadow) and ambient.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FlakeLight {
-    /// Its share of the population (its prototype's share of the flakes over the
-    /// rotations it is sampled at).
+    /// Its weight in the means: proportional to its prototype's share of the
+    /// simulated flakes (every prototype is sampled at as many rotations).
     pub weight: f64,
     pub area_over_gamma: f64,
     pub direct: Vec3,
