@@ -8,7 +8,7 @@
 //! frustum meets), built with the geometry renderer so that no texture is made. Each
 //! flake is its prototype's polygons at its true size (the volume renderer's widening
 //! of sub-pixel flakes does not apply), in world metres: every vertex is placed by the
-//! inverse of the instance's `flake_from_world` (camera-relative, as the renderer
+//! inverse of the instance's `flake_from_world()` (camera-relative, as the renderer
 //! draws it) computed in f64, plus the camera position in f64, so a scene far from the
 //! origin keeps its precision.
 //!
@@ -389,7 +389,7 @@ impl ProtoOut {
 /// World (m) from flake space (mm) for one instance: the inverse of its
 /// camera-relative `flake_from_world` in f64, then the camera position in f64.
 fn world_from_flake(inst: &Instance, camera: DVec3) -> DAffine3 {
-    let m = inst.flake_from_world;
+    let m = inst.flake_from_world();
     let flake_from_rel = DAffine3::from_mat3_translation(
         glam::Mat3::from(m.matrix3).as_dmat3(),
         Vec3::from(m.translation).as_dvec3(),

@@ -175,11 +175,10 @@ pub struct Instance {
     /// The level's texture; `None` when the scene is traced by the geometry
     /// renderer, which reads no texture (none is built).
     pub texture: Option<Arc<Texture>>,
-    /// Camera-relative world (m) to the level's grid coordinates.
+    /// Camera-relative world (m) to the level's grid coordinates. For the geometry
+    /// renderer, which reads no grid, camera-relative world to flake space instead
+    /// ([`Instance::flake_from_world`]): one transform per instance, not two.
     pub grid_from_world: Affine3A,
-    /// Camera-relative world (m) to flake space (mm), at the flake's true size (no
-    /// blow-up): what the geometry renderer traces the prototype's triangles in.
-    pub flake_from_world: Affine3A,
     /// Resolution of the level.
     pub n: u32,
     /// Finest voxels per voxel of this level: `2^level`.
@@ -1146,7 +1145,7 @@ impl Scene {
     /// or for a flake that does not move. What the geometry renderer traces.
     pub fn pose_at(&self, inst: &Instance, index: u32, shift: f32) -> (Affine3A, Vec3) {
         if shift == 0.0 || inst.sweep == Vec3::ZERO && !self.spins(inst) {
-            return (inst.flake_from_world, inst.to_light);
+            return (inst.flake_from_world(), inst.to_light);
         }
         let t = self.time(index);
         let ts = t + shift as f64 * self.shutter_seconds();
@@ -1421,18 +1420,17 @@ impl Scene {
             _ => (1.0, 1.0),
         };
         let sky = built.and_then(|l| l.sky);
+        let grid_from_world = if texture.is_some() {
+            world_from_grid.inverse()
+        } else {
+            Affine3A::from_scale_rotation_translation(Vec3::splat(1e-3), rotation, rel).inverse()
+        };
         Instance {
             flake,
             prototype: p,
             level,
             texture,
-            grid_from_world: world_from_grid.inverse(),
-            flake_from_world: Affine3A::from_scale_rotation_translation(
-                Vec3::splat(1e-3),
-                rotation,
-                rel,
-            )
-            .inverse(),
+            grid_from_world,
             n,
             fine_per_voxel,
             density_scale: calibration * widening,
@@ -1733,6 +1731,19 @@ impl Instance {
                 .texture
                 .as_ref()
                 .is_some_and(|t| crate::texture::blob::is_blob(t))
+    }
+
+    /// Camera-relative world (m) to flake space (mm), at the flake's true size (no
+    /// blow-up): what the geometry renderer traces the prototype's triangles in. An
+    /// instance of the geometry renderer (no texture) holds it as its
+    /// `grid_from_world`; one of the volume renderer has a grid instead, and asking
+    /// it for this is a bug.
+    pub fn flake_from_world(&self) -> Affine3A {
+        debug_assert!(
+            self.texture.is_none(),
+            "a volume instance has no flake transform"
+        );
+        self.grid_from_world
     }
 
     pub fn enter(&self, ray: &Ray, t_max: f32) -> Option<(Ray, f32, f32)> {
