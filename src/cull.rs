@@ -115,6 +115,20 @@ impl FlakeCells {
         }
     }
 
+    /// How many flakes each prototype has, from the bins; `None` when the flakes
+    /// are not binned (every one is placed).
+    pub fn prototype_counts(&self) -> Option<Vec<u64>> {
+        if self.all {
+            return None;
+        }
+        let cells = self.dims.iter().product::<usize>();
+        Some(
+            (0..self.drifts.len())
+                .map(|p| (self.offsets[(p + 1) * cells] - self.offsets[p * cells]) as u64)
+                .collect(),
+        )
+    }
+
     /// Bytes held.
     pub fn bytes(&self) -> usize {
         (self.offsets.len() + self.ids.len()) * 4 + self.drifts.len() * 24

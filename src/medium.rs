@@ -131,8 +131,6 @@ pub struct FarMedium {
     pub full: f32,
     near: f32,
     far: f32,
-    /// Flakes per cubic metre.
-    pub number_density: f64,
     /// Extinction at full weight (1/m).
     pub sigma: f32,
     /// `n E[A / gamma]` (m^-1 per unit of gamma): the level view's emission.
@@ -142,21 +140,17 @@ pub struct FarMedium {
     /// Per view-direction node (`NODES x NODES`, row by row from the top left):
     /// the emission per metre `eta`, direct light's part and ambient part.
     emission: Vec<(Vec3, Vec3)>,
-    /// What maps a direction to the frame: the camera's axes and half-tangents.
-    axes: (Vec3, Vec3, Vec3),
-    tan_half: (f32, f32),
 }
 
 impl FarMedium {
     /// The medium from `start` to `far` for `n` flakes per cubic metre, each view
     /// node's flakes in `light[node][flake]` (see [`FlakeLight`]), the scene's
-    /// `gamma`, on `camera` with its `near`.
+    /// `gamma`, with the scene's `near`.
     pub fn new(
         (start, near, far): (f32, f32, f32),
         n: f64,
         light: &[Vec<FlakeLight>],
         gamma: f32,
-        camera: &Camera,
     ) -> FarMedium {
         let full = (start * (1.0 + BAND)).min(far);
         let (mut mass_sum, mut weight_sum) = (0.0f64, 0.0f64);
@@ -188,13 +182,10 @@ impl FarMedium {
             full,
             near,
             far,
-            number_density: n,
             sigma,
             mass,
             table: Vec::new(),
             emission,
-            axes: (camera.forward, camera.right, camera.up),
-            tan_half: (camera.tan_half * camera.aspect(), camera.tan_half),
         };
         m.table = m.tabulate();
         m
@@ -257,17 +248,15 @@ impl FarMedium {
         self.far
     }
 
-    /// Where unit `dir` falls on a grid of `nodes x nodes` across the frame: the
-    /// cell's corner node `(i, j)` and the fractions across it.
-    fn cell(&self, dir: Vec3, (nx, ny): (usize, usize)) -> (usize, usize, f32, f32) {
-        let (forward, right, up) = self.axes;
-        let z = dir.dot(forward).max(1e-6);
-        let u = (dir.dot(right) / (z * self.tan_half.0)).clamp(-1.0, 1.0);
-        let v = (-dir.dot(up) / (z * self.tan_half.1)).clamp(-1.0, 1.0);
-        let (x, y) = (
-            (u + 1.0) * 0.5 * (nx - 1) as f32,
-            (v + 1.0) * 0.5 * (ny - 1) as f32,
-        );
+    /// Where unit `dir` falls on a grid of `nx x ny` nodes across `camera`'s
+    /// frame (its corners the frame's): the cell's corner node `(i, j)` and the
+    /// fractions across it.
+    fn cell(camera: &Camera, dir: Vec3, (nx, ny): (usize, usize)) -> (usize, usize, f32, f32) {
+        let (px, py) = camera
+            .project(dir)
+            .unwrap_or((0.5 * camera.width as f32, 0.5 * camera.height as f32));
+        let x = (px / camera.width as f32).clamp(0.0, 1.0) * (nx - 1) as f32;
+        let y = (py / camera.height as f32).clamp(0.0, 1.0) * (ny - 1) as f32;
         let (i, j) = (
             (x.floor() as usize).min(nx - 2),
             (y.floor() as usize).min(ny - 2),
@@ -277,8 +266,8 @@ impl FarMedium {
 
     /// The light the medium sends per metre at full weight along unit view direction `dir`:
     /// `(direct, ambient)`, bilinear over the view nodes.
-    pub fn emission(&self, dir: Vec3) -> (Vec3, Vec3) {
-        let (i, j, fx, fy) = self.cell(dir, (NODES, NODES));
+    pub fn emission(&self, camera: &Camera, dir: Vec3) -> (Vec3, Vec3) {
+        let (i, j, fx, fy) = Self::cell(camera, dir, (NODES, NODES));
         let at = |i: usize, j: usize| self.emission[j * NODES + i];
         let mix = |a: (Vec3, Vec3), b: (Vec3, Vec3), t: f32| (a.0.lerp(b.0, t), a.1.lerp(b.1, t));
         let top = mix(at(i, j), at(i + 1, j), fx);
@@ -299,13 +288,13 @@ impl FarMedium {
     /// The unit view directions of an `nx x ny` grid across the frame, row by row
     /// from the top left.
     fn grid_directions(camera: &Camera, (nx, ny): (usize, usize)) -> Vec<Vec3> {
-        let (lx, ly) = ((nx - 1) as f32, (ny - 1) as f32);
+        let (w, h) = (camera.width as f32, camera.height as f32);
         (0..nx * ny)
             .map(|k| {
                 let (i, j) = ((k % nx) as f32, (k / nx) as f32);
-                let sx = (2.0 * i / lx - 1.0) * camera.tan_half * camera.aspect();
-                let sy = (1.0 - 2.0 * j / ly) * camera.tan_half;
-                (camera.forward + camera.right * sx + camera.up * sy).normalize()
+                camera
+                    .ray(i / (nx - 1) as f32 * w, j / (ny - 1) as f32 * h)
+                    .dir
             })
             .collect()
     }
@@ -344,8 +333,8 @@ impl FarMedium {
     }
 
     /// `table`'s transmittance at stretch `k` along unit view direction `dir`.
-    pub fn light_at(&self, table: &LightTable, dir: Vec3, k: usize) -> f32 {
-        let (i, j, fx, fy) = self.cell(dir, (table.nx, table.ny));
+    pub fn light_at(&self, camera: &Camera, table: &LightTable, dir: Vec3, k: usize) -> f32 {
+        let (i, j, fx, fy) = Self::cell(camera, dir, (table.nx, table.ny));
         let at = |i: usize, j: usize| table.values[(j * table.nx + i) * STRETCHES + k];
         let top = at(i, j) + (at(i + 1, j) - at(i, j)) * fx;
         let bottom = at(i, j + 1) + (at(i + 1, j + 1) - at(i, j + 1)) * fx;
@@ -452,9 +441,6 @@ mod tests {
 
     #[test]
     fn weights_add_up_to_the_range_fade() {
-        let desc =
-            crate::config::parse("[camera]\nfar = 40.0\n", std::path::Path::new("t.toml")).unwrap();
-        let camera = Camera::new(&desc.camera, &desc.output);
         let light = vec![
             vec![FlakeLight {
                 weight: 1.0,
@@ -464,7 +450,7 @@ mod tests {
             }];
             NODES * NODES
         ];
-        let m = FarMedium::new((20.0, 0.08, 40.0), 100.0, &light, 0.3, &camera);
+        let m = FarMedium::new((20.0, 0.08, 40.0), 100.0, &light, 0.3);
         for k in 0..=400 {
             let d = 0.08 + k as f32 * 0.1;
             let flakes = m.flake_weight(d) * range_fade(0.08, 40.0, d);

@@ -532,11 +532,15 @@ impl Scene {
             .map(|&(p, level)| self.cache.level(p, level).texture)
             .collect();
         let flakes = medium::samples(self.snow_prototypes);
-        // Each prototype's share of the simulated flakes.
-        let mut shares = vec![0u64; self.snow_prototypes as usize];
-        for id in 0..self.flake_count {
-            shares[flake_prototype(self.desc.seed, self.snow_prototypes, id) as usize] += 1;
-        }
+        // Each prototype's share of the simulated flakes: its bins' count (or, where
+        // the flakes are not binned, counted from their ids).
+        let shares = self.cells.prototype_counts().unwrap_or_else(|| {
+            let mut shares = vec![0u64; self.snow_prototypes as usize];
+            for id in 0..self.flake_count {
+                shares[flake_prototype(self.desc.seed, self.snow_prototypes, id) as usize] += 1;
+            }
+            shares
+        });
         let dirs = FarMedium::node_directions(&self.camera);
         let light = medium::gather(&dirs, &flakes, |d, (id, p, rotation)| {
             let (level, k) = picks[p as usize];
@@ -560,13 +564,7 @@ impl Scene {
                 ambient,
             }
         });
-        Some(FarMedium::new(
-            (start, cam.near, far),
-            n,
-            &light,
-            gamma,
-            &self.camera,
-        ))
+        Some(FarMedium::new((start, cam.near, far), n, &light, gamma))
     }
 
     /// The share of its light flake `flake` keeps at `distance`: [`Scene::fade`]
@@ -1807,6 +1805,21 @@ mod tests {
     /// The cells spare flakes but never one in view: at early and late times, with
     /// wind, gusts, sway and widened far flakes, every flake that the exact test
     /// places is a candidate, and the candidates are well under all flakes.
+    #[test]
+    fn the_cells_count_each_prototypes_flakes() {
+        let desc = crate::config::parse(
+            "[snow]\ndensity = 400\nprototypes = 5\n",
+            Path::new("t.toml"),
+        )
+        .expect("valid");
+        let scene = Scene::new(&desc).expect("scene");
+        let mut counted = vec![0u64; 5];
+        for id in 0..scene.flake_count {
+            counted[flake_prototype(desc.seed, 5, id) as usize] += 1;
+        }
+        assert_eq!(scene.cells.prototype_counts(), Some(counted));
+    }
+
     #[test]
     fn the_cells_keep_every_flake_in_view() {
         for (extra, spares) in [

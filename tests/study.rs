@@ -454,13 +454,7 @@ fn single_valued_axes_set_the_base_and_paths_follow_the_scene() {
 
 /// The columns of `points.csv` by name, and its rows split.
 fn read_points(out: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let csv = std::fs::read_to_string(out.join("points.csv")).unwrap();
-    let mut lines = csv.lines();
-    let header = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
-    (header, rows)
+    common::read_csv(&out.join("points.csv"))
 }
 
 /// `references.csv` rows as name -> value maps.
@@ -660,14 +654,6 @@ fn sweep_points(name: &str, scene: &str, sweep: &str) -> (Vec<String>, Vec<Vec<S
     read_points(&out)
 }
 
-/// The index of column `name` in `header`.
-fn column(header: &[String], name: &str) -> usize {
-    header
-        .iter()
-        .position(|h| h == name)
-        .unwrap_or_else(|| panic!("no column {name} in {header:?}"))
-}
-
 /// The speed-accuracy knobs of heavy snow are study axes: splatting and the
 /// early-termination threshold each get their points, their CSV columns, and splatting
 /// gives the error that tracing the same flakes gives.
@@ -678,7 +664,7 @@ fn splat_and_min_transmittance_are_study_axes() {
         TINY_SCENE,
         "splat = [true, false]\nmin_transmittance = [0, 0.3]\n",
     );
-    let col = |name: &str| column(&header, name);
+    let col = |name: &str| common::column(&header, name);
     let (splat, min_t, rmse) = (col("splat"), col("min_transmittance"), col("rmse_flake"));
     let texture: Vec<&Vec<String>> = rows.iter().filter(|r| r[splat] != "-").collect();
     assert_eq!(texture.len(), 4, "{rows:?}");
@@ -710,7 +696,7 @@ fn far_medium_is_a_study_axis() {
         scene,
         "far_medium = [true, false]\nfar_medium_flakes = 1\n",
     );
-    let col = |name: &str| column(&header, name);
+    let col = |name: &str| common::column(&header, name);
     let (medium, k, light) = (
         col("far_medium"),
         col("far_medium_flakes"),

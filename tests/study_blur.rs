@@ -7,8 +7,7 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 use snowfall::config::study::Point;
 use snowfall::film::Film;
@@ -43,17 +42,6 @@ fn write_study(name: &str) -> (PathBuf, PathBuf) {
     let path = dir.join("study.toml");
     std::fs::write(&path, STUDY).unwrap();
     (dir, path)
-}
-
-/// A CSV file's header and rows (no field of these holds a comma).
-fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let csv = std::fs::read_to_string(path).unwrap();
-    let mut lines = csv.lines();
-    let header = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines
-        .map(|l| l.split(',').map(String::from).collect())
-        .collect();
-    (header, rows)
 }
 
 /// The frame's film and its empty frame's, as the study renders a point (`stream`
@@ -94,14 +82,13 @@ fn each_point_is_compared_with_the_reference_of_its_shutter() {
     let (dir, path) = write_study("shutter");
     let out = dir.join("out");
     let run = || {
-        let run = Command::new(env!("CARGO_BIN_EXE_snowfall"))
-            .arg("study")
-            .arg(&path)
-            .arg("--out")
-            .arg(&out)
-            .arg("--quiet")
-            .output()
-            .unwrap();
+        let run = common::snowfall(&[
+            "study",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
         assert!(
             run.status.success(),
             "{}",
@@ -111,13 +98,8 @@ fn each_point_is_compared_with_the_reference_of_its_shutter() {
     run();
 
     // Every point's shutter in the CSV: a texture and a geometry point per shutter.
-    let (header, rows) = read_csv(&out.join("points.csv"));
-    let col = |n: &str| {
-        header
-            .iter()
-            .position(|h| h == n)
-            .unwrap_or_else(|| panic!("no column {n} in {header:?}"))
-    };
+    let (header, rows) = common::read_csv(&out.join("points.csv"));
+    let col = |n: &str| common::column(&header, n);
     for axis in [
         "shutter",
         "aperture_f",
@@ -159,7 +141,7 @@ fn each_point_is_compared_with_the_reference_of_its_shutter() {
     }
 
     // One reference per shutter, each recorded with its shutter.
-    let (rheader, refs) = read_csv(&out.join("references.csv"));
+    let (rheader, refs) = common::read_csv(&out.join("references.csv"));
     assert_eq!(
         rheader[..5],
         ["key", "shadows", "shutter", "aperture_f", "spp"]
@@ -180,7 +162,7 @@ fn each_point_is_compared_with_the_reference_of_its_shutter() {
         let row = format!("| shadows false, shutter {s}, aperture_f 0 | 1024 |");
         assert!(report.contains(&row), "no {row} in {report}");
     }
-    assert_eq!(read_csv(&out.join("references.csv")).1, refs);
+    assert_eq!(common::read_csv(&out.join("references.csv")).1, refs);
 
     // The references again, as the study renders them, and every point: each row's
     // error is its error against the reference of its own shutter.

@@ -376,7 +376,7 @@ pub fn sample_at(
         .medium
         .as_ref()
         .filter(|_| frame.far_medium)
-        .map(|m| MediumRay::new(m, ray));
+        .map(|m| MediumRay::new(m, &scene.camera, ray));
     'ray: while next_hit < hits.len() || !active.is_empty() || cursor.peek(splat_set).is_some() {
         // Step 1: bring in every flake that starts here, nearest first; composite
         // the splats and blown-up ones.
@@ -507,8 +507,8 @@ struct MediumRay<'a> {
 }
 
 impl<'a> MediumRay<'a> {
-    fn new(medium: &'a FarMedium, ray: &Ray) -> MediumRay<'a> {
-        let (direct, ambient) = medium.emission(ray.dir);
+    fn new(medium: &'a FarMedium, camera: &crate::camera::Camera, ray: &Ray) -> MediumRay<'a> {
+        let (direct, ambient) = medium.emission(camera, ray.dir);
         MediumRay {
             medium,
             t: 0.0,
@@ -524,7 +524,7 @@ impl<'a> MediumRay<'a> {
     fn light_at(&mut self, cx: RayContext, k: usize) -> f32 {
         if self.light[k] < 0.0 {
             self.light[k] = match medium_light(cx.scene, cx.frame) {
-                Some(table) => self.medium.light_at(table, cx.ray.dir, k),
+                Some(table) => self.medium.light_at(&cx.scene.camera, table, cx.ray.dir, k),
                 None => 1.0,
             };
         }
